@@ -1,0 +1,36 @@
+r"""Tait equation of state (weakly compressible, barotropic).
+
+.. math::
+    p(\rho) = \frac{\rho_0 c_0^2}{\gamma}\left[\left(\frac{\rho}{\rho_0}\right)^\gamma - 1\right] + p_0,
+    \qquad c(\rho) = c_0 \left(\frac{\rho}{\rho_0}\right)^{(\gamma-1)/2},
+    \qquad \rho(p) = \rho_0\left(1 + \gamma\frac{p - p_0}{\rho_0 c_0^2}\right)^{1/\gamma}
+
+Point functions, compiled; they work on scalars and, being plain arithmetic, on arrays.
+"""
+from .._numba import njit
+
+
+@njit
+def tait_p(rho, rho0, c0, gamma, p0):
+    """Pressure p(rho)."""
+    return rho0 * c0 * c0 / gamma * ((rho / rho0) ** gamma - 1.0) + p0
+
+
+@njit
+def tait_c(rho, rho0, c0, gamma):
+    """Sound speed c(rho) = sqrt(dp/drho)."""
+    return c0 * (rho / rho0) ** (0.5 * (gamma - 1.0))
+
+
+@njit
+def tait_rho(p, rho0, c0, gamma, p0):
+    """Density rho(p), the inverse of :func:`tait_p`.
+
+    Below the cavitation limit p < p0 - rho0 c0^2/gamma the density would vanish;
+    the argument is clipped to a tiny positive value so callers see a huge but
+    finite expansion instead of NaN.
+    """
+    arg = 1.0 + gamma * (p - p0) / (rho0 * c0 * c0)
+    if arg < 1e-12:
+        arg = 1e-12
+    return rho0 * arg ** (1.0 / gamma)
