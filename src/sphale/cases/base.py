@@ -8,7 +8,7 @@ A case module ``sphale.cases.<module>`` defines:
                                           section (e.g. c0 = 10 U), return a new config
 ``make_particles(cfg) -> ParticleArrays`` the initial real particles
 ``boundaries(cfg) -> Boundaries``         walls, periodic box, inlets, outlets
-``init_case_state(cfg, solver) -> dict``  optional: named NumPy arrays the case
+``init_case_state(state, solver) -> dict`` optional: named NumPy arrays the case
                                           accumulates (saved in every checkpoint)
 ``on_step(state, solver)``                optional: sampling after each step
 ``live_metric(state, solver)``            optional: (label, value) for the progress bar

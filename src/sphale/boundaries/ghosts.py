@@ -1,0 +1,221 @@
+r"""Ghost particles: periodic images and free-slip mirror walls.
+
+Each ghost g is an affine image of a real particle s = src[g]:
+
+.. math:: x_g = A_g x_s + b_g,\quad v_g = A_g v_s,\quad
+          \nabla\rho_g = A_g \nabla\rho_s,\quad \nabla v_g = A_g (\nabla v_s) A_g^T
+
+with A_g = I for a periodic image and a reflection ``I - 2 n n^T`` for a mirror
+wall. Images of images give the corners of boxes (both periodic and walled).
+A mirror ghost under gravity carries the hydrostatic offset
+:math:`p_g = p_s + \rho_s\, g\cdot(x_g - x_s)`, so that a still fluid stays still.
+
+Which particles get ghosts is decided from ``x_ref`` (positions at the last
+neighbour build), which makes the ghost set, like the neighbour list, a
+deterministic function of the stored state.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._numba import pnjit, prange
+from ..particles.arrays import GHOST_PERIODIC, GHOST_WALL
+from ..physics.eos import tait_rho
+
+
+@dataclass(frozen=True)
+class MirrorWall:
+    """Free-slip wall: the plane through ``point`` with unit ``normal`` pointing into the fluid.
+
+    For a finite segment (2D) or rectangle, ``tangent`` and ``length`` bound the
+    part of the plane that mirrors: only particles whose projection
+    ``(x - point) . tangent`` lies in ``[-r, length + r]`` get a ghost.
+    """
+
+    point: np.ndarray
+    normal: np.ndarray
+    tangent: np.ndarray | None = None
+    length: float = np.inf
+
+    def signed_distance(self, x):
+        return np.einsum("k,kn->n", self.normal, x - self.point[:, None])
+
+    def covers(self, x, r):
+        if self.tangent is None or not np.isfinite(self.length):
+            return np.ones(x.shape[1], dtype=bool)
+        t = np.einsum("k,kn->n", self.tangent, x - self.point[:, None])
+        return (t >= -r) & (t <= self.length + r)
+
+
+def segment_wall(start, end, fluid_side=None) -> list[MirrorWall]:
+    """A 2D wall segment. Fluid on both sides unless ``fluid_side`` (a point) picks one."""
+    start = np.asarray(start, float)
+    end = np.asarray(end, float)
+    t = end - start
+    length = float(np.linalg.norm(t))
+    if length == 0:
+        raise ValueError("wall segment of zero length")
+    t = t / length
+    n = np.array([-t[1], t[0]])
+    if fluid_side is not None:
+        if np.dot(np.asarray(fluid_side, float) - start, n) < 0:
+            n = -n
+        return [MirrorWall(start, n, t, length)]
+    return [MirrorWall(start, n, t, length), MirrorWall(start, -n, t, length)]
+
+
+def box_walls(lo, hi) -> list[MirrorWall]:
+    """The faces of a closed box tank, fluid inside."""
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    walls = []
+    for k in range(lo.size):
+        e = np.zeros(lo.size)
+        e[k] = 1.0
+        walls.append(MirrorWall(lo.copy(), e))
+        walls.append(MirrorWall(hi.copy(), -e))
+    return walls
+
+
+@dataclass(frozen=True)
+class PeriodicBox:
+    lo: np.ndarray
+    hi: np.ndarray
+    axes: tuple  # bool per axis
+
+    @property
+    def length(self):
+        return self.hi - self.lo
+
+    def wrap(self, x):
+        """Wrap positions into the box along the periodic axes (in place)."""
+        for k, per in enumerate(self.axes):
+            if per:
+                x[k] = self.lo[k] + np.mod(x[k] - self.lo[k], self.length[k])
+
+
+@dataclass
+class Boundaries:
+    """Everything that bounds a case: periodic box, walls, inlets, outlets, domain box."""
+
+    periodic: PeriodicBox | None = None
+    walls: list = field(default_factory=list)  # MirrorWall
+    inlets: list = field(default_factory=list)
+    outlets: list = field(default_factory=list)  # (lo, hi) boxes: particles inside are removed
+    domain: tuple | None = None  # (lo, hi): particles outside are removed
+
+
+def make_ghosts(pa, bnd: Boundaries, r_g: float) -> None:
+    """(Re)build the ghost block ``[n_real, n_real + n_ghost)`` of ``pa``.
+
+    Selection uses ``x_ref``; the ghost ``x_ref`` is the image of the source ``x_ref``.
+    """
+    dim = pa.dim
+    n = pa.n_real
+    src = np.arange(n)
+    pos = pa.x_ref[:, :n].copy()
+    a_mat = np.broadcast_to(np.eye(dim)[:, :, None], (dim, dim, n)).copy()
+    b_vec = np.zeros((dim, n))
+    is_wall = np.zeros(n, dtype=bool)
+    n_first = n  # entries before this index are the reals themselves
+
+    def append(sel, a_new, b_new, pos_new, wall):
+        nonlocal src, pos, a_mat, b_vec, is_wall
+        src = np.concatenate([src, src[sel]])
+        pos = np.concatenate([pos, pos_new], axis=1)
+        a_mat = np.concatenate([a_mat, a_new], axis=2)
+        b_vec = np.concatenate([b_vec, b_new], axis=1)
+        is_wall = np.concatenate([is_wall, wall])
+
+    if bnd.periodic is not None:
+        lo, hi, length = bnd.periodic.lo, bnd.periodic.hi, bnd.periodic.length
+        for k, per in enumerate(bnd.periodic.axes):
+            if not per:
+                continue
+            for side, shift in ((pos[k] < lo[k] + r_g, length[k]), (pos[k] > hi[k] - r_g, -length[k])):
+                sel = np.flatnonzero(side)
+                shift_vec = np.zeros((dim, 1))
+                shift_vec[k] = shift
+                append(sel, a_mat[:, :, sel], b_vec[:, sel] + shift_vec, pos[:, sel] + shift_vec, is_wall[sel])
+
+    for wall in bnd.walls:
+        d = wall.signed_distance(pos)
+        sel = np.flatnonzero((d >= 0.0) & (d < r_g) & wall.covers(pos, r_g))
+        nrm = wall.normal
+        refl = np.eye(dim) - 2.0 * np.outer(nrm, nrm)
+        off = 2.0 * np.dot(wall.point, nrm) * nrm
+        a_new = np.einsum("ab,bcn->acn", refl, a_mat[:, :, sel])
+        b_new = refl @ b_vec[:, sel] + off[:, None]
+        pos_new = refl @ pos[:, sel] + off[:, None]
+        append(sel, a_new, b_new, pos_new, np.ones(sel.size, dtype=bool))
+
+    n_ghost = src.size - n_first
+    pa.n_ghost = 0
+    pa.ensure_capacity(n + n_ghost)
+    pa.n_ghost = n_ghost
+    g = slice(n, n + n_ghost)
+    pa.src[g] = src[n_first:]
+    pa.ga[:, :, g] = a_mat[:, :, n_first:]
+    pa.gb[:, g] = b_vec[:, n_first:]
+    pa.x_ref[:, g] = pos[:, n_first:]
+    pa.kind[g] = np.where(is_wall[n_first:], GHOST_WALL, GHOST_PERIODIC)
+    pa.gid[g] = pa.gid[pa.src[g]]
+    pa.level[g] = pa.level[pa.src[g]]
+
+
+@pnjit
+def _update_ghosts(n_real, n_ghost, src, ga, gb, kind, x, v, v0, w, rho, p, h, gravity,
+                   rho0, c0, gamma, p0):
+    """Copy fields from the sources (positions and velocities transformed)."""
+    dim = x.shape[0]
+    has_g = False
+    for a in range(dim):
+        if gravity[a] != 0.0:
+            has_g = True
+    for g in prange(n_real, n_real + n_ghost):
+        s = src[g]
+        for a in range(dim):
+            xa = gb[a, g]
+            va = 0.0
+            v0a = 0.0
+            for b in range(dim):
+                xa += ga[a, b, g] * x[b, s]
+                va += ga[a, b, g] * v[b, s]
+                v0a += ga[a, b, g] * v0[b, s]
+            x[a, g] = xa
+            v[a, g] = va
+            v0[a, g] = v0a
+        w[g] = w[s]
+        h[g] = h[s]
+        if has_g and kind[g] == GHOST_WALL:
+            dp = 0.0
+            for a in range(dim):
+                dp += gravity[a] * (x[a, g] - x[a, s])
+            p[g] = p[s] + rho[s] * dp
+            rho[g] = tait_rho(p[g], rho0, c0, gamma, p0)
+        else:
+            rho[g] = rho[s]
+            p[g] = p[s]
+
+
+@pnjit
+def _update_ghost_gradients(n_real, n_ghost, src, ga, grad_rho, grad_v):
+    dim = ga.shape[0]
+    for g in prange(n_real, n_real + n_ghost):
+        s = src[g]
+        for a in range(dim):
+            acc = 0.0
+            for b in range(dim):
+                acc += ga[a, b, g] * grad_rho[b, s]
+            grad_rho[a, g] = acc
+        # A G A^T
+        for a in range(dim):
+            for b in range(dim):
+                acc = 0.0
+                for c in range(dim):
+                    for d in range(dim):
+                        acc += ga[a, c, g] * grad_v[c, d, s] * ga[b, d, g]
+                grad_v[a, b, g] = acc
+

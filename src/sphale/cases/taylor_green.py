@@ -1,0 +1,69 @@
+"""2D inviscid Taylor-Green vortex in a periodic box (Taylor & Green 1937).
+
+u = U sin(kx) cos(ky), v = -U cos(kx) sin(ky), p = rho0 U^2/4 (cos 2kx + cos 2ky),
+k = 2 pi / L. It is an exact steady solution of the Euler equations: the loss of
+kinetic energy measures the numerical dissipation.
+"""
+import numpy as np
+
+from ..boundaries.ghosts import Boundaries, PeriodicBox
+from .lattice import lattice, particles_from_pressure
+
+NAME = "taylor-green"
+DESCRIPTION = "2D periodic inviscid Taylor-Green vortex: numerical dissipation, conservation"
+
+
+def resolve(cfg):
+    tg = cfg.taylor_green
+    upd = {"discretisation.dx": tg.side / tg.n}
+    if cfg.fluid.c0 is None:
+        upd["fluid.c0"] = 10.0 * tg.speed
+    if cfg.time.t_end is None:
+        upd["time.t_end"] = 1.0
+    return cfg.with_updates(upd)
+
+
+def exact_velocity(x, cfg):
+    tg = cfg.taylor_green
+    k = 2.0 * np.pi / tg.side
+    u = tg.speed * np.sin(k * x[0]) * np.cos(k * x[1])
+    v = -tg.speed * np.cos(k * x[0]) * np.sin(k * x[1])
+    return np.stack([u, v])
+
+
+def make_particles(cfg):
+    tg = cfg.taylor_green
+    x = lattice([0.0, 0.0], [tg.side, tg.side], tg.side / tg.n)
+    k = 2.0 * np.pi / tg.side
+    p = cfg.fluid.rho0 * tg.speed**2 / 4.0 * (np.cos(2 * k * x[0]) + np.cos(2 * k * x[1])) + cfg.fluid.p0
+    return particles_from_pressure(cfg, x, exact_velocity(x, cfg), p)
+
+
+def boundaries(cfg):
+    s = cfg.taylor_green.side
+    return Boundaries(periodic=PeriodicBox(np.zeros(2), np.array([s, s]), (True, True)))
+
+
+def kinetic_energy(pa):
+    return 0.5 * float((pa.real("m") * (pa.real("v") ** 2).sum(axis=0)).sum())
+
+
+def init_case_state(state, solver):
+    return {"ke0": np.array([kinetic_energy(state.particles)])}
+
+
+def _ke0(state, solver):
+    return float(state.case_state["ke0"][0])
+
+
+def summary(state, solver):
+    pa = state.particles
+    ke = kinetic_energy(pa)
+    vel = pa.real("v")
+    ex = exact_velocity(pa.real("x"), solver.cfg)
+    err = float(np.sqrt(((vel - ex) ** 2).sum(axis=0)).mean() / solver.cfg.taylor_green.speed)
+    return {"kinetic_energy_ratio": ke / _ke0(state, solver), "velocity_l1_error": err}
+
+
+def live_metric(state, solver):
+    return ("KE/KE0", kinetic_energy(state.particles) / _ke0(state, solver))

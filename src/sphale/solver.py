@@ -1,0 +1,258 @@
+"""Solver: the chosen numerics, one physical step at a time.
+
+``Solver(cfg, case)`` maps the resolved configuration to integer ids and compiled
+loops; ``step(state, dt)`` advances a :class:`State` in place and returns a
+:class:`StepStatus` instead of raising. The neighbour list and the ghosts are a
+deterministic function of the stored particle arrays (``x_ref`` and the order),
+so a run resumed from a checkpoint continues bit for bit.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .boundaries.ghosts import Boundaries, _update_ghost_gradients, _update_ghosts, make_ghosts
+from .fluxes.sph_ale import _interact_sph_ale
+from .kernels import KAPPA, KERNEL_NAMES
+from .neighbours import build_neighbours, cell_order
+from .particles.arrays import FLUID, ParticleArrays
+from .physics.variables import MOTION_NAMES, _update_primitives
+from .reconstruction.gradients import _interact_gradients
+from .reconstruction.limiters import LIMITER_NAMES
+from .riemann.ids import RIEMANN_NAMES
+from .time.explicit import SCHEMES, _combine
+
+
+@dataclass
+class State:
+    """Everything a checkpoint must hold to continue a run."""
+
+    particles: ParticleArrays
+    t: float = 0.0
+    step: int = 0
+    case_state: dict = field(default_factory=dict)  # named arrays owned by the case
+    counters: dict = field(default_factory=dict)  # mass_in, mass_out, wall_crossings, ...
+
+
+@dataclass
+class StepStatus:
+    ok: bool
+    dt: float
+    n_inner: int = 0
+    residual: float = 0.0
+    message: str = ""
+
+
+@dataclass
+class Work:
+    """Per-particle scratch arrays (grown with the particle capacity, never inside a step)."""
+
+    grad_rho: np.ndarray
+    grad_v: np.ndarray
+    b: np.ndarray
+    shepard: np.ndarray
+    det_m: np.ndarray
+    y0: dict
+    k: dict
+
+    @classmethod
+    def allocate(cls, dim, cap, stages):
+        f = np.zeros
+        return cls(
+            grad_rho=f((dim, cap)), grad_v=f((dim, dim, cap)), b=f((dim, cap)), shepard=f(cap), det_m=f(cap),
+            y0={"x": f((dim, cap)), "w": f((1, cap)), "m": f((1, cap)), "mv": f((dim, cap))},
+            k={"x": f((stages, dim, cap)), "w": f((stages, 1, cap)), "m": f((stages, 1, cap)),
+               "mv": f((stages, dim, cap))},
+        )
+
+
+class Solver:
+    """The numerics of one case (see module docstring)."""
+
+    def __init__(self, cfg, case):
+        self.cfg = cfg
+        self.case = case
+        self.dim = int(cfg.case.dim)
+        fl = cfg.fluid
+        self.rho0, self.c0, self.gamma, self.p0 = float(fl.rho0), float(fl.c0), float(fl.gamma), float(fl.p0)
+        g = np.zeros(self.dim)
+        if fl.gravity is not None:
+            g[:] = np.asarray(fl.gravity, float)
+        self.gravity = g
+        sc = cfg.scheme
+        self.kid = int(KERNEL_NAMES[cfg.discretisation.kernel])
+        self.rs_id = int(RIEMANN_NAMES[sc.riemann])
+        self.lim_id = int(LIMITER_NAMES[sc.limiter])
+        self.motion_id = int(MOTION_NAMES[sc.motion])
+        self.eta = float(sc.eta)
+        self.tableau = SCHEMES[cfg.time.integrator]
+        self.cfl = float(cfg.time.cfl)
+        self.bnd: Boundaries = case.boundaries(cfg)
+        self.dx = float(cfg.discretisation.dx)
+        self.h0 = float(cfg.discretisation.h_over_dx) * self.dx
+        self.skin = float(cfg.neighbours.skin) * KAPPA * self.h0
+        self.det_min = 0.25 if self.dim == 2 else 0.125
+        self.nl = None
+        self.work = None
+
+    # ------------------------------------------------------------------ set-up
+    def initial_state(self) -> State:
+        pa = self.case.make_particles(self.cfg)
+        state = State(particles=pa, counters={"mass_out": 0.0, "mass_in": 0.0, "n_removed": 0.0,
+                                              "wall_crossings": 0.0, "rebuilds": 0.0})
+        self._update_primitives(pa)
+        self.rebuild(state)
+        init = getattr(self.case, "init_case_state", None)
+        if init is not None:
+            state.case_state.update(init(state, self))
+        state.counters["mass0"] = float(pa.real("m").sum())
+        state.counters["momentum0"] = [float(v) for v in pa.real("mv").sum(axis=1)]
+        return state
+
+    def prepare(self, state: State) -> None:
+        """After loading a checkpoint: ghosts and neighbour list from the stored ``x_ref``."""
+        self._update_primitives(state.particles)
+        self._build(state.particles)
+
+    def rebuild(self, state: State) -> None:
+        """New reference positions, outlets applied, cell-sorted order, ghosts, neighbour list."""
+        pa = state.particles
+        n = pa.n_real
+        if self.bnd.periodic is not None:
+            self.bnd.periodic.wrap(pa.x[:, :n])
+        pa.x_ref[:, :n] = pa.x[:, :n]
+        pa.permute(cell_order(pa.x_ref, pa.h, n, KAPPA, self.skin))
+        self._build(pa)
+        state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
+
+    def _build(self, pa: ParticleArrays) -> None:
+        r_g = KAPPA * float(pa.real("h").max()) + self.skin
+        make_ghosts(pa, self.bnd, r_g)
+        self._sync_ghosts(pa)
+        self.nl = build_neighbours(pa.x_ref, pa.h, pa.n_real, pa.n_total, KAPPA, self.skin)
+        if self.work is None or self.work.shepard.size < pa.capacity:
+            self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
+
+    def needs_rebuild(self, pa: ParticleArrays) -> bool:
+        n = pa.n_real
+        disp2 = ((pa.x[:, :n] - pa.x_ref[:, :n]) ** 2).sum(axis=0)
+        return bool(disp2.max(initial=0.0) > (0.5 * self.skin) ** 2)
+
+    # ------------------------------------------------------------------ residual
+    def _update_primitives(self, pa):
+        _update_primitives(pa.n_real, pa.kind, pa.w, pa.m, pa.mv, pa.rho, pa.v, pa.v0, pa.p, self.motion_id,
+                           self.rho0, self.c0, self.gamma, self.p0)
+
+    def _sync_ghosts(self, pa):
+        _update_ghosts(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.gb, pa.kind, pa.x, pa.v, pa.v0, pa.w, pa.rho,
+                       pa.p, pa.h, self.gravity, self.rho0, self.c0, self.gamma, self.p0)
+
+    def gradients(self, pa):
+        wk = self.work
+        _interact_gradients(pa.n_real, self.kid, pa.x, pa.h, pa.w, pa.rho, pa.v, self.nl.ptr, self.nl.idx,
+                            self.det_min, wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.det_m)
+        _update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, wk.grad_rho, wk.grad_v)
+
+    def rates(self, pa, s: int) -> None:
+        """Stage ``s`` rates dPsi/dt = -H(Psi) into ``work.k[...][s]``.
+
+        1. primitives from conserved variables; 2. ghosts from their sources;
+        3. renormalised gradients (MUSCL pass 1); 4. Riemann fluxes (MUSCL pass 2).
+        """
+        wk = self.work
+        self._update_primitives(pa)
+        self._sync_ghosts(pa)
+        self.gradients(pa)
+        k = wk.k
+        _interact_sph_ale(pa.n_real, self.kid, self.rs_id, self.lim_id, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.v0,
+                          pa.kind, wk.grad_rho, wk.grad_v, self.nl.ptr, self.nl.idx, self.rho0, self.c0,
+                          self.gamma, self.p0, self.eta, self.gravity, k["w"][s, 0], k["m"][s, 0], k["mv"][s])
+        n = pa.n_real
+        k["x"][s, :, :n] = pa.v0[:, :n]
+
+    # ------------------------------------------------------------------ stepping
+    def stable_dt(self, state: State) -> float:
+        """dt = K_CFL min_i h_i / c0 (acoustic CFL of the method)."""
+        return self.cfl * float(state.particles.real("h").min()) / self.c0
+
+    def _fields(self, pa):
+        return {"x": pa.x, "w": pa.w[None, :], "m": pa.m[None, :], "mv": pa.mv}
+
+    def step(self, state: State, dt: float) -> StepStatus:
+        """One explicit Runge-Kutta step.
+
+        1. rebuild the neighbour list if a particle moved more than half the skin;
+        2. for each stage: stage state from the tableau, then its rates;
+        3. combine the rates with the weights b; 4. primitives; 5. case sampling.
+        """
+        pa = state.particles
+        if self.needs_rebuild(pa):
+            self.rebuild(state)
+        n = pa.n_real
+        wk = self.work
+        tab = self.tableau
+        fields = self._fields(pa)
+        for name, arr in fields.items():
+            wk.y0[name][:, :n] = arr[:, :n]
+        for s in range(tab.stages):
+            if s > 0:
+                for name, arr in fields.items():
+                    _combine(n, wk.y0[name], wk.k[name], tab.a[s], s, dt, arr)
+            self.rates(pa, s)
+        for name, arr in fields.items():
+            _combine(n, wk.y0[name], wk.k[name], tab.b, tab.stages, dt, arr)
+        self._update_primitives(pa)
+        state.t += dt
+        state.step += 1
+        on_step = getattr(self.case, "on_step", None)
+        if on_step is not None:
+            on_step(state, self)
+        return StepStatus(ok=True, dt=dt)
+
+    # ------------------------------------------------------------------ checks and reports
+    def diagnose(self, state: State) -> str | None:
+        pa = state.particles
+        n = pa.n_real
+        fluid = pa.kind[:n] == FLUID
+        bad = ~np.isfinite(pa.x[:, :n]).all(axis=0) | ~np.isfinite(pa.m[:n]) | ~np.isfinite(pa.mv[:, :n]).all(axis=0)
+        bad |= fluid & ((pa.w[:n] <= 0) | (pa.m[:n] <= 0))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            return (f"blow-up at step {state.step}, t = {state.t:.6g} s: {int(bad.sum())} particle(s) with "
+                    f"NaN or non-positive volume/mass, first gid {int(pa.gid[i])} at x = {pa.x[:, i].tolist()}")
+        ratio = pa.rho[:n][fluid] / self.rho0
+        if ratio.size and (ratio.min() < 0.5 or ratio.max() > 1.5):
+            k = int(np.argmax(np.abs(ratio - 1.0)))
+            i = int(np.flatnonzero(fluid)[k])
+            return (f"blow-up at step {state.step}, t = {state.t:.6g} s: density ratio {ratio[k]:.3g} "
+                    f"(weak compressibility lost) at gid {int(pa.gid[i])}, x = {pa.x[:, i].tolist()}")
+        return None
+
+    def conservation(self, state: State) -> dict:
+        pa = state.particles
+        m = float(pa.real("m").sum())
+        mv = pa.real("mv").sum(axis=1)
+        m0 = state.counters.get("mass0", m) or 1.0
+        u_ref = max(float(np.abs(pa.real("v")).max(initial=0.0)), 1e-300)
+        mom0 = np.asarray(state.counters.get("momentum0", mv))
+        return {"mass": m, "mass_drift": (m - m0) / m0,
+                "momentum_drift": float(np.abs(mv - mom0).max() / (m0 * u_ref))}
+
+    def summary(self, state: State) -> dict:
+        out = {"n_particles": int(state.particles.n_real), "n_ghosts": int(state.particles.n_ghost),
+               "steps": int(state.step), "t": float(state.t)}
+        out.update(self.conservation(state))
+        fn = getattr(self.case, "summary", None)
+        if fn is not None:
+            out.update(fn(state, self))
+        return out
+
+    def write_case_outputs(self, state: State, out_dir) -> None:
+        fn = getattr(self.case, "write_outputs", None)
+        if fn is not None:
+            fn(state, self, out_dir)
+
+    def live_metric(self, state: State):
+        fn = getattr(self.case, "live_metric", None)
+        return fn(state, self) if fn is not None else None

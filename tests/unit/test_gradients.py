@@ -1,0 +1,58 @@
+"""Renormalised gradients are exact on linear fields, even on disordered particles."""
+import numpy as np
+import pytest
+
+from sphale.neighbours import build_neighbours
+from sphale.reconstruction.gradients import _interact_gradients
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("kid", [0, 1])
+def test_linear_fields_exact(dim, kid):
+    rng = np.random.default_rng(dim)
+    m = 16 if dim == 2 else 9
+    dx = 1.0 / m
+    g = np.meshgrid(*([(np.arange(m) + 0.5) * dx] * dim), indexing="ij")
+    x = np.stack([a.ravel() for a in g]) + rng.uniform(-0.2, 0.2, (dim, m**dim)) * dx
+    n = x.shape[1]
+    h = np.full(n, 1.5 * dx)
+    w = np.full(n, dx**dim)
+    a = rng.normal(size=dim)
+    bmat = rng.normal(size=(dim, dim))
+    rho = 1000.0 + x.T @ a
+    v = bmat @ x
+    nl = build_neighbours(x, h, n, n, 2.0, 0.0)
+    grad_rho = np.zeros((dim, n))
+    grad_v = np.zeros((dim, dim, n))
+    b = np.zeros((dim, n))
+    sh = np.zeros(n)
+    det = np.zeros(n)
+    _interact_gradients(n, kid, x, h, w, rho, v, nl.ptr, nl.idx, 1e-6, grad_rho, grad_v, b, sh, det)
+    # every particle, boundary ones included, as long as M is invertible
+    ok = det > 1e-6
+    assert ok.mean() > 0.9
+    assert np.allclose(grad_rho[:, ok], a[:, None], atol=1e-9)
+    assert np.allclose(grad_v[:, :, ok], bmat[:, :, None], atol=1e-9)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_support_diagnostics_on_a_lattice(dim):
+    """Full regular support: Shepard sum 1 and b_i = sum w_j gradW_ij = 0; truncated: b_i points inwards."""
+    m = 16 if dim == 2 else 10
+    dx = 1.0 / m
+    g = np.meshgrid(*([(np.arange(m) + 0.5) * dx] * dim), indexing="ij")
+    x = np.stack([a.ravel() for a in g])
+    n = x.shape[1]
+    h = np.full(n, 2.0 * dx)
+    w = np.full(n, dx**dim)
+    nl = build_neighbours(x, h, n, n, 2.0, 0.0)
+    out = [np.zeros((dim, n)), np.zeros((dim, dim, n)), np.zeros((dim, n)), np.zeros(n), np.zeros(n)]
+    _interact_gradients(n, 0, x, h, w, np.ones(n), np.zeros((dim, n)), nl.ptr, nl.idx, 1e-6, *out)
+    b, sh = out[2], out[3]
+    inner = np.all((x > 4 * dx) & (x < 1 - 4 * dx), axis=0)
+    assert np.abs(sh[inner] - 1.0).max() < 0.01
+    assert np.abs(b[:, inner]).max() * 2 * dx < 1e-10
+    # grad_i W_ij points from i towards j, so at the x = 0 face (neighbours only at x_j > x_i)
+    # b_i points into the fluid
+    face = x[0] < dx
+    assert np.all(b[0, face] > 0)
