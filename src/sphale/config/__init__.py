@@ -1,0 +1,2 @@
+"""Case configuration: schema (pydantic), defaults.toml, layered loading."""
+from .schema import Config, ConfigError  # noqa: F401

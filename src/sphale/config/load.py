@@ -1,0 +1,237 @@
+"""Layered configuration loading.
+
+Layers, last wins::
+
+    config/defaults.toml  ->  case TOML  ->  overrides (--set KEY=VALUE)
+        ->  schema validation (before any compute)  ->  case module resolve(cfg)  ->  finish
+
+Values are merged as nested dicts: tables merge key by key, arrays (including arrays of
+tables) are replaced whole. Every key remembers the layer that set it, so error messages
+say where a bad value came from.
+"""
+from __future__ import annotations
+
+import difflib
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+from .schema import Config, ConfigError, set_dotted, validate
+
+DEFAULTS_PATH = Path(__file__).resolve().with_name("defaults.toml")
+
+_NONE_WORDS = {"none", "null", "unset"}
+
+
+@dataclass
+class Loaded:
+    """Everything the loader learned; ``config`` is the resolved configuration."""
+
+    config: Config
+    validated: Config  # before the case module's resolve()
+    sources: dict[str, str] = field(default_factory=dict)  # dotted key -> layer label
+    path: Path | None = None  # the case file
+
+
+# ---------------------------------------------------------------------------
+# Layers
+# ---------------------------------------------------------------------------
+def read_toml(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"case file not found: {path}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"case file is a directory: {path}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: a TOML literal (``1e-3``, ``true``, ``[0, -9.81]``, ``"x"``), the
+    words none/null/unset for "back to the default", anything else a bare string."""
+    text = text.strip()
+    if text.lower() in _NONE_WORDS:
+        return None
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_overrides(overrides: dict | Iterable[str] | None) -> dict[str, Any]:
+    """``["time.t_end=0.1", ...]`` or ``{"time.t_end": 0.1}`` -> dotted dict."""
+    if overrides is None:
+        return {}
+    if isinstance(overrides, dict):
+        return dict(overrides)
+    out = {}
+    for item in overrides:
+        key, sep, value = str(item).partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"bad override '{item}': expected KEY=VALUE, e.g. time.t_end=0.5")
+        out[key] = parse_value(value)
+    return out
+
+
+def deep_merge(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for k, v in top.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _flat_keys(data: Any, prefix: str = "") -> Iterable[str]:
+    if isinstance(data, dict):
+        for k, v in data.items():
+            yield from _flat_keys(v, f"{prefix}{k}.")
+    elif isinstance(data, list) and data and all(isinstance(v, dict) for v in data):
+        yield prefix.rstrip(".")
+        for i, v in enumerate(data):
+            yield from _flat_keys(v, f"{prefix}{i}.")
+    else:
+        yield prefix.rstrip(".")
+
+
+def _source_lookup(sources: dict[str, str]):
+    def source_of(key: str) -> str:
+        parts = key.split(".")
+        for n in range(len(parts), 0, -1):
+            label = sources.get(".".join(parts[:n]))
+            if label is not None:
+                return "" if label == "defaults" else label
+        return ""
+
+    return source_of
+
+
+# ---------------------------------------------------------------------------
+# Finding a case
+# ---------------------------------------------------------------------------
+def find_case(name_or_path: str | Path) -> tuple[Path, str]:
+    """(case file, default case name) for a built-in/registered case name or a TOML path."""
+    from ..cases import builtin_toml_path, case_names
+
+    s = str(name_or_path)
+    if s in case_names():
+        return builtin_toml_path(s), s
+    path = Path(s)
+    if path.is_file():
+        return path, path.stem
+    if path.suffix == ".toml" or "/" in s or path.exists():
+        raise ConfigError(f"case file not found: {s}")
+    names = case_names()
+    near = difflib.get_close_matches(s, names, n=1, cutoff=0.5)
+    hint = f"; did you mean '{near[0]}'?" if near else ""
+    raise ConfigError(f"unknown case '{s}'{hint} (built-in cases: {', '.join(names) or 'none'}; "
+                      "or give the path of a .toml case file)")
+
+
+# ---------------------------------------------------------------------------
+# Loading
+# ---------------------------------------------------------------------------
+def load(name_or_path: str | Path | None = None, overrides=None, *, data: dict | None = None,
+         resolve: bool = True) -> Loaded:
+    """Run every layer. ``data`` replaces the case file by an in-memory dict."""
+    sources: dict[str, str] = {}
+    raw = read_toml(DEFAULTS_PATH)
+    for k in _flat_keys(raw):
+        sources[k] = "defaults"
+
+    path = None
+    default_name = "unnamed"
+    builtin_module = None
+    if data is None:
+        path, default_name = find_case(name_or_path)
+        from ..cases import BUILTIN
+
+        builtin_module = BUILTIN.get(str(name_or_path))
+        if builtin_module is not None and not path.exists():
+            layer = {}  # a built-in case whose TOML is not written yet: module defaults only
+        else:
+            layer = read_toml(path)
+        label = f"in {path}"
+    else:
+        layer = data
+        label = "in the case dict"
+    layer = dict(layer)
+    case = layer.get("case", {})
+    if isinstance(case, dict):
+        case = dict(case)
+        case.setdefault("name", default_name)
+        if builtin_module is not None:
+            case.setdefault("template", builtin_module)
+        layer["case"] = case
+    for k in _flat_keys(layer):
+        sources[k] = label
+    raw = deep_merge(raw, layer)
+
+    for key, value in parse_overrides(overrides).items():
+        set_dotted(raw, key, value)
+        sources[key] = "from --set"
+
+    source_of = _source_lookup(sources)
+    validated = validate(raw, source_of)
+    cfg = resolve_config(validated, source_of) if resolve else validated
+    return Loaded(config=cfg, validated=validated, sources=sources, path=path)
+
+
+def resolve_config(cfg: Config, source_of=None) -> Config:
+    """The case module's ``resolve(cfg)`` (derived values), then :func:`finish`."""
+    from ..cases import get_case_module
+
+    module = get_case_module(cfg.case.template)
+    section = template_section(module)
+    if section is not None and getattr(cfg, section, None) is None:
+        cfg = cfg.with_updates({section: {}})  # the template's section, all defaults
+    fn = getattr(module, "resolve", None)
+    if fn is not None:
+        out = fn(cfg)
+        if not isinstance(out, Config):
+            raise TypeError(f"{module.__name__}.resolve(cfg) must return a Config, got "
+                            f"{type(out).__name__}")
+        cfg = out
+    return finish(cfg)
+
+
+def template_section(module) -> str | None:
+    """The config section a template module reads: its ``SECTION`` attribute, or by name."""
+    from ..cases import TEMPLATE_SECTIONS
+
+    sec = getattr(module, "SECTION", None)
+    if sec is None:
+        sec = TEMPLATE_SECTIONS.get(module.__name__.rsplit(".", 1)[-1])
+    return sec
+
+
+_REQUIRED = {
+    "discretisation.dx": "the particle spacing",
+    "fluid.c0": "the artificial sound speed, about 10 x the fastest flow speed",
+    "time.t_end": "the end time",
+}
+
+
+def finish(cfg: Config) -> Config:
+    """Check the values every run needs are set, fill generic derived ones."""
+    flat = cfg.flat()
+    missing = [k for k in _REQUIRED if flat.get(k) is None]
+    if missing:
+        lines = [f"missing required key '{k}' ({_REQUIRED[k]}): template "
+                 f"'{cfg.case.template}' does not derive it; set it in the case file or with "
+                 f"--set {k}=..." for k in missing]
+        raise ConfigError("\n".join(lines), missing[0])
+    if cfg.output.snapshot_every is None:
+        cfg = cfg.with_updates({"output.snapshot_every": cfg.time.t_end / 20.0})
+    return cfg
+
+
+def load_case(name_or_path: str | Path, overrides: dict | list[str] | None = None) -> Config:
+    """The resolved configuration of a built-in case name or a case TOML path."""
+    return load(name_or_path, overrides).config

@@ -1,0 +1,836 @@
+"""The case-file schema: frozen pydantic models, one per TOML section.
+
+Every field carries a description and a unit (``json_schema_extra={"unit": ...}``);
+``sphale show``, ``defaults.toml`` and the README table are generated from them
+(:func:`defaults_toml`, :func:`docs_table`).
+
+Values a template may derive (``fluid.c0``, ``discretisation.dx``, ``time.t_end``,
+``output.snapshot_every``, the optional ``[jet]`` lengths) are ``Optional``: ``None``
+in the case file means "derived"; after the case module's ``resolve(cfg)`` the
+loader requires the first three (:func:`sphale.config.load.finish`).
+"""
+from __future__ import annotations
+
+import json
+import math
+import typing
+from typing import Annotated, Any, Iterator, Literal, Optional, Union
+
+from annotated_types import Ge, Gt, Le, Lt
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic.fields import FieldInfo
+
+
+class ConfigError(Exception):
+    """A case file, override or resolved value the schema refuses.
+
+    Deliberately not a ``ValueError``: raised inside a pydantic validator it
+    propagates as is, with its key, instead of being folded into a ValidationError.
+    """
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
+        self.message = message
+
+    def __str__(self):
+        return self.message
+
+
+def F(default: Any = ..., unit: str = "", desc: str = "", **kw) -> Any:
+    """A schema field with a unit and a description."""
+    return Field(default, description=desc, json_schema_extra={"unit": unit}, **kw)
+
+
+class Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Vec = tuple[float, ...]
+
+
+# ---------------------------------------------------------------------------
+# Core sections
+# ---------------------------------------------------------------------------
+class CaseSection(Section):
+    name: str = F("unnamed", "", "case name: default output folder runs/<name>")
+    template: str = F("generic", "", "case module that builds the particles: a built-in case "
+                      "or module name (jet-plate, taylor_green, ...), 'generic' (built from the "
+                      "[[fluid_blocks]], [[walls]], ... sections), or an importable module path")
+    dim: Literal[2, 3] = F(2, "", "space dimension")
+    description: str = F("", "", "one line shown by 'sphale cases'")
+
+
+class FluidSection(Section):
+    rho0: float = F(1000.0, "kg/m^3", "reference density", gt=0)
+    gamma: float = F(7.0, "", "Tait exponent", gt=1)
+    c0: Optional[float] = F(None, "m/s", "artificial sound speed; unset: derived by the template "
+                            "(e.g. 10 x jet speed); generic cases must give it", gt=0)
+    p0: float = F(0.0, "Pa", "background pressure in the Tait equation")
+    gravity: Optional[Vec] = F(None, "m/s^2", "gravity vector, dim components (default zeros)")
+
+
+class DiscretisationSection(Section):
+    dx: Optional[float] = F(None, "m", "initial particle spacing; required (a template may derive "
+                            "it, e.g. from [taylor_green] n)", gt=0)
+    h_over_dx: float = F(2.0, "", "smoothing length over spacing", ge=1.0, le=3.0)
+    kernel: Literal["wendland_c2", "cubic_spline"] = F("wendland_c2", "", "smoothing kernel")
+
+
+class SchemeSection(Section):
+    riemann: Literal["acoustic", "exact", "low_dissipation"] = F(
+        "acoustic", "", "Riemann solver at each particle pair")
+    limiter: Literal["minmod", "vanleer", "vanalbada", "none", "unlimited"] = F(
+        "minmod", "", "MUSCL slope limiter ('none': first order, 'unlimited': raw gradients)")
+    motion: Literal["lagrangian", "eulerian"] = F("lagrangian", "", "particle motion (ALE frame)")
+    corrections: tuple[Literal["motion", "gradient"], ...] = F(
+        (), "", "corrections applied: subset of 'motion', 'gradient'")
+    eta: float = F(3.0, "", "low-dissipation Riemann factor", ge=0)
+    alpha: float = F(-0.05, "", "motion-correction coefficient")
+
+    @model_validator(mode="after")
+    def _unique(self):
+        if len(set(self.corrections)) != len(self.corrections):
+            raise ConfigError(f"bad value for scheme.corrections = {list(self.corrections)!r}: "
+                              "each correction at most once", "scheme.corrections")
+        return self
+
+
+class TimeSection(Section):
+    integrator: Literal["rk3", "rk4", "euler", "dts"] = F("rk3", "", "time integrator")
+    cfl: float = F(0.3, "", "CFL number", gt=0)
+    t_end: Optional[float] = F(None, "s", "end time (a template may derive it)", gt=0)
+    max_steps: Optional[int] = F(None, "", "stop after this many steps in total (unset: no limit)",
+                                 ge=0)
+
+
+class DualTimeSection(Section):
+    max_iter: int = F(50, "", "dual time: maximum pseudo-time iterations per step", ge=1)
+    min_iter: int = F(2, "", "dual time: minimum pseudo-time iterations per step", ge=0)
+    tol: float = F(1e-3, "", "dual time: relative residual tolerance", gt=0)
+    k_pseudo: float = F(0.5, "", "dual time: pseudo-time CFL factor", gt=0)
+    fixed_iterations: Optional[int] = F(None, "", "dual time: exactly this many iterations "
+                                        "(unset: iterate to tol)", ge=1)
+    physical: Literal["bdf1", "bdf2"] = F("bdf1", "", "dual time: physical-time discretisation")
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.min_iter > self.max_iter:
+            raise ConfigError(f"bad value for dual_time.min_iter = {self.min_iter}: must be "
+                              f"<= dual_time.max_iter = {self.max_iter}", "dual_time.min_iter")
+        return self
+
+
+class NeighboursSection(Section):
+    skin: float = F(0.15, "", "Verlet skin, fraction of the kernel support radius", ge=0)
+
+
+class OutputSection(Section):
+    snapshot_every: Optional[float] = F(None, "s", "snapshot interval in simulated time "
+                                        "(unset: t_end/20); the last snapshot is at the end", gt=0)
+    vtk: bool = F(True, "", "write snapshots/*.vtu and snapshots.pvd")
+    checkpoint_every_steps: int = F(200, "", "checkpoint every this many steps (0: off)", ge=0)
+    checkpoint_every_seconds: float = F(60.0, "s (wall)", "checkpoint at least this often in "
+                                        "wall-clock time (0: off)", ge=0)
+
+
+# ---------------------------------------------------------------------------
+# Geometry (generic template)
+# ---------------------------------------------------------------------------
+class FluidBlock(Section):
+    shape: Literal["box"] = F("box", "", "block shape")
+    min: Vec = F(..., "m", "lower corner, dim components")
+    max: Vec = F(..., "m", "upper corner, dim components")
+    velocity: Optional[Vec] = F(None, "m/s", "initial velocity (default zeros)")
+    hydrostatic: bool = F(False, "", "initial pressure from gravity, free surface at the block top")
+
+
+class SegmentWall(Section):
+    shape: Literal["segment"] = F("segment", "", "2D free-slip mirror wall of any orientation, "
+                                  "fluid on either side")
+    start: Vec = F(..., "m", "segment start (2D)")
+    end: Vec = F(..., "m", "segment end (2D)")
+
+
+class BoxWall(Section):
+    shape: Literal["box"] = F("box", "", "closed tank, fluid inside")
+    min: Vec = F(..., "m", "lower corner")
+    max: Vec = F(..., "m", "upper corner")
+
+
+class PlaneWall(Section):
+    shape: Literal["plane"] = F("plane", "", "infinite plane wall")
+    point: Vec = F(..., "m", "a point of the plane")
+    normal: Vec = F(..., "", "normal pointing into the fluid")
+
+
+Wall = Annotated[Union[SegmentWall, BoxWall, PlaneWall], Field(discriminator="shape")]
+WALL_SHAPES = {"segment": SegmentWall, "box": BoxWall, "plane": PlaneWall}
+
+
+class Inlet(Section):
+    shape: Literal["box"] = F("box", "", "inlet buffer shape")
+    min: Vec = F(..., "m", "lower corner of the buffer")
+    max: Vec = F(..., "m", "upper corner of the buffer")
+    velocity: Vec = F(..., "m/s", "imposed velocity, aligned with one axis")
+
+
+class Outlet(Section):
+    shape: Literal["box"] = F("box", "", "outlet shape: particles inside are removed")
+    min: Vec = F(..., "m", "lower corner")
+    max: Vec = F(..., "m", "upper corner")
+
+
+class DomainSection(Section):
+    min: Vec = F(..., "m", "lower corner: particles leaving the domain are removed")
+    max: Vec = F(..., "m", "upper corner")
+
+
+class PeriodicSection(Section):
+    min: Vec = F(..., "m", "lower corner of the periodic box")
+    max: Vec = F(..., "m", "upper corner of the periodic box")
+    axes: tuple[bool, ...] = F(..., "", "periodic or not, per axis")
+
+
+# ---------------------------------------------------------------------------
+# Template sections (read by the case modules)
+# ---------------------------------------------------------------------------
+class JetSection(Section):
+    width: float = F(0.03, "m", "jet width", gt=0)
+    speed: float = F(10.0, "m/s", "jet speed", gt=0)
+    inlet_height: Optional[float] = F(None, "m", "inlet above the plate (unset: 3 width)", gt=0)
+    plate_half_length: Optional[float] = F(None, "m", "plate half length (unset: 4 width)", gt=0)
+    angle: float = F(0.0, "deg", "jet angle from the plate normal", ge=0, lt=80)
+    average_from: Optional[float] = F(None, "s", "time averaging starts here "
+                                      "(unset: 10 width/speed)", ge=0)
+
+
+class TaylorGreenSection(Section):
+    speed: float = F(1.0, "m/s", "velocity amplitude", gt=0)
+    side: float = F(1.0, "m", "side of the periodic square", gt=0)
+    n: int = F(50, "", "particles per side", ge=2)
+
+
+class GreshoSection(Section):
+    n: int = F(50, "", "particles per side", ge=2)
+
+
+class RiemannProblemSection(Section):
+    rho_l: float = F(1010.0, "kg/m^3", "left density", gt=0)
+    u_l: float = F(0.0, "m/s", "left velocity")
+    rho_r: float = F(1000.0, "kg/m^3", "right density", gt=0)
+    u_r: float = F(0.0, "m/s", "right velocity")
+    length: float = F(1.0, "m", "tube length", gt=0)
+    n: int = F(200, "", "particles along the tube", ge=2)
+
+
+class HydrostaticSection(Section):
+    depth: float = F(1.0, "m", "water depth", gt=0)
+    width: float = F(1.0, "m", "tank width", gt=0)
+
+
+class DamBreakSection(Section):
+    column_width: float = F(1.2, "m", "water column width", gt=0)
+    column_height: float = F(0.6, "m", "water column height", gt=0)
+    tank_width: float = F(3.22, "m", "tank width", gt=0)
+    tank_height: float = F(1.8, "m", "tank height", gt=0)
+
+
+TEMPLATE_SECTIONS = ("jet", "taylor_green", "gresho", "riemann_problem", "hydrostatic", "dam_break")
+
+
+# ---------------------------------------------------------------------------
+# The whole configuration
+# ---------------------------------------------------------------------------
+class Config(Section):
+    """A validated, frozen case configuration (``cfg.fluid.rho0``, ``cfg.jet.speed``)."""
+
+    case: CaseSection = CaseSection()
+    fluid: FluidSection = FluidSection()
+    discretisation: DiscretisationSection = DiscretisationSection()
+    scheme: SchemeSection = SchemeSection()
+    time: TimeSection = TimeSection()
+    dual_time: DualTimeSection = DualTimeSection()
+    neighbours: NeighboursSection = NeighboursSection()
+    output: OutputSection = OutputSection()
+    fluid_blocks: tuple[FluidBlock, ...] = F((), "", "[[fluid_blocks]]: boxes filled with fluid")
+    walls: tuple[Wall, ...] = F((), "", "[[walls]]: segment | box | plane")
+    inlets: tuple[Inlet, ...] = F((), "", "[[inlets]]: boxes with imposed inflow")
+    outlets: tuple[Outlet, ...] = F((), "", "[[outlets]]: boxes removing particles")
+    domain: Optional[DomainSection] = F(None, "", "[domain]: particles leaving it are removed")
+    periodic: Optional[PeriodicSection] = F(None, "", "[periodic]: periodic box")
+    jet: Optional[JetSection] = None
+    taylor_green: Optional[TaylorGreenSection] = None
+    gresho: Optional[GreshoSection] = None
+    riemann_problem: Optional[RiemannProblemSection] = None
+    hydrostatic: Optional[HydrostaticSection] = None
+    dam_break: Optional[DamBreakSection] = None
+
+    # -- defaults that depend on dim --------------------------------------
+    @model_validator(mode="before")
+    @classmethod
+    def _dim_defaults(cls, data):
+        if not isinstance(data, dict):
+            return data
+        case = data.get("case")
+        dim = case.get("dim", 2) if isinstance(case, dict) else getattr(case, "dim", 2)
+        if dim not in (2, 3):
+            return data  # field validation reports it
+        data = dict(data)
+        fluid = data.get("fluid", {})
+        if isinstance(fluid, dict) and fluid.get("gravity") is None:
+            data["fluid"] = {**fluid, "gravity": [0.0] * dim}
+        blocks = data.get("fluid_blocks")
+        if isinstance(blocks, (list, tuple)):
+            data["fluid_blocks"] = [
+                {**b, "velocity": [0.0] * dim} if isinstance(b, dict) and b.get("velocity") is None
+                else b for b in blocks]
+        return data
+
+    # -- checks across fields: lengths against dim, min < max, ... ----------
+    @model_validator(mode="after")
+    def _geometry(self):
+        dim = self.case.dim
+
+        def vec(key, v, n=dim):
+            if len(v) != n:
+                raise ConfigError(f"bad value for {key} = {list(v)!r}: needs {n} components "
+                                  f"(case.dim = {dim})", key)
+            if not all(math.isfinite(c) for c in v):
+                raise ConfigError(f"bad value for {key} = {list(v)!r}: components must be finite",
+                                  key)
+
+        def box(key, lo, hi):
+            vec(f"{key}.min", lo)
+            vec(f"{key}.max", hi)
+            if not all(a < b for a, b in zip(lo, hi)):
+                raise ConfigError(f"bad value for {key}: min {list(lo)} must be below max "
+                                  f"{list(hi)} in every component", f"{key}.min")
+
+        vec("fluid.gravity", self.fluid.gravity)
+        for i, b in enumerate(self.fluid_blocks):
+            box(f"fluid_blocks.{i}", b.min, b.max)
+            vec(f"fluid_blocks.{i}.velocity", b.velocity)
+        for i, w in enumerate(self.walls):
+            key = f"walls.{i}"
+            if isinstance(w, SegmentWall):
+                if dim != 2:
+                    raise ConfigError(f"bad value for {key}.shape = 'segment': segment walls are "
+                                      "2D only; use 'plane' or 'box' in 3D", f"{key}.shape")
+                vec(f"{key}.start", w.start)
+                vec(f"{key}.end", w.end)
+                if tuple(w.start) == tuple(w.end):
+                    raise ConfigError(f"bad value for {key}: start and end coincide", f"{key}.end")
+            elif isinstance(w, BoxWall):
+                box(key, w.min, w.max)
+            else:
+                vec(f"{key}.point", w.point)
+                vec(f"{key}.normal", w.normal)
+                if not any(w.normal):
+                    raise ConfigError(f"bad value for {key}.normal: must be non-zero",
+                                      f"{key}.normal")
+        for i, inlet in enumerate(self.inlets):
+            box(f"inlets.{i}", inlet.min, inlet.max)
+            vec(f"inlets.{i}.velocity", inlet.velocity)
+            if sum(1 for c in inlet.velocity if c != 0.0) != 1:
+                raise ConfigError(f"bad value for inlets.{i}.velocity = {list(inlet.velocity)!r}: "
+                                  "must be aligned with one axis (exactly one non-zero component)",
+                                  f"inlets.{i}.velocity")
+        for i, o in enumerate(self.outlets):
+            box(f"outlets.{i}", o.min, o.max)
+        if self.domain is not None:
+            box("domain", self.domain.min, self.domain.max)
+        if self.periodic is not None:
+            box("periodic", self.periodic.min, self.periodic.max)
+            if len(self.periodic.axes) != dim:
+                raise ConfigError(f"bad value for periodic.axes = {list(self.periodic.axes)!r}: "
+                                  f"needs {dim} booleans (case.dim = {dim})", "periodic.axes")
+        return self
+
+    # -- API ---------------------------------------------------------------
+    def with_updates(self, updates: dict) -> "Config":
+        """A validated copy with dotted keys replaced: ``cfg.with_updates({"fluid.c0": 100.0})``."""
+        data = self.model_dump()
+        for key, value in updates.items():
+            set_dotted(data, key, value)
+        return validate(data)
+
+    def to_dict(self) -> dict:
+        """Plain nested dict, ``None`` values left out (TOML has no null)."""
+        return _drop_none(self.model_dump(mode="python"))
+
+    def to_toml(self) -> str:
+        """The configuration as TOML text (round-trips through :meth:`from_toml`)."""
+        return dump_toml(self.to_dict())
+
+    @classmethod
+    def from_toml(cls, text: str) -> "Config":
+        import tomllib
+
+        return validate(tomllib.loads(text))
+
+    def flat(self) -> dict[str, Any]:
+        """Dotted key -> value for every field (``fluid_blocks.0.min`` for array tables)."""
+        return {k: v for k, v, _ in walk(self)}
+
+
+# ---------------------------------------------------------------------------
+# Helpers: walking, dotted keys, validation with readable messages
+# ---------------------------------------------------------------------------
+def walk(model: BaseModel, prefix: str = "") -> Iterator[tuple[str, Any, FieldInfo]]:
+    """(dotted key, value, FieldInfo) for every leaf field of a model instance.
+
+    Absent optional sections are skipped.
+    """
+    for name, info in type(model).model_fields.items():
+        value = getattr(model, name)
+        key = f"{prefix}{name}"
+        if isinstance(value, BaseModel):
+            yield from walk(value, key + ".")
+        elif isinstance(value, tuple) and value and all(isinstance(v, BaseModel) for v in value):
+            for i, v in enumerate(value):
+                yield from walk(v, f"{key}.{i}.")
+        elif value is None and _section_type(info.annotation) is not None:
+            continue
+        else:
+            yield key, value, info
+
+
+def unit_of(info: FieldInfo) -> str:
+    extra = info.json_schema_extra
+    return extra.get("unit", "") if isinstance(extra, dict) else ""
+
+
+def allowed(info: FieldInfo) -> str:
+    """Human form of what a field accepts: values or range."""
+    ann = info.annotation
+    lits = _literals(ann)
+    if lits:
+        return "allowed values: " + ", ".join(repr(v) for v in lits)
+    lo = hi = None
+    lo_open = hi_open = False
+    for m in info.metadata:
+        if isinstance(m, Gt):
+            lo, lo_open = m.gt, True
+        elif isinstance(m, Ge):
+            lo = m.ge
+        elif isinstance(m, Lt):
+            hi, hi_open = m.lt, True
+        elif isinstance(m, Le):
+            hi = m.le
+    if lo is not None and hi is not None:
+        return f"allowed range {'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"allowed range {'>' if lo_open else '>='} {lo}"
+    if hi is not None:
+        return f"allowed range {'<' if hi_open else '<='} {hi}"
+    return "expected " + type_name(ann)
+
+
+def type_name(ann) -> str:
+    origin = typing.get_origin(ann)
+    args = typing.get_args(ann)
+    if origin is Union:
+        names = [type_name(a) for a in args if a is not type(None)]
+        return " or ".join(names) + (" (or unset)" if type(None) in args else "")
+    if origin is tuple:
+        return f"list of {type_name(args[0])}" if args else "list"
+    if origin is Literal:
+        return " | ".join(repr(a) for a in args)
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return "table"
+    return getattr(ann, "__name__", str(ann))
+
+
+def _literals(ann) -> tuple:
+    origin = typing.get_origin(ann)
+    if origin is Literal:
+        return typing.get_args(ann)
+    if origin in (Union, tuple):
+        for a in typing.get_args(ann):
+            lits = _literals(a)
+            if lits:
+                return lits
+    return ()
+
+
+def _section_type(ann):
+    """The BaseModel class of a (possibly Optional / tuple of / union of) section annotation."""
+    origin = typing.get_origin(ann)
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return ann
+    if origin is Annotated:
+        return _section_type(typing.get_args(ann)[0])
+    if origin in (Union, tuple):
+        for a in typing.get_args(ann):
+            if a is not type(None) and a is not Ellipsis:
+                t = _section_type(a)
+                if t is not None:
+                    return t
+    return None
+
+
+def _variants(ann) -> list[type[BaseModel]]:
+    origin = typing.get_origin(ann)
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return [ann]
+    if origin is Annotated:
+        return _variants(typing.get_args(ann)[0])
+    if origin in (Union, tuple):
+        out = []
+        for a in typing.get_args(ann):
+            if a is not type(None) and a is not Ellipsis:
+                out += _variants(a)
+        return out
+    return []
+
+
+def model_at(path: tuple, want: str | None = None) -> type[BaseModel] | None:
+    """The model class of the table at a loc path (``('walls', 0)`` -> the wall variant that
+    has field ``want``, or that the union tag in the path names)."""
+    model: type[BaseModel] | None = Config
+    parts = [p for p in path if not isinstance(p, int)]
+    i = 0
+    while i < len(parts):
+        if model is None or parts[i] not in model.model_fields:
+            return None
+        vs = _variants(model.model_fields[parts[i]].annotation)
+        i += 1
+        if not vs:
+            return None
+        if len(vs) > 1:
+            if i < len(parts) and parts[i] in WALL_SHAPES:
+                model = WALL_SHAPES[parts[i]]
+                i += 1
+                continue
+            nxt = parts[i] if i < len(parts) else want
+            model = next((v for v in vs if nxt in v.model_fields), vs[0])
+        else:
+            model = vs[0]
+    return model
+
+
+def field_at(path: tuple) -> tuple[type[BaseModel] | None, FieldInfo | None]:
+    """(parent model class, FieldInfo) for a loc path such as ``('walls', 0, 'min')``."""
+    path = tuple(path)
+    while path and isinstance(path[-1], int):
+        path = path[:-1]
+    if not path:
+        return Config, None
+    parent = model_at(path[:-1], want=str(path[-1]))
+    if parent is None:
+        return None, None
+    return parent, parent.model_fields.get(path[-1])
+
+
+def all_keys(model: type[BaseModel] = Config, prefix: str = "") -> list[str]:
+    """Every dotted key of the schema (array tables as ``walls.0.start``)."""
+    out = []
+    for name, info in model.model_fields.items():
+        vs = _variants(info.annotation)
+        if vs:
+            sub = f"{prefix}{name}.0." if typing.get_origin(info.annotation) is tuple else f"{prefix}{name}."
+            seen = set()
+            for v in vs:
+                for k in all_keys(v, sub):
+                    if k not in seen:
+                        seen.add(k)
+                        out.append(k)
+        else:
+            out.append(prefix + name)
+    return out
+
+
+def clean_loc(loc: tuple) -> tuple:
+    """Drop discriminated-union tags from a pydantic loc (walls, 0, box, min) -> (walls, 0, min)."""
+    out = []
+    for i, part in enumerate(loc):
+        if (isinstance(part, str) and part in WALL_SHAPES and i >= 2 and loc[0] == "walls"
+                and isinstance(loc[i - 1], int)):
+            continue
+        out.append(part)
+    return tuple(out)
+
+
+def dotted(loc: tuple) -> str:
+    return ".".join(str(p) for p in loc)
+
+
+def nearest_key(loc: tuple) -> str | None:
+    """Nearest valid key to an unknown one (difflib): siblings first, then the whole schema."""
+    import difflib
+
+    loc = clean_loc(loc)
+    name = str(loc[-1])
+    parent_path = loc[:-1]
+    parent = model_at(parent_path)
+    if parent is not None:
+        names = list(parent.model_fields)
+        if parent_path and parent_path[0] == "walls":
+            names = sorted({n for v in WALL_SHAPES.values() for n in v.model_fields})
+        m = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+        if m:
+            return dotted(parent_path + (m[0],))
+    keys = all_keys()
+    leaves: dict[str, str] = {}
+    for k in keys:
+        leaves.setdefault(k.rsplit(".", 1)[-1], k)
+    if name in leaves:  # the right key in the wrong section: time.dx -> discretisation.dx
+        return leaves[name]
+    m = difflib.get_close_matches(dotted(loc), keys, n=1, cutoff=0.6)
+    if m:
+        return m[0]
+    m = difflib.get_close_matches(name, list(leaves), n=1, cutoff=0.75)
+    return leaves[m[0]] if m else None
+
+
+def format_error(err: dict, source_of=None) -> str:
+    """One line for one pydantic error dict."""
+    loc = clean_loc(tuple(err["loc"]))
+    key = dotted(loc)
+    src = source_of(key) if source_of else ""
+    src = f" ({src})" if src else ""
+    typ = err["type"]
+    if typ == "extra_forbidden":
+        near = nearest_key(loc)
+        if len(loc) == 1:
+            what = f"unknown section [{key}]"
+            hint = f"; did you mean [{near}]?" if near and "." not in near else (
+                f"; did you mean '{near}'?" if near else "")
+        else:
+            what = f"unknown key '{key}'"
+            hint = f"; did you mean '{near}'?" if near else ""
+        return f"{what}{src}{hint}"
+    if typ == "missing":
+        return f"missing required key '{key}'{src}"
+    if typ in ("union_tag_invalid", "union_tag_not_found"):
+        ctx = err.get("ctx") or {}
+        return (f"bad value for {key}.shape{src}: allowed values: "
+                f"{ctx.get('expected_tags', ', '.join(map(repr, WALL_SHAPES)))}")
+    _, info = field_at(loc)  # an element of a list is reported against the list field
+    value = err.get("input")
+    msg = err.get("msg", "invalid")
+    rule = allowed(info) if info is not None else ""
+    if typ == "literal_error" and err.get("ctx"):
+        return (f"bad value for {key} = {value!r}{src}: allowed values: "
+                + err["ctx"]["expected"].replace(" or ", ", "))
+    rule = f"; {rule}" if rule else ""
+    return f"bad value for {key} = {value!r}{src}: {msg[0].lower() + msg[1:]}{rule}"
+
+
+def validate(data: dict, source_of=None) -> Config:
+    """``Config.model_validate`` with every error turned into one :class:`ConfigError`."""
+    try:
+        return Config.model_validate(data)
+    except ValidationError as e:
+        lines = [format_error(err, source_of) for err in e.errors()]
+        first = e.errors()[0]
+        raise ConfigError("\n".join(lines), dotted(clean_loc(tuple(first["loc"])))) from None
+    except ConfigError as e:
+        if source_of and e.key:
+            src = source_of(e.key)
+            if src:
+                raise ConfigError(f"{e.message} ({src})", e.key) from None
+        raise
+
+
+def set_dotted(data: dict, key: str, value: Any) -> None:
+    """Set ``data[a][b][c] = value`` for ``key = "a.b.c"``; integers index arrays of tables."""
+    parts = key.split(".")
+    node: Any = data
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, (list, tuple)):
+            if not part.isdigit():
+                raise ConfigError(f"bad key '{key}': '{'.'.join(parts[:i])}' is an array of "
+                                  f"tables; index it with a number, e.g. "
+                                  f"'{'.'.join(parts[:i])}.0.{part}'", key)
+            idx = int(part)
+            if idx > len(node):
+                raise ConfigError(f"bad key '{key}': index {idx} but "
+                                  f"'{'.'.join(parts[:i])}' has {len(node)} entries", key)
+            if idx == len(node):
+                node.append({})
+            if last:
+                node[idx] = value
+            else:
+                if not isinstance(node[idx], dict):
+                    node[idx] = dict(node[idx]) if hasattr(node[idx], "keys") else {}
+                node = node[idx]
+            continue
+        if not isinstance(node, dict):
+            raise ConfigError(f"bad key '{key}': '{'.'.join(parts[:i])}' is a value, not a table",
+                              key)
+        if last:
+            if value is None:
+                node.pop(part, None)
+            else:
+                node[part] = value
+        else:
+            nxt = node.get(part)
+            if nxt is None:
+                nxt = [] if parts[i + 1].isdigit() else {}
+                node[part] = nxt
+            elif isinstance(nxt, tuple):
+                nxt = list(nxt)
+                node[part] = nxt
+            node = nxt
+
+
+def _drop_none(obj):
+    if isinstance(obj, dict):
+        return {k: _drop_none(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, (list, tuple)):
+        return [_drop_none(v) for v in obj]
+    return obj
+
+
+def dump_toml(data: dict) -> str:
+    """TOML for a config dict: tables of scalars and short arrays, arrays of tables."""
+    lines: list[str] = []
+    scalars = {k: v for k, v in data.items() if not isinstance(v, (dict, list, tuple))}
+    for k, v in scalars.items():
+        lines.append(f"{k} = {_toml_value(v)}")
+    for name, value in data.items():
+        if isinstance(value, dict):
+            lines += ["", f"[{name}]"]
+            for k, v in value.items():
+                if isinstance(v, dict):
+                    raise TypeError(f"nested table {name}.{k} not supported")
+                lines.append(f"{k} = {_toml_value(v)}")
+        elif isinstance(value, (list, tuple)) and value and all(isinstance(v, dict) for v in value):
+            for item in value:
+                lines += ["", f"[[{name}]]"]
+                lines += [f"{k} = {_toml_value(v)}" for k, v in item.items()]
+        elif isinstance(value, (list, tuple)) and value:
+            raise TypeError(f"top-level array {name} not supported")
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+# ---------------------------------------------------------------------------
+# Generated documentation: defaults.toml and the README table
+# ---------------------------------------------------------------------------
+SECTION_DOCS = {
+    "case": "What the case is and which module builds it.",
+    "fluid": "Weakly compressible fluid (Tait equation of state).",
+    "discretisation": "Particle spacing and smoothing kernel.",
+    "scheme": "SPH-ALE numerics: Riemann solver, MUSCL limiter, particle motion.",
+    "time": "Time integration and stop criteria.",
+    "dual_time": "Dual-time stepping (time.integrator = 'dts').",
+    "neighbours": "Neighbour search.",
+    "output": "Snapshots and checkpoints.",
+    "fluid_blocks": "Generic template: boxes of fluid (array of tables, one [[fluid_blocks]] each).",
+    "walls": "Generic template: free-slip walls (array of tables; shape segment | box | plane).",
+    "inlets": "Generic template: inflow buffers (array of tables).",
+    "outlets": "Generic template: particle sinks (array of tables).",
+    "domain": "Generic template: particles leaving this box are removed (optional).",
+    "periodic": "Generic template: periodic box (optional).",
+    "jet": "Template jet-plate: a 2D jet impinging on a flat plate.",
+    "taylor_green": "Template taylor-green: decaying periodic vortices.",
+    "gresho": "Template gresho: the Gresho vortex.",
+    "riemann_problem": "Template riemann-tube: a 1D Riemann problem in a tube.",
+    "hydrostatic": "Template hydrostatic: water at rest in a tank.",
+    "dam_break": "Template dam-break: a water column collapsing in a tank.",
+}
+
+# sections present in defaults.toml as live tables (the rest are commented examples)
+_CORE = ("case", "fluid", "discretisation", "scheme", "time", "dual_time", "neighbours", "output")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def _field_comment(info: FieldInfo) -> str:
+    unit = unit_of(info)
+    parts = [info.description or ""]
+    if unit:
+        parts.append(f"[{unit}]")
+    rule = allowed(info)
+    if not rule.startswith("expected"):
+        parts.append(f"({rule})")
+    return " ".join(p for p in parts if p)
+
+
+_EXAMPLE = {
+    "fluid_blocks": {"min": (0.0, 0.0), "max": (0.5, 1.0), "velocity": (0.0, 0.0),
+                     "hydrostatic": True},
+    "walls": {"min": (0.0, 0.0), "max": (2.0, 1.5)},
+    "inlets": {"min": (-0.1, 0.0), "max": (0.0, 0.2), "velocity": (1.0, 0.0)},
+    "outlets": {"min": (3.0, 0.0), "max": (3.2, 1.0)},
+    "domain": {"min": (-1.0, -1.0), "max": (4.0, 2.0)},
+    "periodic": {"min": (0.0, 0.0), "max": (1.0, 1.0), "axes": (True, True)},
+}
+
+
+def defaults_toml() -> str:
+    """The text of ``config/defaults.toml``, generated from the schema."""
+    out = ["# sphale defaults: the first configuration layer.",
+           "#",
+           "# Layers: this file -> the case TOML -> 'sphale run --set KEY=VALUE' -> schema",
+           "# validation -> the case module's resolve(cfg) (derived values). Every key of the",
+           "# schema appears here once with its unit and allowed values; keys shown commented",
+           "# out have no default (unset: derived by the template, or required).",
+           "# Generated from src/sphale/config/schema.py: `make docs` rewrites this file.", ""]
+    for name, info in Config.model_fields.items():
+        section = _section_type(info.annotation)
+        is_array = typing.get_origin(info.annotation) is tuple
+        live = name in _CORE
+        c = "" if live else "# "
+        out.append(f"# {'=' * 76}")
+        out.append(f"# {SECTION_DOCS.get(name, '')}")
+        header = f"[[{name}]]" if is_array else f"[{name}]"
+        out.append(f"{c}{header}")
+        variants = _variants(info.annotation) if name == "walls" else [section]
+        for vi, model in enumerate(variants):
+            if name == "walls":
+                if vi:
+                    out.append(f"# [[walls]]")
+            for fname, finfo in model.model_fields.items():
+                out.append(f"# {fname}: {_field_comment(finfo)}")
+                if finfo.is_required():
+                    example = _EXAMPLE.get(name, {}).get(fname)
+                    if example is None and name == "walls":
+                        example = {"start": (0.0, 0.0), "end": (1.0, 0.0),
+                                   "point": (0.0, 0.0), "normal": (0.0, 1.0)}.get(fname)
+                    val = _toml_value(example) if example is not None else "..."
+                    out.append(f"# {fname} = {val}")
+                elif finfo.default is None:
+                    example = _EXAMPLE.get(name, {}).get(fname)
+                    out.append(f"# {fname} = {_toml_value(example) if example else '(unset)'}")
+                else:
+                    out.append(f"{c}{fname} = {_toml_value(finfo.default)}")
+        out.append("")
+    return "\n".join(out).rstrip() + "\n"
+
+
+def docs_table() -> str:
+    """A Markdown table of every key: key, default, unit, meaning."""
+    rows = ["| key | default | unit | meaning |", "|---|---|---|---|"]
+    for name, info in Config.model_fields.items():
+        is_array = typing.get_origin(info.annotation) is tuple
+        for model in _variants(info.annotation):
+            prefix = f"{name}[]." if is_array else f"{name}."
+            for fname, finfo in model.model_fields.items():
+                if finfo.is_required():
+                    d = "required"
+                elif finfo.default is None:
+                    d = "unset"
+                else:
+                    d = "`" + _toml_value(finfo.default) + "`"
+                if name == "walls" and fname == "shape":
+                    d = f"`\"{finfo.default}\"`"
+                rule = allowed(finfo)
+                meaning = (finfo.description or "") + ("" if rule.startswith("expected")
+                                                      else f" ({rule})")
+                rows.append(f"| `{prefix}{fname}` | {d} | {unit_of(finfo)} | "
+                            f"{meaning.replace('|', '/')} |")
+    return "\n".join(rows) + "\n"
