@@ -1,0 +1,71 @@
+"""Free-streamline theory of the plane jet on a plate (case J): table, force, inversion."""
+import numpy as np
+import pytest
+
+from sphale.cases.jet_theory import (
+    cp_axis,
+    cp_plate,
+    plate_cp_integral,
+    plate_force_over_rho_u2_b,
+    speed_ratio_plate,
+    x_over_b_of_s,
+)
+
+# CASES.md, case J
+TABLE_X = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0]
+TABLE_CP = [1.0, 0.975, 0.902, 0.782, 0.628, 0.461, 0.276, 0.148, 0.035, 0.007, 0.002]
+
+
+def test_table_of_cases_md():
+    np.testing.assert_allclose(cp_plate(np.array(TABLE_X)), TABLE_CP, rtol=0, atol=1e-3)
+
+
+def test_half_pressure_point():
+    assert cp_plate(0.95) == pytest.approx(0.5, abs=1e-2)
+    assert cp_plate(-0.95) == pytest.approx(0.5, abs=1e-2)
+
+
+def test_end_values():
+    assert cp_plate(0.0) == 1.0
+    assert speed_ratio_plate(0.0) == 0.0
+    assert cp_plate(20.0) < 1e-25  # wall jet: Cp ~ 4 exp(pi/2 - pi x/B)
+    assert cp_plate(20.0) == pytest.approx(4.0 * np.exp(0.5 * np.pi - 20.0 * np.pi), rel=1e-12)
+    assert cp_plate(np.inf) == 0.0
+    assert x_over_b_of_s(0.0) == 0.0 and x_over_b_of_s(1.0) == np.inf
+
+
+def test_integral_is_two_b_and_force_is_momentum_flux():
+    assert plate_cp_integral() == pytest.approx(2.0, abs=1e-6)
+    assert plate_force_over_rho_u2_b() == pytest.approx(1.0, abs=1e-6)
+    # independent check in x-space: trapezoid on a fine grid over the (symmetric) plate
+    x = np.linspace(-15.0, 15.0, 300_001)
+    cp = cp_plate(x)
+    assert np.sum(0.5 * (cp[1:] + cp[:-1]) * np.diff(x)) == pytest.approx(2.0, abs=1e-6)
+
+
+def test_inversion_accuracy():
+    s = np.concatenate([np.linspace(0.0, 0.999, 2001), 1.0 - np.logspace(-3, -12, 50)])
+    x = x_over_b_of_s(s)
+    np.testing.assert_allclose(cp_plate(x), 1.0 - s**2, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(speed_ratio_plate(x), s, rtol=0, atol=1e-10)
+
+
+def test_symmetry_and_monotonicity():
+    x = np.linspace(0.0, 6.0, 601)
+    cp = cp_plate(x)
+    np.testing.assert_array_equal(cp_plate(-x), cp)
+    assert np.all(np.diff(cp) < 0.0)
+    assert np.all((cp > 0.0) & (cp <= 1.0))
+    assert np.all(np.diff(x_over_b_of_s(np.linspace(0.0, 0.99, 100))) > 0.0)
+
+
+def test_axis_law():
+    y = np.linspace(0.0, 4.0, 41)
+    np.testing.assert_array_equal(cp_axis(y), cp_plate(y))
+    assert cp_axis(3.0) == pytest.approx(0.0016, abs=1e-4)  # the inlet of case J: nearly uniform
+
+
+def test_scalar_in_scalar_out():
+    assert isinstance(cp_plate(0.5), float)
+    assert isinstance(x_over_b_of_s(0.5), float)
+    assert cp_plate([0.0, 1.0]).shape == (2,)
