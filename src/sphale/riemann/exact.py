@@ -99,7 +99,7 @@ def exact_solve(rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0):
     Safeguarded Newton on :math:`F(p) = f_L + f_R + u_R - u_L` (module
     docstring): the iterate is kept inside a bracket :math:`(a, b)` with
     :math:`F(a) < 0 < F(b)`, starting from :math:`a = p_{vac}`,
-    :math:`b = \infty`; a Newton step that leaves the bracket is replaced by a
+    :math:`b = \infty` (no upper bound yet); a Newton step that leaves the bracket is replaced by a
     bisection. Stops when the step is below ``REL_TOL`` times
     :math:`p - p_{vac}`, or after ``MAX_ITER`` steps. The initial guess is the
     two-rarefaction solution (exact when :math:`p^* \le \min(p_L, p_R)`)
@@ -150,8 +150,10 @@ def exact_solve(rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0):
         p_guess = 0.5 * (p_vac + max(max(p_l, p_r), p0))
 
     # Safeguarded Newton
+    # bracket flag instead of b = inf: fastmath builds may assume no infinities
     a = p_vac
-    b = np.inf
+    b = p_vac
+    have_b = False
     p = p_guess
     for _ in range(MAX_ITER):
         f_l, df_l = _wave_curve(p, rho_l, p_l, c_l, rho0, c0, gamma, p0)
@@ -163,9 +165,10 @@ def exact_solve(rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0):
             a = p
         else:
             b = p
+            have_b = True
         p_new = p - res / (df_l + df_r)
-        if not (p_new > a and p_new < b):
-            if b < np.inf:
+        if not (p_new > a and (p_new < b or not have_b)):
+            if have_b:
                 p_new = 0.5 * (a + b)
             else:  # no upper bracket yet and a useless Newton step: expand
                 p_new = p + 2.0 * (p - p_vac)
