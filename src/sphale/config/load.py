@@ -235,3 +235,62 @@ def finish(cfg: Config) -> Config:
 def load_case(name_or_path: str | Path, overrides: dict | list[str] | None = None) -> Config:
     """The resolved configuration of a built-in case name or a case TOML path."""
     return load(name_or_path, overrides).config
+
+
+# ---------------------------------------------------------------------------
+# Presentation: `sphale show`
+# ---------------------------------------------------------------------------
+def describe_config(loaded: Loaded) -> str:
+    """The resolved configuration as commented TOML: every key with its value, unit,
+    meaning and origin (default, case file, --set, derived by the template).
+
+    Unset keys are shown commented out. The output is itself a valid case file.
+    """
+    from .schema import _toml_value, allowed, unit_of, walk
+
+    cfg = loaded.config
+    before = loaded.validated.flat()
+    source_of = _source_lookup(loaded.sources)
+    rows: list[tuple[str, str, str]] = []  # (header or "", assignment, comment)
+    current = None
+    for key, value, info in walk(cfg):
+        parts = key.split(".")
+        if len(parts) == 3:  # array of tables: walls.0.start
+            header = f"[[{parts[0]}]]"
+            section = ".".join(parts[:2])
+        else:
+            header = f"[{parts[0]}]"
+            section = parts[0]
+        if section != current:
+            rows.append((header, "", ""))
+            current = section
+        leaf = parts[-1]
+        if key not in before or before.get(key) != value:
+            origin = "derived"
+        else:
+            src = loaded.sources.get(key)
+            origin = ("default" if src in (None, "defaults") else
+                      "--set" if src == "from --set" else "case file")
+            if src is None and source_of(key):
+                origin = "case file" if source_of(key).startswith("in ") else "default"
+        unit = unit_of(info)
+        rule = allowed(info)
+        comment = f"[{unit}] " if unit else ""
+        comment += info.description or ""
+        if not rule.startswith("expected"):
+            comment += f"; {rule}"
+        comment += f" ({origin})"
+        if value is None:
+            rows.append(("", f"# {leaf} = (unset)", comment))
+        else:
+            rows.append(("", f"{leaf} = {_toml_value(value)}", comment))
+    width = min(max((len(a) for h, a, c in rows if a), default=20), 40)
+    out = [f"# {cfg.case.name}: resolved configuration (template '{cfg.case.template}')"]
+    if loaded.path is not None:
+        out.append(f"# case file: {loaded.path}")
+    for header, assign, comment in rows:
+        if header:
+            out += ["", header]
+        else:
+            out.append(f"{assign:<{width}}  # {comment}")
+    return "\n".join(out) + "\n"

@@ -390,8 +390,8 @@ def walk(model: BaseModel, prefix: str = "") -> Iterator[tuple[str, Any, FieldIn
         elif isinstance(value, tuple) and value and all(isinstance(v, BaseModel) for v in value):
             for i, v in enumerate(value):
                 yield from walk(v, f"{key}.{i}.")
-        elif value is None and _section_type(info.annotation) is not None:
-            continue
+        elif (value is None or value == ()) and _section_type(info.annotation) is not None:
+            continue  # absent optional section, empty array of tables
         else:
             yield key, value, info
 

@@ -1,0 +1,178 @@
+"""Command line: a thin layer over :mod:`sphale.api`.
+
+::
+
+    sphale run CASE [--out DIR] [--set KEY=VALUE ...] [--quiet] [--threads N]
+    sphale resume DIR [--set KEY=VALUE ...] [--quiet] [--threads N]
+    sphale cases
+    sphale show CASE [--set KEY=VALUE ...]
+    sphale plot DIR
+
+Exit codes: 0 success, 1 nothing to do (plot without a plot function), 2 a bad case file,
+override or missing file, 3 blow-up (last good checkpoint kept), 130/143 interrupted by
+SIGINT/SIGTERM (checkpoint written).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+EXIT_OK = 0
+EXIT_NOTHING = 1
+EXIT_CONFIG = 2
+EXIT_BLOWUP = 3
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sphale",
+        description="SPH-ALE solver for free-surface flows.",
+        epilog="CASE is a built-in case name (see 'sphale cases') or the path of a TOML case "
+               "file. KEY is a dotted key such as time.t_end, discretisation.dx, jet.speed; "
+               "'sphale show CASE' lists them all.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    def overrides(q):
+        q.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="extend", nargs="+",
+                       default=[], help="override a case key, e.g. --set time.t_end=0.1 "
+                       "jet.speed=20 (VALUE is a TOML value; 'none' unsets)")
+
+    def running(q):
+        q.add_argument("--quiet", action="store_true", help="no progress bar or messages")
+        q.add_argument("--threads", type=int, metavar="N", help="Numba threads (default: all)")
+
+    q = sub.add_parser("run", help="run a case", description="Run a case to time.t_end.")
+    q.add_argument("case", metavar="CASE")
+    q.add_argument("--out", metavar="DIR", help="output folder (default runs/<case name>)")
+    overrides(q)
+    running(q)
+
+    q = sub.add_parser("resume", help="continue a run from its last checkpoint",
+                       description="Continue the run in DIR from checkpoint.h5 to time.t_end. "
+                       "--set may change keys of [time], [output], [scheme], [dual_time].")
+    q.add_argument("dir", metavar="DIR")
+    overrides(q)
+    running(q)
+
+    sub.add_parser("cases", help="list the built-in cases", description="List the cases.")
+
+    q = sub.add_parser("show", help="print the fully resolved configuration of a case",
+                       description="Print every key of the resolved configuration with its "
+                       "value, unit, meaning and origin. The output is a valid case file.")
+    q.add_argument("case", metavar="CASE")
+    overrides(q)
+
+    q = sub.add_parser("plot", help="redraw the figures of a finished run",
+                       description="Redraw the run's figures with its case module's plot().")
+    q.add_argument("dir", metavar="DIR")
+    return p
+
+
+# ---------------------------------------------------------------------------
+# Commands
+# ---------------------------------------------------------------------------
+def _cmd_run(args, solver_cls) -> int:
+    from . import api
+
+    cfg = api.load_case(args.case, args.overrides)
+    out = Path(args.out) if args.out else Path("runs") / cfg.case.name
+    api.run(cfg, out_dir=out, quiet=args.quiet, threads=args.threads, solver_cls=solver_cls)
+    return EXIT_OK
+
+
+def _cmd_resume(args, solver_cls) -> int:
+    from . import api
+
+    api.resume(args.dir, args.overrides, quiet=args.quiet, threads=args.threads,
+               solver_cls=solver_cls)
+    return EXIT_OK
+
+
+def _cmd_cases(args, solver_cls) -> int:
+    from .cases import case_names, describe
+
+    names = case_names()
+    if not names:
+        print("no cases available")
+        return EXIT_OK
+    width = max(len(n) for n in names)
+    for name in names:
+        print(f"{name:<{width}}  {describe(name)}")
+    return EXIT_OK
+
+
+def _cmd_show(args, solver_cls) -> int:
+    from .config.load import describe_config, load
+
+    sys.stdout.write(describe_config(load(args.case, args.overrides)))
+    return EXIT_OK
+
+
+def _cmd_plot(args, solver_cls) -> int:
+    from .cases import get_case_module
+    from .config.schema import Config, ConfigError
+
+    out = Path(args.dir)
+    path = out / "config.toml"
+    if not path.is_file():
+        raise ConfigError(f"not a run folder: {out} (no config.toml)")
+    cfg = Config.from_toml(path.read_text())
+    module = get_case_module(cfg.case.template)
+    fn = getattr(module, "plot", None)
+    if fn is None:
+        print(f"case template '{cfg.case.template}' has no plot(): nothing to redraw "
+              f"(open {out / 'snapshots.pvd'} in ParaView)", file=sys.stderr)
+        return EXIT_NOTHING
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    fn(out)
+    print(f"figures redrawn in {out}", file=sys.stderr)
+    return EXIT_OK
+
+
+_COMMANDS = {"run": _cmd_run, "resume": _cmd_resume, "cases": _cmd_cases, "show": _cmd_show,
+             "plot": _cmd_plot}
+
+
+def _error(text: str) -> None:
+    lines = str(text).splitlines() or [""]
+    print("error: " + lines[0], file=sys.stderr)
+    for line in lines[1:]:
+        print(("       " + line) if not line.startswith("  ") else line, file=sys.stderr)
+
+
+def main(argv: list[str] | None = None, *, solver_cls=None) -> int:
+    """Entry point of the ``sphale`` console script; returns the exit code.
+
+    ``solver_cls`` replaces ``sphale.solver.Solver`` (tests use a fake one).
+    """
+    args = _parser().parse_args(argv)
+    from .config.schema import ConfigError
+    from .simulation import BlowUp, Interrupted
+
+    try:
+        return _COMMANDS[args.command](args, solver_cls)
+    except ConfigError as e:
+        _error(e)
+        return EXIT_CONFIG
+    except BlowUp as e:
+        _error(e)
+        return EXIT_BLOWUP
+    except Interrupted as e:
+        print(str(e), file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("interrupted: stopped without writing a checkpoint for the current step "
+              "(the last periodic checkpoint, if any, is intact)", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        try:
+            sys.stdout.close()
+        except Exception:
+            pass
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,613 @@
+"""The run loop (PyClaw ``Controller``): stop criteria, output cadence, checkpoints, signals.
+
+It drives a solver through this contract (``sphale.solver``)::
+
+    solver = Solver(cfg, case_module)
+    state = solver.initial_state()        # State(particles, t, step, case_state, counters)
+    solver.prepare(state)                 # after loading a checkpoint
+    dt = solver.stable_dt(state)
+    status = solver.step(state, dt)       # StepStatus(ok, dt, n_inner, residual, message)
+    solver.diagnose(state) -> str | None  # None if healthy
+    solver.summary(state) -> dict
+    solver.write_case_outputs(state, out_dir)
+    solver.live_metric(state) -> (label, value) | None
+
+Main loop, one iteration per step::
+
+    1. a pending SIGINT/SIGTERM: checkpoint, stop (Interrupted)
+    2. dt = stable_dt, clamped so that the last step ends exactly at time.t_end
+    3. step; a failed status, a diagnose() message or a NaN stops the run (BlowUp),
+       the last good checkpoint is kept
+    4. snapshot when t passes k * output.snapshot_every
+    5. checkpoint every output.checkpoint_every_steps steps or checkpoint_every_seconds
+    6. progress
+
+Checkpoints are written at step boundaries only, so a resumed run continues bit for bit.
+"""
+from __future__ import annotations
+
+import collections
+import importlib
+import json
+import math
+import os
+import platform
+import shutil
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from . import __version__
+from .config.schema import Config, ConfigError
+
+CONFIG_FILE = "config.toml"
+SUMMARY_FILE = "summary.json"
+CHECKPOINT_FILE = "checkpoint.h5"
+SNAPSHOT_DIR = "snapshots"
+PVD_FILE = "snapshots.pvd"
+
+# sections that may change when resuming (numerics and output, never the geometry)
+RESUME_SECTIONS = ("time", "output", "scheme", "dual_time")
+
+_EPS = 1e-9
+
+
+# ---------------------------------------------------------------------------
+# Results and errors
+# ---------------------------------------------------------------------------
+@dataclass
+class Progress:
+    """What the progress callback receives after each step."""
+
+    t: float
+    t_end: float
+    step: int
+    dt: float
+    n_particles: int
+    wall_s: float
+    steps_per_s: float
+    eta_s: float  # estimated wall seconds left (nan before there is a rate)
+    metric: tuple[str, float] | None = None
+
+
+@dataclass
+class Result:
+    """A finished run: ``summary`` (as in summary.json) and ``fields`` (real particles)."""
+
+    config: Config
+    summary: dict
+    fields: dict[str, np.ndarray]
+    out_dir: Path | None
+    state: Any = field(repr=False, default=None)
+
+    @property
+    def status(self) -> str:
+        return self.summary.get("status", "")
+
+
+class BlowUp(RuntimeError):
+    """The solution became unphysical; the last good checkpoint is kept."""
+
+    def __init__(self, message: str, step: int, t: float, checkpoint: Path | None):
+        super().__init__(message)
+        self.step, self.t, self.checkpoint = step, t, checkpoint
+
+
+class Interrupted(Exception):
+    """SIGINT/SIGTERM: a checkpoint was written at the last step boundary."""
+
+    def __init__(self, message: str, signum: int, checkpoint: Path | None):
+        super().__init__(message)
+        self.signum, self.checkpoint = signum, checkpoint
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.signum)
+
+
+# ---------------------------------------------------------------------------
+# The run loop
+# ---------------------------------------------------------------------------
+class Simulation:
+    """Run a resolved configuration to ``time.t_end`` (see module docstring).
+
+    Parameters
+    ----------
+    cfg : Config
+        The resolved configuration (``sphale.config.load``).
+    out_dir : path or None
+        Output folder; ``None`` runs in memory (no files, no checkpoints).
+    solver_cls : class, optional
+        Defaults to ``sphale.solver.Solver``; its module must define ``State``.
+    progress : callable, optional
+        Called with a :class:`Progress` after each step.
+    quiet : bool
+        No progress bar or messages.
+    threads : int, optional
+        Numba threads (a machine setting, not part of the case).
+    """
+
+    def __init__(self, cfg: Config, out_dir=None, *, solver_cls=None, progress: Callable | None = None,
+                 quiet: bool = True, threads: int | None = None, _checkpoint=None):
+        from .cases import get_case_module
+
+        self.cfg = cfg
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.case_module = get_case_module(cfg.case.template)
+        if solver_cls is None:
+            from .solver import Solver as solver_cls
+        self.solver_cls = solver_cls
+        self.State = importlib.import_module(solver_cls.__module__).State
+        self.progress_cb = progress
+        self.quiet = quiet
+        self.threads = threads
+        self._ck = _checkpoint
+        self._signal: int | None = None
+        self._console = None
+        # run-loop state (stored in checkpoints)
+        self.snapshots: list[tuple[float, str]] = []
+        self.snap_index = 0  # next snapshot file number
+        self.snap_k = 0  # next snapshot time = snap_k * snapshot_every
+        self.wall_before = 0.0  # wall seconds of earlier legs
+        self.particle_steps_before = 0.0
+        self.steps_this_leg = 0
+        self.particle_steps = 0.0
+        self.last_checkpoint: tuple[int, float] | None = None  # (step, t)
+
+    # -- construction from a checkpoint -------------------------------------
+    @classmethod
+    def from_checkpoint(cls, out_dir, overrides=None, **kwargs) -> "Simulation":
+        """Continue the run in ``out_dir`` from its checkpoint (``sphale resume``).
+
+        ``overrides`` (dotted dict or KEY=VALUE list) may change keys of the sections
+        time, output, scheme and dual_time. A run that stopped at ``time.max_steps``
+        continues past it to ``time.t_end`` unless ``time.max_steps`` is overridden.
+        """
+        from .config.load import parse_overrides
+        from .io.hdf5 import read_checkpoint
+
+        out_dir = Path(out_dir)
+        path = out_dir / CHECKPOINT_FILE
+        if not out_dir.is_dir():
+            raise ConfigError(f"run folder not found: {out_dir}")
+        if not path.is_file():
+            raise ConfigError(f"no checkpoint in {out_dir} (expected {path})")
+        ck = read_checkpoint(path)
+        cfg = Config.from_toml(ck.config_toml)
+        upd = parse_overrides(overrides)
+        bad = [k for k in upd if k.split(".", 1)[0] not in RESUME_SECTIONS]
+        if bad:
+            raise ConfigError(f"cannot change {', '.join(bad)} when resuming: only keys of "
+                              f"{', '.join('[' + s + ']' for s in RESUME_SECTIONS)} may change "
+                              "(the particles already exist)", bad[0])
+        if cfg.time.max_steps is not None and ck.step >= cfg.time.max_steps \
+                and "time.max_steps" not in upd:
+            upd["time.max_steps"] = None
+        if upd:
+            cfg = cfg.with_updates(upd)
+        return cls(cfg, out_dir, _checkpoint=ck, **kwargs)
+
+    # -- messages -----------------------------------------------------------
+    def _say(self, text: str) -> None:
+        if not self.quiet:
+            self._con().print(text, highlight=False)
+
+    def _con(self):
+        if self._console is None:
+            from rich.console import Console
+
+            self._console = Console(stderr=True)
+        return self._console
+
+    # -- paths --------------------------------------------------------------
+    def _p(self, name: str) -> Path:
+        assert self.out_dir is not None
+        return self.out_dir / name
+
+    def _prepare_out_dir(self, fresh: bool) -> None:
+        if self.out_dir is None:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        if fresh:  # stale files of an earlier run would mix with this one
+            for name in (CHECKPOINT_FILE, SUMMARY_FILE, PVD_FILE, CONFIG_FILE):
+                self._p(name).unlink(missing_ok=True)
+            shutil.rmtree(self._p(SNAPSHOT_DIR), ignore_errors=True)
+        if self.cfg.output.vtk:
+            self._p(SNAPSHOT_DIR).mkdir(exist_ok=True)
+        tmp = self._p(CONFIG_FILE + ".tmp")
+        tmp.write_text(self.cfg.to_toml())
+        os.replace(tmp, self._p(CONFIG_FILE))
+
+    # -- output ---------------------------------------------------------------
+    def _snapshot(self, state) -> None:
+        if self.out_dir is None or not self.cfg.output.vtk:
+            return
+        from .io.vtk import write_pvd, write_vtu
+
+        rel = f"{SNAPSHOT_DIR}/snap_{self.snap_index:05d}.vtu"
+        write_vtu(self._p(rel), state.particles)
+        self.snapshots.append((float(state.t), rel))
+        self.snap_index += 1
+        write_pvd(self._p(PVD_FILE), self.snapshots)
+
+    def _checkpoint(self, state) -> None:
+        if self.out_dir is None:
+            return
+        from .io.hdf5 import write_checkpoint
+
+        sim = {
+            "snapshots_json": [[t, f] for t, f in self.snapshots],
+            "snap_index": int(self.snap_index),
+            "snap_k": int(self.snap_k),
+            "wall_seconds": float(self.wall_before + self._leg_wall()),
+            "particle_steps": float(self.particle_steps_before + self.particle_steps),
+        }
+        write_checkpoint(self._p(CHECKPOINT_FILE), state, self.cfg.to_toml(), self.cfg.case.name, sim)
+        self.last_checkpoint = (int(state.step), float(state.t))
+        self._last_ck_wall = time.monotonic()
+
+    def _leg_wall(self) -> float:
+        return time.monotonic() - self._t0
+
+    def _summary(self, solver, state, status: str, message: str = "") -> dict:
+        import numba
+
+        wall = self.wall_before + self._leg_wall()
+        psteps = self.particle_steps_before + self.particle_steps
+        try:
+            layer = numba.threading_layer()
+        except ValueError:  # no parallel region has run yet
+            layer = str(numba.config.THREADING_LAYER)
+        out: dict[str, Any] = {"case": self.cfg.case.name, "template": self.cfg.case.template,
+                               "status": status}
+        if message:
+            out["message"] = message
+        try:
+            out.update(solver.summary(state))
+        except Exception as e:  # a broken state must not hide the run's own report
+            out["summary_error"] = f"{type(e).__name__}: {e}"
+        out.update({
+            "t": float(state.t),
+            "steps": int(state.step),
+            "n_particles": int(state.particles.n_real),
+            "wall_seconds": wall,
+            "particle_steps_per_s": psteps / wall if wall > 0 else float("nan"),
+            "threads": int(numba.get_num_threads()),
+            "threading_layer": layer,
+            "versions": _versions(),
+        })
+        return out
+
+    def _write_summary(self, summary: dict) -> None:
+        if self.out_dir is None:
+            return
+        tmp = self._p(SUMMARY_FILE + ".tmp")
+        tmp.write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+        os.replace(tmp, self._p(SUMMARY_FILE))
+
+    # -- signals --------------------------------------------------------------
+    def _install_signals(self):
+        if self.out_dir is None or threading.current_thread() is not threading.main_thread():
+            return None
+
+        def handler(signum, frame):
+            if self._signal is not None:  # second signal: stop now, without checkpoint
+                raise KeyboardInterrupt
+            self._signal = signum
+
+        old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        return old
+
+    @staticmethod
+    def _restore_signals(old):
+        if old:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    # -- the loop -------------------------------------------------------------
+    def run(self) -> Result:
+        """Run to ``time.t_end`` (or ``time.max_steps``); see the module docstring."""
+        if self.threads is not None:
+            _set_threads(self.threads)
+        self._t0 = time.monotonic()
+        self._last_ck_wall = self._t0
+        old = self._install_signals()
+        try:
+            return self._run()
+        finally:
+            self._restore_signals(old)
+
+    def _run(self) -> Result:
+        cfg = self.cfg
+        t_end = float(cfg.time.t_end)
+        snap_every = float(cfg.output.snapshot_every or t_end / 20.0)
+        max_steps = cfg.time.max_steps
+        ck_steps = int(cfg.output.checkpoint_every_steps)
+        ck_secs = float(cfg.output.checkpoint_every_seconds)
+
+        # Solver and initial state
+        solver = self.solver_cls(cfg, self.case_module)
+        if self._ck is None:
+            self._prepare_out_dir(fresh=True)
+            state = solver.initial_state()
+            self._check_state(solver, state, "initial state")
+            self.snap_k = 0
+            self._snapshot(state)
+            self.snap_k = 1
+            self._checkpoint(state)
+        else:
+            state = self._restore(solver)
+            self._prepare_out_dir(fresh=False)
+        self._say(f"[bold]sphale[/bold] {cfg.case.name}: {state.particles.n_real} particles, "
+                  f"dim {cfg.case.dim}, t = {state.t:.6g} -> {t_end:.6g} s"
+                  + (f", output {self.out_dir}" if self.out_dir else ""))
+
+        # Main loop
+        bar = _Bar(self, t_end) if not self.quiet else None
+        window: collections.deque = collections.deque(maxlen=64)
+        window.append((time.monotonic(), state.t, state.step))
+        metric = None
+        metric_wall = -1.0
+        stop = "t_end"
+        try:
+            while state.t < t_end:
+                if max_steps is not None and state.step >= max_steps:
+                    stop = "max_steps"
+                    break
+                if self._signal is not None:
+                    self._interrupt(solver, state)
+
+                dt = float(solver.stable_dt(state))
+                if not (math.isfinite(dt) and dt > 0.0):
+                    self._blowup(solver, state, f"stable_dt returned {dt!r}")
+                remaining = t_end - state.t
+                last = dt >= remaining * (1.0 - _EPS) or remaining - dt < 1e-6 * dt
+                if last:
+                    dt = remaining
+                n = state.particles.n_real
+                status = solver.step(state, dt)
+                if not status.ok:
+                    self._blowup(solver, state, status.message or "the solver step failed")
+                if last and abs(state.t - t_end) <= _EPS * max(dt, abs(t_end)):
+                    state.t = t_end  # t + (t_end - t) can be one ulp off
+                self._check_state(solver, state, None)
+                self.steps_this_leg += 1
+                self.particle_steps += n
+
+                if state.t >= (self.snap_k - _EPS) * snap_every or state.t >= t_end:
+                    self._snapshot(state)
+                    self.snap_k = int(math.floor(state.t / snap_every + _EPS)) + 1
+
+                now = time.monotonic()
+                if (ck_steps and state.step % ck_steps == 0) or (ck_secs and now - self._last_ck_wall >= ck_secs):
+                    self._checkpoint(state)
+
+                window.append((now, state.t, state.step))
+                if self.progress_cb is not None or bar is not None:
+                    if now - metric_wall > 0.5:
+                        metric = solver.live_metric(state)
+                        metric_wall = now
+                    p = _progress(window, state, t_end, dt, metric, self._leg_wall())
+                    if bar is not None:
+                        bar.update(p)
+                    if self.progress_cb is not None:
+                        self.progress_cb(p)
+        finally:
+            if bar is not None:
+                try:
+                    bar.update(_progress(window, state, t_end, 0.0, solver.live_metric(state),
+                                         self._leg_wall()), force=True)
+                except Exception:  # never mask the reason the loop ended
+                    pass
+                bar.close()
+
+        # Final outputs
+        if self.snapshots and self.snapshots[-1][0] != state.t:
+            self._snapshot(state)
+        self._checkpoint(state)
+        if self.out_dir is not None:
+            solver.write_case_outputs(state, self.out_dir)
+        status = "completed" if stop == "t_end" else "max_steps"
+        summary = self._summary(solver, state, status)
+        self._write_summary(summary)
+        if self.progress_cb is not None:
+            self.progress_cb(_progress(window, state, t_end, 0.0, solver.live_metric(state),
+                                       self._leg_wall()))
+        self._say(_final_message(summary, self.out_dir, stop, max_steps))
+        return Result(config=cfg, summary=summary, fields=real_fields(state.particles),
+                      out_dir=self.out_dir, state=state)
+
+    def _restore(self, solver):
+        from .particles.arrays import ParticleArrays
+
+        ck = self._ck
+        pa = ParticleArrays.from_dict(ck.particles)
+        state = self.State(particles=pa, t=ck.t, step=ck.step, case_state=dict(ck.case_state),
+                           counters=dict(ck.counters))
+        solver.prepare(state)
+        sim = ck.simulation
+        self.snapshots = [(float(t), str(f)) for t, f in sim.get("snapshots_json", [])]
+        self.snap_index = int(sim.get("snap_index", len(self.snapshots)))
+        self.snap_k = int(sim.get("snap_k", 0))
+        self.wall_before = float(sim.get("wall_seconds", 0.0))
+        self.particle_steps_before = float(sim.get("particle_steps", 0.0))
+        self.last_checkpoint = (int(ck.step), float(ck.t))
+        if self.out_dir is not None and self.cfg.output.vtk and self.snapshots:
+            from .io.vtk import write_pvd
+
+            # snapshots written after the checkpoint are rewritten by this leg
+            write_pvd(self.out_dir / PVD_FILE, self.snapshots)
+        return state
+
+    # -- failure paths ----------------------------------------------------------
+    def _check_state(self, solver, state, when: str | None) -> None:
+        msg = solver.diagnose(state)
+        if msg is None:
+            msg = _nan_message(state)
+        if msg is not None:
+            if when:
+                msg = f"{when}: {msg}"
+            self._blowup(solver, state, msg)
+
+    def _blowup(self, solver, state, msg: str):
+        if not msg.lstrip().lower().startswith("blow-up"):
+            msg = f"blow-up at step {state.step}, t = {state.t:.6g} s: {msg}"
+        ck_path = None
+        lines = [msg]
+        if self.out_dir is not None:
+            if self.cfg.output.vtk:
+                try:  # the bad state, for inspection; not part of the series
+                    from .io.vtk import write_vtu
+
+                    write_vtu(self._p(f"{SNAPSHOT_DIR}/blowup.vtu"), state.particles)
+                    lines.append(f"  bad state written to {self._p(SNAPSHOT_DIR + '/blowup.vtu')}")
+                except Exception:
+                    pass
+            self._write_summary(self._summary(solver, state, "blow-up", msg))
+            if self.last_checkpoint is not None:
+                ck_path = self._p(CHECKPOINT_FILE)
+                s, t = self.last_checkpoint
+                lines.append(f"  last good checkpoint kept: {ck_path} (step {s}, t = {t:.6g} s)")
+                lines.append(f"  to retry with a smaller time step: sphale resume {self.out_dir} "
+                             f"--set time.cfl={self.cfg.time.cfl / 2:g}")
+        raise BlowUp("\n".join(lines), int(state.step), float(state.t), ck_path)
+
+    def _interrupt(self, solver, state):
+        signum = int(self._signal)
+        name = signal.Signals(signum).name
+        self._checkpoint(state)
+        self._write_summary(self._summary(solver, state, "interrupted", f"{name} at step {state.step}"))
+        raise Interrupted(f"{name} at step {state.step}, t = {state.t:.6g} s: checkpoint written, "
+                          f"resume with: sphale resume {self.out_dir}", signum,
+                          self._p(CHECKPOINT_FILE))
+
+
+# ---------------------------------------------------------------------------
+# Helpers
+# ---------------------------------------------------------------------------
+def real_fields(pa) -> dict[str, np.ndarray]:
+    """Copies of every per-particle field over the real particles (x, v, p, rho, w, kind, ...)."""
+    from .particles.arrays import FIELDS
+
+    return {name: pa.real(name).copy() for name in FIELDS if name not in ("src", "ga", "gb")}
+
+
+def _nan_message(state) -> str | None:
+    pa = state.particles
+    n = pa.n_real
+    bad = np.zeros(n, dtype=bool)
+    for name in ("x", "v", "rho", "p"):
+        arr = pa.real(name)
+        fin = np.isfinite(arr)
+        bad |= ~(fin.all(axis=0) if arr.ndim == 2 else fin)
+    if not bad.any():
+        return None
+    i = int(np.flatnonzero(bad)[0])
+    return (f"{int(bad.sum())} particle(s) with NaN/inf, first gid {int(pa.gid[i])} "
+            f"at x = {pa.x[:, i].tolist()}")
+
+
+def _progress(window, state, t_end, dt, metric, wall) -> Progress:
+    (w0, t0, s0), (w1, t1, s1) = window[0], window[-1]
+    span = w1 - w0
+    sps = (s1 - s0) / span if span > 0 else float("nan")
+    rate = (t1 - t0) / span if span > 0 else 0.0
+    eta = (t_end - state.t) / rate if rate > 0 else float("nan")
+    return Progress(t=float(state.t), t_end=float(t_end), step=int(state.step), dt=float(dt),
+                    n_particles=int(state.particles.n_real), wall_s=wall, steps_per_s=sps,
+                    eta_s=eta, metric=metric)
+
+
+def _set_threads(n: int) -> None:
+    import numba
+
+    top = int(numba.config.NUMBA_NUM_THREADS)
+    if not 1 <= int(n) <= top:
+        raise ConfigError(f"bad value for --threads {n}: allowed range [1, {top}] "
+                          "(NUMBA_NUM_THREADS)")
+    numba.set_num_threads(int(n))
+
+
+def _versions() -> dict:
+    import h5py
+    import meshio
+    import numba
+    import pydantic
+
+    return {"sphale": __version__, "python": platform.python_version(), "numpy": np.__version__,
+            "numba": numba.__version__, "pydantic": pydantic.VERSION, "h5py": h5py.__version__,
+            "meshio": meshio.__version__}
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    return str(o)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _final_message(summary, out_dir, stop, max_steps) -> str:
+    head = (f"[bold green]done[/bold green]: t = {summary['t']:.6g} s, {summary['steps']} steps, "
+            f"{summary['wall_seconds']:.1f} s wall, "
+            f"{summary['particle_steps_per_s']:.3g} particle-steps/s")
+    if stop == "max_steps":
+        head = (f"[bold yellow]stopped at time.max_steps = {max_steps}[/bold yellow]: "
+                f"t = {summary['t']:.6g} s")
+        if out_dir is not None:
+            head += f"; continue with: sphale resume {out_dir}"
+    skip = {"case", "template", "status", "versions", "threading_layer", "t", "steps",
+            "wall_seconds", "particle_steps_per_s"}
+    metrics = ", ".join(f"{k} = {_fmt(v)}" for k, v in summary.items()
+                        if k not in skip and isinstance(v, (int, float)))
+    lines = [head]
+    if metrics:
+        lines.append(f"  {metrics}")
+    if out_dir is not None:
+        lines.append(f"  results in {out_dir}/ (summary.json, snapshots.pvd, checkpoint.h5)")
+    return "\n".join(lines)
+
+
+class _Bar:
+    """Rich progress bar: simulated time, ETA, steps/s, particles, the case's live metric."""
+
+    def __init__(self, sim: Simulation, t_end: float):
+        from rich.progress import BarColumn, Progress, TextColumn
+
+        self._p = Progress(
+            BarColumn(bar_width=24),
+            TextColumn("{task.fields[info]}"),
+            console=sim._con(), transient=False, refresh_per_second=4,
+        )
+        self._t_end = t_end
+        self._task = self._p.add_task(sim.cfg.case.name, total=t_end, info="starting")
+        self._last = 0.0
+        self._p.start()
+
+    def update(self, p: Progress, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self._last < 0.1:
+            return
+        self._last = now
+        eta = "-" if not math.isfinite(p.eta_s) else time.strftime("%H:%M:%S", time.gmtime(p.eta_s))
+        sps = "-" if not math.isfinite(p.steps_per_s) else f"{p.steps_per_s:.3g}"
+        info = f"t {p.t:.4g}/{p.t_end:.4g} s  ETA {eta}  {sps} steps/s  {p.n_particles} particles"
+        if p.metric:
+            info += f"  {p.metric[0]} {p.metric[1]:.4g}"
+        self._p.update(self._task, completed=p.t, info=info)
+
+    def close(self) -> None:
+        self._p.stop()

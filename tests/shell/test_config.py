@@ -1,0 +1,191 @@
+"""Case files: layering, validation messages, `sphale show` / `sphale cases`, generated docs."""
+import tomllib
+
+import pytest
+
+from conftest import ROOT, sphale
+from sphale.config.load import DEFAULTS_PATH, load, load_case, parse_value
+from sphale.config.schema import Config, ConfigError, all_keys, defaults_toml, docs_table
+
+FAKE = ROOT / "tests" / "shell" / "fake.toml"
+
+
+def write(tmp_path, text, name="case.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+# ---------------------------------------------------------------- generated files are current
+def test_defaults_toml_is_generated_from_the_schema():
+    assert DEFAULTS_PATH.read_text() == defaults_toml(), "run `make docs`"
+
+
+def test_defaults_toml_mentions_every_key():
+    text = DEFAULTS_PATH.read_text()
+    for key in all_keys():
+        leaf = key.rsplit(".", 1)[-1]
+        assert f"{leaf} =" in text, key
+
+
+def test_readme_table_is_generated_from_the_schema():
+    readme = (ROOT / "README.md").read_text()
+    begin, end = "<!-- keys:begin -->\n", "<!-- keys:end -->"
+    table = readme[readme.index(begin) + len(begin): readme.index(end)]
+    assert table == docs_table(), "run `make docs`"
+
+
+# ---------------------------------------------------------------- layering
+def test_layers_defaults_case_then_overrides():
+    cfg = load_case("fake")
+    assert cfg.fluid.rho0 == 1000.0  # defaults.toml
+    assert cfg.discretisation.dx == 0.1  # case file
+    assert cfg.output.snapshot_every == 0.02
+    cfg = load_case("fake", ["discretisation.dx=0.05", "scheme.riemann=exact"])
+    assert cfg.discretisation.dx == 0.05 and cfg.scheme.riemann == "exact"
+    cfg = load_case(FAKE, {"time.t_end": 0.5, "output.snapshot_every": None})
+    assert cfg.time.t_end == 0.5 and cfg.output.snapshot_every == pytest.approx(0.5 / 20)
+    assert cfg.case.name == "fake" and cfg.fluid.gravity == (0.0, 0.0)
+
+
+def test_override_values_are_toml_literals():
+    assert parse_value("1e-3") == 1e-3
+    assert parse_value("[0, -9.81]") == [0, -9.81]
+    assert parse_value("true") is True
+    assert parse_value("exact") == "exact"
+    assert parse_value("none") is None
+
+
+def test_config_is_frozen_and_round_trips():
+    cfg = load_case("fake", ["walls.0.shape=box", "walls.0.min=[0,0]", "walls.0.max=[1,1]"])
+    with pytest.raises(Exception):
+        cfg.fluid.rho0 = 1.0
+    assert Config.from_toml(cfg.to_toml()) == cfg
+    new = cfg.with_updates({"fluid.c0": 100.0, "jet.speed": 20.0})
+    assert new.fluid.c0 == 100.0 and new.jet.speed == 20.0 and new.jet.width == 0.03
+    assert cfg.fluid.c0 == 10.0 and cfg.jet is None
+    flat = cfg.flat()
+    assert flat["walls.0.max"] == (1.0, 1.0) and flat["discretisation.dx"] == 0.1
+    with pytest.raises(ConfigError, match="h_over_dx"):
+        cfg.with_updates({"discretisation.h_over_dx": 9.0})
+
+
+# ---------------------------------------------------------------- error messages (API)
+@pytest.mark.parametrize("override, expected", [
+    ("fluid.rho=3", "unknown key 'fluid.rho' (from --set); did you mean 'fluid.rho0'?"),
+    ("time.dx=0.1", "did you mean 'discretisation.dx'?"),
+    ("jett.speed=3", "unknown section [jett]; did you mean [jet]?"),
+    ("scheme.limter=minmod", "did you mean 'scheme.limiter'?"),
+    ("scheme.riemann=hllc", "allowed values: 'acoustic', 'exact', 'low_dissipation'"),
+    ("discretisation.kernel=gauss", "allowed values: 'wendland_c2', 'cubic_spline'"),
+    ("time.integrator=rk2", "allowed values: 'rk3', 'rk4', 'euler', 'dts'"),
+    ("discretisation.h_over_dx=5", "allowed range [1.0, 3.0]"),
+    ("jet.angle=85", "allowed range [0, 80)"),
+    ("fluid.gamma=1", "allowed range > 1"),
+    ("time.t_end=-1", "time.t_end = -1"),
+    ("case.dim=4", "allowed values: 2, 3"),
+    ("fluid.gravity=[0,0,-9.81]", "fluid.gravity"),
+    ("walls.0.shape=circle", "allowed values: 'segment', 'box', 'plane'"),
+    ("scheme.corrections=['motion','velocity']", "allowed values: 'motion', 'gradient'"),
+    ("fluid.c0=none", "missing required key 'fluid.c0'"),
+])
+def test_bad_overrides_name_the_key(override, expected):
+    with pytest.raises(ConfigError) as e:
+        load(FAKE, [override]) if "c0" not in override else load_generic([override])
+    assert expected in str(e.value)
+
+
+def load_generic(overrides):
+    import sphale.cases as reg
+
+    if "generic" not in reg._templates():
+        pytest.skip("generic template not written yet")
+    return load(FAKE, ["case.template=generic"] + overrides)
+
+
+def test_geometry_checks(tmp_path):
+    base = FAKE.read_text()
+    p = write(tmp_path, base + "[[inlets]]\nmin=[0,0]\nmax=[0.1,0.1]\nvelocity=[1.0,1.0]\n")
+    with pytest.raises(ConfigError, match=r"inlets.0.velocity.*aligned with one axis"):
+        load(p)
+    p = write(tmp_path, base + "[[walls]]\nshape='box'\nmin=[1,0]\nmax=[0,1]\n")
+    with pytest.raises(ConfigError, match=r"walls.0: min .* below max"):
+        load(p)
+    p = write(tmp_path, base.replace("[case]", "[case]\ndim = 3") +
+              "[[walls]]\nshape='segment'\nstart=[0,0]\nend=[1,0]\n")
+    with pytest.raises(ConfigError, match="fluid_blocks.0.min"):
+        load(p)
+    p = write(tmp_path, base + "[[walls]]\nshape='segment'\nstart=[0,0]\nend=[1,0]\nnormal=[0,1]\n")
+    with pytest.raises(ConfigError, match=r"unknown key 'walls.0.normal' \(in .*case.toml\)"):
+        load(p)
+
+
+def test_unknown_case_and_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="unknown case 'fak'; did you mean 'fake'"):
+        load("fak")
+    with pytest.raises(ConfigError, match="case file not found"):
+        load(tmp_path / "nope.toml")
+    p = write(tmp_path, "[fluid\nrho0 = 1")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load(p)
+
+
+# ---------------------------------------------------------------- the same through the CLI
+def assert_clean_error(r, code, *needles):
+    assert r.returncode == code, r.stderr
+    assert "Traceback" not in r.stderr
+    assert r.stderr.startswith("error: ")
+    for n in needles:
+        assert n in r.stderr, r.stderr
+
+
+def test_cli_unknown_key_exit_2(tmp_path):
+    p = write(tmp_path, FAKE.read_text().replace("c0 = 10.0", "c0 = 10.0\nrho = 998.0"))
+    r = sphale("run", p, "--out", tmp_path / "out", fake=True)
+    assert_clean_error(r, 2, "unknown key 'fluid.rho'", "did you mean 'fluid.rho0'?", str(p))
+    assert not (tmp_path / "out").exists()  # refused before any compute
+
+
+def test_cli_bad_value_exit_2(tmp_path):
+    r = sphale("run", "fake", "--set", "scheme.limiter=superbee", "--out", tmp_path, fake=True)
+    assert_clean_error(r, 2, "scheme.limiter", "'minmod', 'vanleer', 'vanalbada', 'none', "
+                       "'unlimited'", "from --set")
+    r = sphale("show", "fake", "--set", "time.cfl=-0.1", fake=True)
+    assert_clean_error(r, 2, "time.cfl = -0.1", "allowed range > 0")
+
+
+def test_cli_missing_file_exit_2(tmp_path):
+    r = sphale("run", tmp_path / "missing.toml", fake=True)
+    assert_clean_error(r, 2, "case file not found", "missing.toml")
+    r = sphale("resume", tmp_path, fake=True)
+    assert_clean_error(r, 2, "no checkpoint")
+    r = sphale("show", "no-such-case")
+    assert_clean_error(r, 2, "unknown case 'no-such-case'")
+
+
+def test_cli_cases_lists_one_line_each():
+    r = sphale("cases", fake=True)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert any(line.split()[0] == "fake" and "toy dynamics" in line for line in lines)
+    import sphale.cases as reg
+
+    for name in reg.BUILTIN:
+        assert any(line.split()[0] == name for line in lines)
+
+
+def test_cli_show_prints_every_key_with_unit_and_origin(tmp_path):
+    r = sphale("show", "fake", "--set", "jet.speed=12", fake=True)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    assert "rho0 = 1000.0" in out and "[kg/m^3]" in out and "(default)" in out
+    assert "dx = 0.1" in out and "(case file)" in out
+    assert "speed = 12" in out and "(--set)" in out
+    assert "snapshot_every = 0.02" in out
+    for key in ("fluid.c0", "scheme.riemann", "time.integrator", "dual_time.tol", "neighbours.skin",
+                "output.checkpoint_every_seconds", "jet.inlet_height"):
+        assert f"{key.split('.')[1]} =" in out, key
+    # the output is itself a valid case file that loads to the same configuration
+    p = write(tmp_path, out, "shown.toml")
+    assert tomllib.loads(out)["jet"]["speed"] == 12
+    assert load_case(p) == load_case("fake", ["jet.speed=12"])
