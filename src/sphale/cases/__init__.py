@@ -41,7 +41,8 @@ BUILTIN = {name: mod for name, mod in _ALL_BUILTIN.items() if (_HERE / f"{mod}.p
 # user cases: name -> (module or importable module name, TOML path or None)
 _USER: dict[str, tuple[ModuleType | str, Path | None]] = {}
 
-_NOT_TEMPLATES = {"base", "__init__", "lattice"}
+# template modules under sphale.cases (others there are helpers: base, lattice, ...)
+_TEMPLATE_MODULES = set(_ALL_BUILTIN.values()) | {"generic"}
 
 
 def register_case(name: str, module: ModuleType | str, toml: str | Path | None = None) -> None:
@@ -86,8 +87,7 @@ def describe(name: str) -> str:
 
 
 def _templates() -> list[str]:
-    mods = sorted(p.stem for p in _HERE.glob("*.py") if p.stem not in _NOT_TEMPLATES
-                  and not p.stem.startswith("_"))
+    mods = sorted(m for m in _TEMPLATE_MODULES if (_HERE / f"{m}.py").exists())
     return case_names() + [m for m in mods if m not in BUILTIN.values()]
 
 
@@ -105,7 +105,7 @@ def get_case_module(template: str) -> ModuleType:
         module = _USER[template][0]
         return module if isinstance(module, ModuleType) else importlib.import_module(module)
     stem = BUILTIN.get(template, template)
-    if stem.isidentifier() and stem not in _NOT_TEMPLATES and (_HERE / f"{stem}.py").exists():
+    if stem in _TEMPLATE_MODULES and (_HERE / f"{stem}.py").exists():
         return importlib.import_module(f"{__name__}.{stem}")
     if "." in template:
         try:

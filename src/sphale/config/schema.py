@@ -53,7 +53,7 @@ Vec = tuple[float, ...]
 # Core sections
 # ---------------------------------------------------------------------------
 class CaseSection(Section):
-    name: str = F("unnamed", "", "case name: default output folder runs/<name>")
+    name: str = F("unnamed", "", "case name: default output folder runs/NAME")
     template: str = F("generic", "", "case module that builds the particles: a built-in case "
                       "or module name (jet-plate, taylor_green, ...), 'generic' (built from the "
                       "[[fluid_blocks]], [[walls]], ... sections), or an importable module path")
