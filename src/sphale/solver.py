@@ -13,10 +13,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .boundaries.ghosts import Boundaries, _update_ghost_gradients, _update_ghosts, make_ghosts
+from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .fluxes.sph_ale import _interact_sph_ale
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import build_neighbours, cell_order
 from .particles.arrays import FLUID, ParticleArrays
+from .physics.eos import tait_rho
 from .physics.variables import MOTION_NAMES, _update_primitives
 from .reconstruction.gradients import _interact_gradients
 from .reconstruction.limiters import LIMITER_NAMES
@@ -55,6 +57,7 @@ class Work:
     det_m: np.ndarray
     y0: dict
     k: dict
+    m_in: np.ndarray  # per stage: fluid mass rate received from inlet buffer particles
 
     @classmethod
     def allocate(cls, dim, cap, stages):
@@ -64,6 +67,7 @@ class Work:
             y0={"x": f((dim, cap)), "w": f((1, cap)), "m": f((1, cap)), "mv": f((dim, cap))},
             k={"x": f((stages, dim, cap)), "w": f((stages, 1, cap)), "m": f((stages, 1, cap)),
                "mv": f((stages, dim, cap))},
+            m_in=f((stages, cap)),
         )
 
 
@@ -134,6 +138,22 @@ class Solver:
         if self.work is None or self.work.shepard.size < pa.capacity:
             self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
 
+    def open_boundaries(self, state: State) -> bool:
+        """Inlets, outlets, wall safety net, between steps. True when the particle set changed."""
+        pa = state.particles
+        c = state.counters
+        changed = False
+        if self.bnd.inlets:
+            moved = state.t - c.get("inlet_t", 0.0)
+            c["inlet_t"] = state.t
+            rho_in = tait_rho(self.p0, self.rho0, self.c0, self.gamma, self.p0)
+            changed |= apply_inlets(pa, self.bnd.inlets, c, self.dx, self.h0, rho_in, self.p0, moved)
+        if self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None:
+            changed |= apply_outlets(pa, self.bnd, c)
+        if self.bnd.walls:
+            changed |= enforce_walls(pa, self.bnd.walls, c) > 0
+        return changed
+
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
         n = pa.n_real
         disp2 = ((pa.x[:, :n] - pa.x_ref[:, :n]) ** 2).sum(axis=0)
@@ -167,7 +187,8 @@ class Solver:
         k = wk.k
         _interact_sph_ale(pa.n_real, self.kid, self.rs_id, self.lim_id, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.v0,
                           pa.kind, wk.grad_rho, wk.grad_v, self.nl.ptr, self.nl.idx, self.rho0, self.c0,
-                          self.gamma, self.p0, self.eta, self.gravity, k["w"][s, 0], k["m"][s, 0], k["mv"][s])
+                          self.gamma, self.p0, self.eta, self.gravity, k["w"][s, 0], k["m"][s, 0], k["mv"][s],
+                          wk.m_in[s])
         n = pa.n_real
         k["x"][s, :, :n] = pa.v0[:, :n]
 
@@ -187,7 +208,7 @@ class Solver:
         3. combine the rates with the weights b; 4. primitives; 5. case sampling.
         """
         pa = state.particles
-        if self.needs_rebuild(pa):
+        if self.open_boundaries(state) or self.needs_rebuild(pa):
             self.rebuild(state)
         n = pa.n_real
         wk = self.work
@@ -202,6 +223,8 @@ class Solver:
             self.rates(pa, s)
         for name, arr in fields.items():
             _combine(n, wk.y0[name], wk.k[name], tab.b, tab.stages, dt, arr)
+        if self.bnd.inlets:
+            state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, :n].sum(axis=1))
         self._update_primitives(pa)
         state.t += dt
         state.step += 1

@@ -38,6 +38,8 @@ class MirrorWall:
     normal: np.ndarray
     tangent: np.ndarray | None = None
     length: float = np.inf
+    #: push back fluid particles found just behind the wall (off for two-sided segments)
+    enforce: bool = True
 
     def signed_distance(self, x):
         return np.einsum("k,kn->n", self.normal, x - self.point[:, None])
@@ -63,7 +65,7 @@ def segment_wall(start, end, fluid_side=None) -> list[MirrorWall]:
         if np.dot(np.asarray(fluid_side, float) - start, n) < 0:
             n = -n
         return [MirrorWall(start, n, t, length)]
-    return [MirrorWall(start, n, t, length), MirrorWall(start, -n, t, length)]
+    return [MirrorWall(start, n, t, length, False), MirrorWall(start, -n, t, length, False)]
 
 
 def box_walls(lo, hi) -> list[MirrorWall]:
@@ -104,6 +106,7 @@ class Boundaries:
     walls: list = field(default_factory=list)  # MirrorWall
     inlets: list = field(default_factory=list)
     outlets: list = field(default_factory=list)  # (lo, hi) boxes: particles inside are removed
+    half_spaces: list = field(default_factory=list)  # (point, normal): particles with (x-point).normal > 0 removed
     domain: tuple | None = None  # (lo, hi): particles outside are removed
 
 

@@ -2,7 +2,7 @@
 import numpy as np
 
 from ..particles.arrays import FLUID, ParticleArrays
-from ..physics.eos import tait_rho
+from ..physics.eos import tait_rho_array
 
 
 def lattice(lo, hi, dx):
@@ -19,7 +19,7 @@ def particles_from_pressure(cfg, x, v, p, kind=FLUID, capacity=None) -> Particle
     dim = x.shape[0]
     dx = float(cfg.discretisation.dx)
     fl = cfg.fluid
-    rho = tait_rho(np.asarray(p, float), float(fl.rho0), float(fl.c0), float(fl.gamma), float(fl.p0))
+    rho = tait_rho_array(p, float(fl.rho0), float(fl.c0), float(fl.gamma), float(fl.p0))
     n = x.shape[1]
     pa = ParticleArrays.empty(dim, capacity or int(1.3 * n) + 64)
     pa.add(x, v, dx**dim, rho, p, float(cfg.discretisation.h_over_dx) * dx, kind=kind)

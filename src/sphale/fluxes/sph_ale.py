@@ -18,7 +18,7 @@ The pair term is computed so that it is *bitwise* antisymmetric (i <-> j gives
 the exact negative): with a pair-symmetric h_ij, total mass and momentum are
 conserved to round-off.
 """
-from .._numba import pnjit, prange
+from .._numba import njit, pnjit, prange
 from ..kernels import kernel_fac
 from ..physics.eos import tait_p, tait_rho
 from ..reconstruction.limiters import limited_slope
@@ -27,16 +27,32 @@ from ..riemann import riemann_solve
 FLUID = 0
 
 
+@njit(inline="always")
+def _muscl_component(lim_id, grad, a, i, j, phi_i, phi_j, e0, e1, e2, dim):
+    """Limited extrapolations (phi_L, phi_R) of component a to the midpoint of the pair."""
+    delta = phi_j - phi_i
+    s_i = grad[a, 0, i] * e0
+    s_j = grad[a, 0, j] * e0
+    if dim > 1:
+        s_i += grad[a, 1, i] * e1
+        s_j += grad[a, 1, j] * e1
+    if dim > 2:
+        s_i += grad[a, 2, i] * e2
+        s_j += grad[a, 2, j] * e2
+    return phi_i + 0.5 * limited_slope(lim_id, s_i, delta), phi_j - 0.5 * limited_slope(lim_id, s_j, delta)
+
+
 @pnjit
 def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
                       grad_rho, grad_v, ptr, idx, rho0, c0, gamma, p0, eta, gravity,
-                      dw, dm, dmv):
+                      dw, dm, dmv, dm_in):
     dim = x.shape[0]
     for i in prange(n_real):
         if kind[i] != FLUID:
             # inlet buffer: state imposed, moves with v0
             dw[i] = 0.0
             dm[i] = 0.0
+            dm_in[i] = 0.0
             for a in range(dim):
                 dmv[a, i] = 0.0
             continue
@@ -44,6 +60,7 @@ def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
         rhoi = rho[i]
         acc_w = 0.0
         acc_m = 0.0
+        acc_m_in = 0.0  # the part exchanged with inlet buffer particles (mass balance)
         acc_q0 = 0.0
         acc_q1 = 0.0
         acc_q2 = 0.0
@@ -79,29 +96,12 @@ def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
                 s_j += grad_rho[2, j] * e2
             rho_l = rhoi + 0.5 * limited_slope(lim_id, s_i, delta)
             rho_r = rho[j] - 0.5 * limited_slope(lim_id, s_j, delta)
-            vl0 = vl1 = vl2 = 0.0
-            vr0 = vr1 = vr2 = 0.0
-            for a in range(dim):
-                delta = v[a, j] - v[a, i]
-                s_i = grad_v[a, 0, i] * e0
-                s_j = grad_v[a, 0, j] * e0
-                if dim > 1:
-                    s_i += grad_v[a, 1, i] * e1
-                    s_j += grad_v[a, 1, j] * e1
-                if dim > 2:
-                    s_i += grad_v[a, 2, i] * e2
-                    s_j += grad_v[a, 2, j] * e2
-                val_l = v[a, i] + 0.5 * limited_slope(lim_id, s_i, delta)
-                val_r = v[a, j] - 0.5 * limited_slope(lim_id, s_j, delta)
-                if a == 0:
-                    vl0 = val_l
-                    vr0 = val_r
-                elif a == 1:
-                    vl1 = val_l
-                    vr1 = val_r
-                else:
-                    vl2 = val_l
-                    vr2 = val_r
+            vl0, vr0 = _muscl_component(lim_id, grad_v, 0, i, j, v[0, i], v[0, j], e0, e1, e2, dim)
+            vl1 = vr1 = vl2 = vr2 = 0.0
+            if dim > 1:
+                vl1, vr1 = _muscl_component(lim_id, grad_v, 1, i, j, v[1, i], v[1, j], e0, e1, e2, dim)
+            if dim > 2:
+                vl2, vr2 = _muscl_component(lim_id, grad_v, 2, i, j, v[2, i], v[2, j], e0, e1, e2, dim)
             p_l = tait_p(rho_l, rho0, c0, gamma, p0)
             p_r = tait_p(rho_r, rho0, c0, gamma, p0)
             u_l = vl0 * n0 + vl1 * n1 + vl2 * n2
@@ -109,12 +109,14 @@ def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
             p_s, u_s = riemann_solve(rs_id, rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0, eta)
             rho_e = tait_rho(p_s, rho0, c0, gamma, p0)
             # interface moves with the pair midpoint
-            v0n = 0.0
-            dv0g = 0.0
-            for a in range(dim):
-                na = n0 if a == 0 else (n1 if a == 1 else n2)
-                v0n += 0.5 * (v0[a, i] + v0[a, j]) * na
-                dv0g += (v0[a, j] - v0[a, i]) * na
+            v0n = 0.5 * (v0[0, i] + v0[0, j]) * n0
+            dv0g = (v0[0, j] - v0[0, i]) * n0
+            if dim > 1:
+                v0n += 0.5 * (v0[1, i] + v0[1, j]) * n1
+                dv0g += (v0[1, j] - v0[1, i]) * n1
+            if dim > 2:
+                v0n += 0.5 * (v0[2, i] + v0[2, j]) * n2
+                dv0g += (v0[2, j] - v0[2, i]) * n2
             # tangential velocity upwinded with respect to the moving interface
             if u_s >= v0n:
                 t0 = vl0 - u_l * n0
@@ -129,6 +131,8 @@ def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
             ve2 = u_s * n2 + t2
             mflux = rho_e * (u_s - v0n) * gn  # rho_E (v_E - v0_ij) . gradW
             acc_m += wj * mflux
+            if kind[j] == 1:
+                acc_m_in += wj * mflux
             acc_q0 += wj * (ve0 * mflux + p_s * gn * n0)
             acc_q1 += wj * (ve1 * mflux + p_s * gn * n1)
             acc_q2 += wj * (ve2 * mflux + p_s * gn * n2)
@@ -137,6 +141,7 @@ def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
         mi = wi * rhoi
         dw[i] = wi * acc_w
         dm[i] = -2.0 * wi * acc_m
+        dm_in[i] = -2.0 * wi * acc_m_in
         dmv[0, i] = -2.0 * wi * acc_q0 + mi * gravity[0]
         if dim > 1:
             dmv[1, i] = -2.0 * wi * acc_q1 + mi * gravity[1]

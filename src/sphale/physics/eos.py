@@ -7,19 +7,35 @@ r"""Tait equation of state (weakly compressible, barotropic).
 
 Point functions, compiled; they work on scalars and, being plain arithmetic, on arrays.
 """
+import numpy as np
+
 from .._numba import njit
+
+
+@njit
+def _pow_ratio(r, e):
+    # r**e with multiplications for the usual exponents of water (gamma = 7: e = 7 and 3);
+    # pow() costs several times a pair's whole flux arithmetic
+    if e == 7.0:
+        r2 = r * r
+        return r2 * r2 * r2 * r
+    if e == 3.0:
+        return r * r * r
+    if e == 1.0:
+        return r
+    return r**e
 
 
 @njit
 def tait_p(rho, rho0, c0, gamma, p0):
     """Pressure p(rho)."""
-    return rho0 * c0 * c0 / gamma * ((rho / rho0) ** gamma - 1.0) + p0
+    return rho0 * c0 * c0 / gamma * (_pow_ratio(rho / rho0, gamma) - 1.0) + p0
 
 
 @njit
 def tait_c(rho, rho0, c0, gamma):
     """Sound speed c(rho) = sqrt(dp/drho)."""
-    return c0 * (rho / rho0) ** (0.5 * (gamma - 1.0))
+    return c0 * _pow_ratio(rho / rho0, 0.5 * (gamma - 1.0))
 
 
 @njit
@@ -33,4 +49,10 @@ def tait_rho(p, rho0, c0, gamma, p0):
     arg = 1.0 + gamma * (p - p0) / (rho0 * c0 * c0)
     if arg < 1e-12:
         arg = 1e-12
+    return rho0 * arg ** (1.0 / gamma)
+
+
+def tait_rho_array(p, rho0, c0, gamma, p0):
+    """NumPy version of :func:`tait_rho` for arrays (set-up code, not hot loops)."""
+    arg = np.maximum(1.0 + gamma * (np.asarray(p, float) - p0) / (rho0 * c0 * c0), 1e-12)
     return rho0 * arg ** (1.0 / gamma)

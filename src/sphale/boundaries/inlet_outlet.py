@@ -1,0 +1,156 @@
+"""Inlets (buffers of lattice particles at an imposed velocity) and outlets (removal).
+
+Inlet: a box buffer, at least one support radius thick, filled with rows of
+particles of kind INLET that move at the imposed velocity with imposed fields.
+A buffer particle that crosses the downstream face (the inlet section) becomes
+fluid; each time the upstream row has moved by dx a new row is spawned behind it.
+The position of the upstream row is kept in the state counters, so the inlet is
+a deterministic function of the checkpoint.
+
+Outlet: fluid particles inside an outlet box, or outside the domain box, are
+removed; their mass is added to ``counters["mass_out"]``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..particles.arrays import FLUID, INLET
+
+
+@dataclass(frozen=True)
+class InletBox:
+    lo: np.ndarray
+    hi: np.ndarray
+    velocity: np.ndarray
+
+    @property
+    def axis(self) -> int:
+        return int(np.argmax(np.abs(self.velocity)))
+
+    @property
+    def sign(self) -> float:
+        return float(np.sign(self.velocity[self.axis]))
+
+    @property
+    def section(self) -> float:
+        """Coordinate (along the axis) of the downstream face."""
+        return float(self.hi[self.axis] if self.sign > 0 else self.lo[self.axis])
+
+    def upstream_start(self, dx) -> float:
+        """Axis coordinate of the most upstream row of the initial buffer."""
+        return float(self.lo[self.axis] + 0.5 * dx if self.sign > 0 else self.hi[self.axis] - 0.5 * dx)
+
+    def cross_section(self, dx) -> np.ndarray:
+        """Lattice points of one row (dim, n) with the axis coordinate set to 0."""
+        dim = self.lo.size
+        axes = []
+        for k in range(dim):
+            if k == self.axis:
+                axes.append(np.zeros(1))
+            else:
+                m = max(int(round((self.hi[k] - self.lo[k]) / dx)), 1)
+                axes.append(self.lo[k] + dx * (np.arange(m) + 0.5))
+        g = np.meshgrid(*axes, indexing="ij")
+        return np.stack([a.ravel() for a in g])
+
+    def rows(self, dx) -> np.ndarray:
+        """Initial buffer: every row from the upstream one to the inlet section."""
+        n_rows = max(int(round((self.hi[self.axis] - self.lo[self.axis]) / dx)), 1)
+        row = self.cross_section(dx)
+        start = self.upstream_start(dx)
+        out = []
+        for r in range(n_rows):
+            x = row.copy()
+            x[self.axis] = start + self.sign * r * dx
+            out.append(x)
+        return np.concatenate(out, axis=1)
+
+
+def apply_inlets(pa, inlets, counters, dx, h, rho, p, dt_moved) -> bool:
+    """Convert the buffer particles past the inlet section to fluid, spawn new rows.
+
+    ``dt_moved`` is the time since the last call (the rows moved by |v| dt_moved).
+    Returns True when the particle set changed.
+    """
+    changed = False
+    n = pa.n_real
+    for k, inlet in enumerate(inlets):
+        ax, sg = inlet.axis, inlet.sign
+        key = f"inlet{k}_upstream"
+        counters[key] = counters.get(key, inlet.upstream_start(dx)) + sg * abs(inlet.velocity[ax]) * dt_moved
+        # buffer particles past the inlet section become fluid
+        is_in = pa.kind[:n] == INLET
+        # which inlet a buffer particle belongs to: inside its lateral extent
+        lateral = np.ones(n, dtype=bool)
+        for d in range(pa.dim):
+            if d != ax:
+                lateral &= (pa.x[d, :n] >= inlet.lo[d]) & (pa.x[d, :n] <= inlet.hi[d])
+        past = is_in & lateral & (sg * (pa.x[ax, :n] - inlet.section) > 0.0)
+        if past.any():
+            pa.kind[:n][past] = FLUID
+            counters["mass_in"] = counters.get("mass_in", 0.0) + float(pa.m[:n][past].sum())
+            changed = True
+        # spawn rows behind the upstream one while there is room in the buffer
+        row = inlet.cross_section(dx)
+        start = inlet.upstream_start(dx)
+        while sg * (counters[key] - start) >= dx * (1.0 - 1e-9):
+            counters[key] -= sg * dx
+            x = row.copy()
+            x[ax] = counters[key]
+            nr = x.shape[1]
+            vel = np.repeat(inlet.velocity[:, None], nr, axis=1)
+            pa.add(x, vel, dx**pa.dim, rho, p, h, kind=INLET)
+            changed = True
+        n = pa.n_real
+    return changed
+
+
+def apply_outlets(pa, bnd, counters) -> bool:
+    """Remove fluid particles inside outlets or outside the domain box. Returns True if any."""
+    n = pa.n_real
+    x = pa.x[:, :n]
+    gone = np.zeros(n, dtype=bool)
+    for lo, hi in bnd.outlets:
+        gone |= np.all((x >= lo[:, None]) & (x <= hi[:, None]), axis=0)
+    for point, normal in bnd.half_spaces:
+        gone |= np.einsum("k,kn->n", normal, x - point[:, None]) > 0.0
+    if bnd.domain is not None:
+        lo, hi = bnd.domain
+        gone |= ~np.all((x >= lo[:, None]) & (x <= hi[:, None]), axis=0)
+    gone &= pa.kind[:n] == FLUID
+    if not gone.any():
+        return False
+    counters["mass_out"] = counters.get("mass_out", 0.0) + float(pa.m[:n][gone].sum())
+    counters["n_removed"] = counters.get("n_removed", 0.0) + float(gone.sum())
+    pa.keep(~gone)
+    return True
+
+
+def enforce_walls(pa, walls, counters) -> int:
+    """Safety net: a fluid particle found behind a wall is mirrored back (normal velocity reversed).
+
+    Counted in ``counters["wall_crossings"]``: a healthy run keeps it at 0.
+    """
+    n = pa.n_real
+    total = 0
+    for wall in walls:
+        if not wall.enforce:
+            continue
+        x = pa.x[:, :n]
+        d = wall.signed_distance(x)
+        # only the part of the plane the wall covers, and only just behind it (not the far side of a thin plate)
+        behind = (d < 0.0) & (d > -0.5 * float(pa.h[:n].max())) & wall.covers(x, 0.0) & (pa.kind[:n] == FLUID)
+        if not behind.any():
+            continue
+        idx = np.flatnonzero(behind)
+        nrm = wall.normal[:, None]
+        pa.x[:, idx] -= 2.0 * d[idx] * nrm
+        vn = np.einsum("k,kn->n", wall.normal, pa.v[:, idx])
+        pa.v[:, idx] -= 2.0 * np.minimum(vn, 0.0) * nrm
+        pa.mv[:, idx] = pa.m[idx] * pa.v[:, idx]
+        total += idx.size
+    if total:
+        counters["wall_crossings"] = counters.get("wall_crossings", 0.0) + total
+    return total
