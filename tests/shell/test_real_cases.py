@@ -73,8 +73,11 @@ def test_user_toml_water_column(tmp_path):
 @needs["jet-plate"]
 def test_example_sweep_jet_speed(tmp_path):
     r = subprocess.run([sys.executable, str(ROOT / "examples/sweep_jet_speed.py"), "--speeds",
-                        "5", "10", "--dx", "0.01", "--t-end", "2e-4"],
+                        "5", "10", "--dx", "0.01", "--t-end", "4e-4", "--average-from", "0"],
                        cwd=tmp_path, env=env(), capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.strip().splitlines()
-    assert len(lines) == 3
+    assert len(lines) == 3 and lines[0].split()[:3] == ["U", "[m/s]", "cp0"]
+    for line, speed in zip(lines[1:], (5, 10)):
+        cols = line.split()
+        assert float(cols[0]) == speed and np.isfinite(float(cols[1]))

@@ -250,7 +250,6 @@ def describe_config(loaded: Loaded) -> str:
 
     cfg = loaded.config
     before = loaded.validated.flat()
-    source_of = _source_lookup(loaded.sources)
     rows: list[tuple[str, str, str]] = []  # (header or "", assignment, comment)
     current = None
     for key, value, info in walk(cfg):
@@ -267,12 +266,10 @@ def describe_config(loaded: Loaded) -> str:
         leaf = parts[-1]
         if key not in before or before.get(key) != value:
             origin = "derived"
-        else:
+        else:  # keys no layer names explicitly are schema defaults
             src = loaded.sources.get(key)
             origin = ("default" if src in (None, "defaults") else
                       "--set" if src == "from --set" else "case file")
-            if src is None and source_of(key):
-                origin = "case file" if source_of(key).startswith("in ") else "default"
         unit = unit_of(info)
         rule = allowed(info)
         comment = f"[{unit}] " if unit else ""
