@@ -38,6 +38,18 @@ def test_show_every_builtin_case(name):
     assert "dx = " in r.stdout and "c0 = " in r.stdout and "t_end = " in r.stdout
 
 
+@pytest.mark.parametrize("name", sorted(reg.BUILTIN))
+def test_every_builtin_case_runs_two_steps(name, tmp_path):
+    r = sphale("run", name, "--out", tmp_path, "--quiet", "--set", "time.max_steps=2",
+               "output.vtk=false")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["steps"] == 2 and summary["status"] == "max_steps"
+    assert not (tmp_path / "snapshots").exists()
+    ck = read_checkpoint(tmp_path / "checkpoint.h5")
+    assert ck.step == 2 and ck.case_name == name
+
+
 @needs["taylor-green"]
 def test_taylor_green_interrupted_and_resumed_is_identical(tmp_path):
     full, part = tmp_path / "full", tmp_path / "part"
