@@ -17,6 +17,7 @@ from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .fluxes.sph_ale import _interact_sph_ale
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import build_neighbours, cell_order
+from .neighbours.cell_list import close_pairs
 from .particles.arrays import FLUID, ParticleArrays
 from .physics.eos import tait_rho
 from .physics.variables import MOTION_NAMES, _update_primitives
@@ -135,6 +136,7 @@ class Solver:
         make_ghosts(pa, self.bnd, r_g)
         self._sync_ghosts(pa)
         self.nl = build_neighbours(pa.x_ref, pa.h, pa.n_real, pa.n_total, KAPPA, self.skin)
+        self.pairs = self.nl
         if self.work is None or self.work.shepard.size < pa.capacity:
             self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
 
@@ -154,6 +156,14 @@ class Solver:
             changed |= enforce_walls(pa, self.bnd.walls, c) > 0
         return changed
 
+    def select_pairs(self, pa: ParticleArrays, dt: float) -> None:
+        """The pairs that can interact during a step of length dt (a sub-list of the Verlet list)."""
+        self._sync_ghosts(pa)
+        n = pa.n_real
+        vmax = float(np.sqrt((pa.v0[:, :n] ** 2).sum(axis=0)).max(initial=0.0))
+        margin = 2.2 * dt * vmax + 1e-9 * self.h0
+        self.pairs = close_pairs(self.nl, pa.x, pa.h, KAPPA, min(margin, self.skin))
+
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
         n = pa.n_real
         disp2 = ((pa.x[:, :n] - pa.x_ref[:, :n]) ** 2).sum(axis=0)
@@ -170,23 +180,23 @@ class Solver:
 
     def gradients(self, pa):
         wk = self.work
-        _interact_gradients(pa.n_real, self.kid, pa.x, pa.h, pa.w, pa.rho, pa.v, self.nl.ptr, self.nl.idx,
+        _interact_gradients(pa.n_real, self.kid, pa.x, pa.h, pa.w, pa.rho, pa.v, self.pairs.ptr, self.pairs.idx,
                             self.det_min, wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.det_m)
         _update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, wk.grad_rho, wk.grad_v)
 
     def rates(self, pa, s: int) -> None:
         """Stage ``s`` rates dPsi/dt = -H(Psi) into ``work.k[...][s]``.
 
-        1. primitives from conserved variables; 2. ghosts from their sources;
-        3. renormalised gradients (MUSCL pass 1); 4. Riemann fluxes (MUSCL pass 2).
+        The primitives must be up to date (the stage combination computes them).
+        1. ghosts from their sources; 2. renormalised gradients (MUSCL pass 1);
+        3. Riemann fluxes (MUSCL pass 2).
         """
         wk = self.work
-        self._update_primitives(pa)
         self._sync_ghosts(pa)
         self.gradients(pa)
         k = wk.k
         _interact_sph_ale(pa.n_real, self.kid, self.rs_id, self.lim_id, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.v0,
-                          pa.kind, wk.grad_rho, wk.grad_v, self.nl.ptr, self.nl.idx, self.rho0, self.c0,
+                          pa.kind, wk.grad_rho, wk.grad_v, self.pairs.ptr, self.pairs.idx, self.rho0, self.c0,
                           self.gamma, self.p0, self.eta, self.gravity, k["w"][s, 0], k["m"][s, 0], k["mv"][s],
                           wk.m_in[s])
         n = pa.n_real
@@ -199,6 +209,14 @@ class Solver:
 
     def _fields(self, pa):
         return {"x": pa.x, "w": pa.w[None, :], "m": pa.m[None, :], "mv": pa.mv}
+
+    def _combine(self, pa, coefs, n_k, dt):
+        """Stage or final state Psi0 + dt sum_l coefs[l] K_l, with its primitives."""
+        wk = self.work
+        y0, k = wk.y0, wk.k
+        _combine(pa.n_real, y0["x"], y0["w"], y0["m"], y0["mv"], k["x"], k["w"], k["m"], k["mv"], coefs, n_k, dt,
+                 pa.x, pa.w[None, :], pa.m[None, :], pa.mv, pa.kind, pa.rho, pa.v, pa.v0, pa.p, self.motion_id,
+                 self.rho0, self.c0, self.gamma, self.p0)
 
     def step(self, state: State, dt: float) -> StepStatus:
         """One explicit Runge-Kutta step.
@@ -216,16 +234,15 @@ class Solver:
         fields = self._fields(pa)
         for name, arr in fields.items():
             wk.y0[name][:, :n] = arr[:, :n]
+        self._update_primitives(pa)
+        self.select_pairs(pa, dt)
         for s in range(tab.stages):
             if s > 0:
-                for name, arr in fields.items():
-                    _combine(n, wk.y0[name], wk.k[name], tab.a[s], s, dt, arr)
+                self._combine(pa, tab.a[s], s, dt)
             self.rates(pa, s)
-        for name, arr in fields.items():
-            _combine(n, wk.y0[name], wk.k[name], tab.b, tab.stages, dt, arr)
+        self._combine(pa, tab.b, tab.stages, dt)
         if self.bnd.inlets:
             state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, :n].sum(axis=1))
-        self._update_primitives(pa)
         state.t += dt
         state.step += 1
         on_step = getattr(self.case, "on_step", None)

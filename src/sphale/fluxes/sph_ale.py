@@ -18,6 +18,8 @@ The pair term is computed so that it is *bitwise* antisymmetric (i <-> j gives
 the exact negative): with a pair-symmetric h_ij, total mass and momentum are
 conserved to round-off.
 """
+import math
+
 from .._numba import njit, pnjit, prange
 from ..kernels import kernel_fac
 from ..physics.eos import tait_p, tait_rho
@@ -70,7 +72,7 @@ def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
             e0 = x[0, j] - x[0, i]
             e1 = (x[1, j] - x[1, i]) if dim > 1 else 0.0
             e2 = (x[2, j] - x[2, i]) if dim > 2 else 0.0
-            r = (e0 * e0 + e1 * e1 + e2 * e2) ** 0.5
+            r = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
             if r == 0.0:
                 continue
             hij = 0.5 * (hi + h[j])

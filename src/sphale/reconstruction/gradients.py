@@ -10,6 +10,8 @@ The same pass gathers the two support diagnostics of the method:
 :math:`b_i = \sum_j \omega_j \nabla_i W_{ij}` (zero for a full homogeneous
 support) and the Shepard sum :math:`S_i = \sum_j \omega_j W_{ij} + \omega_i W(0)`.
 """
+import math
+
 from .._numba import pnjit, prange
 from ..kernels import kernel_fac, kernel_w
 
@@ -37,7 +39,7 @@ def _interact_gradients(n_real, kid, x, h, w, rho, v, ptr, idx, det_min,
             d0 = xi0 - x[0, j]
             d1 = xi1 - x[1, j] if dim > 1 else 0.0
             d2 = xi2 - x[2, j] if dim > 2 else 0.0
-            r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+            r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             hij = 0.5 * (hi + h[j])
             fac = kernel_fac(kid, r, hij, dim)
             if fac == 0.0:

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._numba import pnjit, prange
+from .._numba import njit, pnjit, prange
+from ..physics.variables import primitives_of
 
 
 @dataclass(frozen=True)
@@ -48,13 +49,25 @@ add_scheme(Tableau(
 ))
 
 
+@njit(inline="always")
+def _axpy(i, y0, ks, coefs, n_k, dt, out):
+    for c in range(y0.shape[0]):
+        acc = 0.0
+        for l in range(n_k):
+            acc += coefs[l] * ks[l, c, i]
+        out[c, i] = y0[c, i] + dt * acc
+
+
 @pnjit
-def _combine(n, y0, ks, coefs, n_k, dt, out):
-    """out[:, i] = y0[:, i] + dt * sum_{l < n_k} coefs[l] * ks[l, :, i] for i < n."""
-    nc = y0.shape[0]
+def _combine(n, y0_x, y0_w, y0_m, y0_mv, k_x, k_w, k_m, k_mv, coefs, n_k, dt, x, w, m, mv,
+             kind, rho, v, v0, p, motion_id, rho0, c0, gamma, p0):
+    """Psi_i = Psi0_i + dt sum_{l < n_k} coefs[l] K_l,i for i < n, then the primitives of i.
+
+    One fused pass (a parallel region costs ~0.1 ms to launch on a loaded machine).
+    """
     for i in prange(n):
-        for c in range(nc):
-            acc = 0.0
-            for l in range(n_k):
-                acc += coefs[l] * ks[l, c, i]
-            out[c, i] = y0[c, i] + dt * acc
+        _axpy(i, y0_x, k_x, coefs, n_k, dt, x)
+        _axpy(i, y0_w, k_w, coefs, n_k, dt, w)
+        _axpy(i, y0_m, k_m, coefs, n_k, dt, m)
+        _axpy(i, y0_mv, k_mv, coefs, n_k, dt, mv)
+        primitives_of(i, kind, w[0], m[0], mv, rho, v, v0, p, motion_id, rho0, c0, gamma, p0)

@@ -1,0 +1,244 @@
+r"""2D plane jet impinging on a flat plate (the thesis case, CASES.md case J).
+
+A jet of width B and speed U leaves an inlet at height H = 3B and hits a plate
+of half length L = 4B at y = 0 (rotated by ``jet.angle`` about the stagnation
+point for an oblique impact). Wall pressure is sampled on probes every dx along
+the plate (kernel-Shepard of the fluid pressure), binned and time-averaged from
+``jet.average_from``; the time-mean Cp is compared with the free-streamline
+theory of :mod:`sphale.cases.jet_theory` (Michell 1890, Milne-Thomson).
+
+Metrics (CASES.md): e_cp, cp_fluct, force_ratio, cp0, mass_balance, disorder.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..boundaries.ghosts import Boundaries, segment_wall
+from ..boundaries.inlet_outlet import InletBox
+from ..boundaries.sampling import shepard_at
+from ..kernels import KAPPA
+from ..particles.arrays import FLUID, INLET
+from . import jet_theory
+from .lattice import lattice, particles_from_pressure
+
+NAME = "jet-plate"
+DESCRIPTION = "2D jet impinging on a flat plate vs free-streamline theory (the thesis case)"
+
+#: the pre-filled jet column stops this far above the plate (in B): the front lands at t = B/U
+PREFILL_GAP = 1.0
+
+
+def resolve(cfg):
+    j = cfg.jet
+    b, u = j.width, j.speed
+    upd = {}
+    if cfg.fluid.c0 is None:
+        upd["fluid.c0"] = 10.0 * u
+    if cfg.discretisation.dx is None:
+        upd["discretisation.dx"] = b / 30.0
+    if cfg.time.t_end is None:
+        upd["time.t_end"] = 30.0 * b / u
+    if j.inlet_height is None:
+        upd["jet.inlet_height"] = 3.0 * b
+    if j.plate_half_length is None:
+        upd["jet.plate_half_length"] = 4.0 * b
+    if j.average_from is None:
+        upd["jet.average_from"] = 10.0 * b / u
+    return cfg.with_updates(upd) if upd else cfg
+
+
+def _geometry(cfg):
+    j = cfg.jet
+    theta = math.radians(j.angle)
+    tangent = np.array([math.cos(theta), math.sin(theta)])
+    normal = np.array([-tangent[1], tangent[0]])  # into the fluid (upwards for angle 0)
+    dx = float(cfg.discretisation.dx)
+    h = float(cfg.discretisation.h_over_dx) * dx
+    skin = float(cfg.neighbours.skin) * KAPPA * h
+    n_rows = int(math.ceil((KAPPA * h + skin) / dx)) + 1  # buffer at least one support radius thick
+    return j.width, j.speed, j.inlet_height, j.plate_half_length, tangent, normal, dx, h, n_rows
+
+
+def _inlet(cfg):
+    b, u, height, _, _, _, dx, _, n_rows = _geometry(cfg)
+    return InletBox(np.array([-0.5 * b, height]), np.array([0.5 * b, height + n_rows * dx]), np.array([0.0, -u]))
+
+
+def make_particles(cfg):
+    b, u, height, _, _, _, dx, _, _ = _geometry(cfg)
+    inlet = _inlet(cfg)
+    xb = inlet.rows(dx)
+    xc = lattice([-0.5 * b, PREFILL_GAP * b], [0.5 * b, height], dx)
+    xc = xc[:, xc[1] < height]
+    x = np.concatenate([xc, xb], axis=1)
+    v = np.zeros_like(x)
+    v[1] = -u
+    pa = particles_from_pressure(cfg, x, v, np.full(x.shape[1], cfg.fluid.p0), capacity=8 * x.shape[1])
+    pa.kind[xc.shape[1] : pa.n_real] = INLET
+    return pa
+
+
+def boundaries(cfg):
+    b, _, height, half, tangent, normal, dx, _, n_rows = _geometry(cfg)
+    plate = segment_wall(-half * tangent, half * tangent, fluid_side=(0.0, height))
+    top = height + n_rows * dx + b
+    removal = [
+        (half * tangent, tangent),  # past the plate ends
+        (-half * tangent, -tangent),
+        (np.array([0.0, top]), np.array([0.0, 1.0])),  # splash above the inlet
+        (-b * normal, -normal),  # far below the plate (never, unless it leaks)
+    ]
+    return Boundaries(walls=plate, inlets=[_inlet(cfg)], half_spaces=removal)
+
+
+# ---------------------------------------------------------------------- sampling
+def _probes(cfg):
+    _, _, _, half, tangent, _, dx, _, _ = _geometry(cfg)
+    m = int(math.floor(half / dx + 1e-9))
+    s = dx * np.arange(-m, m + 1)
+    return s, tangent[:, None] * s[None, :]
+
+
+def init_case_state(state, solver):
+    s, _ = _probes(solver.cfg)
+    z = np.zeros
+    return {"cp_sum": z(s.size), "cp_sq": z(s.size), "n_samples": z(1), "force": z(2), "disorder": z(2),
+            "window": z(4)}  # window: t, fluid mass, mass_in, mass_out at the start of averaging
+
+
+def _fluid_mass(pa):
+    n = pa.n_real
+    return float(pa.m[:n][pa.kind[:n] == FLUID].sum())
+
+
+def sample_cp(state, solver):
+    """Instantaneous Cp on the plate probes."""
+    cfg = solver.cfg
+    pa = state.particles
+    n = pa.n_real
+    _, probes = _probes(cfg)
+    _, _, _, _, _, normal, _, h, _ = _geometry(cfg)
+    d = normal @ pa.x[:, :n]
+    cand = np.flatnonzero((pa.kind[:n] == FLUID) & (d < KAPPA * h * 1.01))
+    p, _ = shepard_at(probes, pa.x, pa.w, pa.p, pa.h, cand, solver.kid)
+    q = 0.5 * cfg.fluid.rho0 * cfg.jet.speed**2
+    return np.nan_to_num((p - cfg.fluid.p0) / q, nan=0.0)
+
+
+def on_step(state, solver):
+    cfg = solver.cfg
+    if state.t < cfg.jet.average_from:
+        return
+    cs = state.case_state
+    pa = state.particles
+    if cs["n_samples"][0] == 0:
+        c = state.counters
+        cs["window"][:] = (state.t, _fluid_mass(pa), c.get("mass_in", 0.0), c.get("mass_out", 0.0))
+    cp = sample_cp(state, solver)
+    cs["cp_sum"] += cp
+    cs["cp_sq"] += cp * cp
+    cs["n_samples"][0] += 1
+    dx = float(cfg.discretisation.dx)
+    f = float(cp.sum()) * dx * 0.5 / cfg.jet.width  # force / (rho U^2 B) = int Cp ds / (2B)
+    cs["force"] += (f, f * f)
+    # disorder: h |b_i| over fluid particles with a full support (Shepard sum close to 1)
+    n = pa.n_real
+    wk = solver.work
+    full = (pa.kind[:n] == FLUID) & (wk.shepard[:n] > 0.98)
+    if full.any():
+        hb = pa.h[:n][full] * np.sqrt((wk.b[:, :n][:, full] ** 2).sum(axis=0))
+        cs["disorder"] += (float(hb.mean()), 1.0)
+
+
+def _profile(state, solver):
+    cs = state.case_state
+    ns = max(cs["n_samples"][0], 1.0)
+    mean = cs["cp_sum"] / ns
+    std = np.sqrt(np.maximum(cs["cp_sq"] / ns - mean**2, 0.0))
+    s, _ = _probes(solver.cfg)
+    xb = s / solver.cfg.jet.width
+    theory = jet_theory.cp_plate(np.abs(xb)) if solver.cfg.jet.angle == 0 else np.full(xb.size, np.nan)
+    return xb, mean, std, theory
+
+
+def summary(state, solver):
+    cfg = solver.cfg
+    cs = state.case_state
+    c = state.counters
+    ns = cs["n_samples"][0]
+    out = {"n_samples": int(ns), "wall_crossings": int(c.get("wall_crossings", 0)),
+           "particles_removed": int(c.get("n_removed", 0))}
+    if ns == 0:
+        return out
+    xb, mean, std, theory = _profile(state, solver)
+    near = np.abs(xb) <= 2.0 + 1e-9
+    fmean = cs["force"][0] / ns
+    t0, m0, in0, out0 = cs["window"]
+    inflow = c.get("mass_in", 0.0) - in0
+    outflow = c.get("mass_out", 0.0) - out0
+    dm = _fluid_mass(state.particles) - m0
+    out.update({
+        "cp_fluct": float(std[near].mean()),
+        "force_ratio": float(fmean),
+        "force_fluct": float(np.sqrt(max(cs["force"][1] / ns - fmean**2, 0.0))),
+        "cp0": float(mean[np.argmin(np.abs(xb))]),
+        "mass_balance": float((inflow - outflow - dm) / inflow) if inflow > 0 else None,
+        "disorder": float(cs["disorder"][0] / cs["disorder"][1]) if cs["disorder"][1] else None,
+        "average_window_s": [float(t0), float(state.t)],
+    })
+    if cfg.jet.angle == 0:
+        out["e_cp"] = float(np.sqrt(np.mean((mean[near] - theory[near]) ** 2)))
+    return out
+
+
+def live_metric(state, solver):
+    cs = state.case_state
+    ns = cs["n_samples"][0]
+    if ns == 0:
+        return ("Cp(0)", float(sample_cp(state, solver)[len(cs["cp_sum"]) // 2]))
+    return ("mean Cp(0)", float(cs["cp_sum"][len(cs["cp_sum"]) // 2] / ns))
+
+
+# ---------------------------------------------------------------------- outputs
+def write_outputs(state, solver, out_dir):
+    out_dir = Path(out_dir)
+    xb, mean, std, theory = _profile(state, solver)
+    with open(out_dir / "plate_cp.csv", "w", newline="") as f:
+        wr = csv.writer(f)
+        wr.writerow(["x_over_B", "cp_mean", "cp_std", "cp_theory"])
+        for row in zip(xb, mean, std, theory):
+            wr.writerow([f"{v:.6g}" for v in row])
+    plot(out_dir)
+
+
+def read_profile(out_dir):
+    data = np.genfromtxt(Path(out_dir) / "plate_cp.csv", delimiter=",", names=True)
+    return data["x_over_B"], data["cp_mean"], data["cp_std"], data["cp_theory"]
+
+
+def plot(out_dir):
+    """Redraw cp.png from plate_cp.csv: time-mean Cp with its +-1 std band, and the theory."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xb, mean, std, theory = read_profile(out_dir)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.fill_between(xb, mean - std, mean + std, color="tab:blue", alpha=0.25, label="±1 std (time)")
+    ax.plot(xb, mean, color="tab:blue", lw=1.5, label="sphale, time mean")
+    if np.isfinite(theory).any():
+        xs = np.linspace(xb.min(), xb.max(), 801)
+        ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", lw=1.2, label="free-streamline theory")
+    ax.set_xlabel("x / B")
+    ax.set_ylabel("Cp = p / (ρ U² / 2)")
+    ax.set_xlim(xb.min(), xb.max())
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(Path(out_dir) / "cp.png", dpi=120)
+    plt.close(fig)
