@@ -263,7 +263,8 @@ def test_self_similar_star_and_far_states(rho_l, u_l, rho_r, u_r):
     p_s, u_s = exact_solve(rho_l, u_l, _p(rho_l), rho_r, u_r, _p(rho_r), RHO0, C0, GAMMA, P0)
     rho, u, p = sample_exact_solution(np.array([-5 * C0, u_s, 5 * C0]), rho_l, u_l, rho_r, u_r, RHO0, C0, GAMMA, P0)
     assert (rho[0], u[0]) == (rho_l, u_l) and (rho[2], u[2]) == (rho_r, u_r)
-    assert p[1] == p_s and u[1] == u_s
+    # the sampler evaluates the EOS with NumPy pow, the solver with the compiled fast path: same to round-off
+    assert p[1] == pytest.approx(p_s, rel=1e-13) and u[1] == pytest.approx(u_s, rel=1e-13, abs=1e-12)
 
 
 @pytest.mark.parametrize("rho_l,u_l,rho_r,u_r", [SAMPLE_CASES[1], SAMPLE_CASES[2], SAMPLE_CASES[3]])

@@ -99,14 +99,14 @@ def limited_slope(lim_id, s, delta):
         # 2 s d / (s + d), via the ratio t = smaller/larger in (0, 1]
         if abs(s) <= abs(delta):
             t = s / delta
-            return delta * (2.0 * t / (1.0 + t))
+            return 2.0 * s / (1.0 + t)  # = delta 2t/(1+t), without rounding s/delta back (subnormals)
         t = delta / s
         return delta * (2.0 / (1.0 + t))
     if lim_id == _VANALBADA:
         # s d (s + d) / (s^2 + d^2), via the same ratio
         if abs(s) <= abs(delta):
             t = s / delta
-            return delta * (t * (t + 1.0) / (t * t + 1.0))
+            return s * ((t + 1.0) / (t * t + 1.0))
         t = delta / s
         return delta * ((1.0 + t) / (1.0 + t * t))
     return 0.0  # NONE and unknown ids
