@@ -182,7 +182,8 @@ class Solver:
         wk = self.work
         _interact_gradients(pa.n_real, self.kid, pa.x, pa.h, pa.w, pa.rho, pa.v, self.pairs.ptr, self.pairs.idx,
                             self.det_min, wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.det_m)
-        _update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, wk.grad_rho, wk.grad_v)
+        _update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, self.gravity, self.rho0,
+                                self.c0, self.gamma, wk.grad_rho, wk.grad_v)
 
     def rates(self, pa, s: int) -> None:
         """Stage ``s`` rates dPsi/dt = -H(Psi) into ``work.k[...][s]``.
@@ -282,7 +283,12 @@ class Solver:
     def summary(self, state: State) -> dict:
         out = {"n_particles": int(state.particles.n_real), "n_ghosts": int(state.particles.n_ghost),
                "steps": int(state.step), "t": float(state.t)}
-        out.update(self.conservation(state))
+        cons = self.conservation(state)
+        open_system = bool(self.bnd.inlets or self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain)
+        if not open_system:
+            out["mass_drift"] = cons["mass_drift"]
+            if not self.bnd.walls and not self.gravity.any():
+                out["momentum_drift"] = cons["momentum_drift"]
         fn = getattr(self.case, "summary", None)
         if fn is not None:
             out.update(fn(state, self))

@@ -22,7 +22,7 @@ import numpy as np
 
 from .._numba import pnjit, prange
 from ..particles.arrays import GHOST_PERIODIC, GHOST_WALL
-from ..physics.eos import tait_rho
+from ..physics.eos import tait_c, tait_rho
 
 
 @dataclass(frozen=True)
@@ -204,14 +204,31 @@ def _update_ghosts(n_real, n_ghost, src, ga, gb, kind, x, v, v0, w, rho, p, h, g
 
 
 @pnjit
-def _update_ghost_gradients(n_real, n_ghost, src, ga, grad_rho, grad_v):
+def _update_ghost_gradients(n_real, n_ghost, src, ga, kind, rho, gravity, rho0, c0, gamma, grad_rho, grad_v):
+    r"""Ghost gradients: :math:`A
+ablaho_s`, :math:`A
+abla v_s A^T`.
+
+    Under gravity a wall mirror keeps the hydrostatic part :math:`
+ablaho_h = ho g / c^2`
+    unreflected, :math:`
+ablaho_g = A
+ablaho_s + (I - A)
+ablaho_h`, so that a still
+    fluid reconstructs the same density on both sides of the wall.
+    """
     dim = ga.shape[0]
     for g in prange(n_real, n_real + n_ghost):
         s = src[g]
+        hydro = kind[g] == GHOST_WALL
+        c2 = tait_c(rho[s], rho0, c0, gamma) ** 2
         for a in range(dim):
             acc = 0.0
             for b in range(dim):
                 acc += ga[a, b, g] * grad_rho[b, s]
+                if hydro:
+                    ident = 1.0 if a == b else 0.0
+                    acc += (ident - ga[a, b, g]) * rho[s] * gravity[b] / c2
             grad_rho[a, g] = acc
         # A G A^T
         for a in range(dim):

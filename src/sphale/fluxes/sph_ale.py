@@ -27,6 +27,7 @@ from ..reconstruction.limiters import limited_slope
 from ..riemann import riemann_solve
 
 FLUID = 0
+GHOST_WALL = 3
 
 
 @njit(inline="always")
@@ -131,7 +132,10 @@ def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
             ve0 = u_s * n0 + t0
             ve1 = u_s * n1 + t1
             ve2 = u_s * n2 + t2
-            mflux = rho_e * (u_s - v0n) * gn  # rho_E (v_E - v0_ij) . gradW
+            if kind[j] == GHOST_WALL:
+                mflux = 0.0  # the interface is the wall itself: impermeable, only pressure acts
+            else:
+                mflux = rho_e * (u_s - v0n) * gn  # rho_E (v_E - v0_ij) . gradW
             acc_m += wj * mflux
             if kind[j] == 1:
                 acc_m_in += wj * mflux

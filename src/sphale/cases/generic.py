@@ -1,0 +1,116 @@
+"""The generic template: a case built only from the generic sections of the case file.
+
+``[[fluid_blocks]]`` boxes of fluid (optionally hydrostatic under gravity),
+``[[walls]]`` (segment, box tank, plane), ``[[inlets]]``, ``[[outlets]]``,
+``[domain]`` and ``[periodic]``. ``fluid.c0``, ``discretisation.dx`` and
+``time.t_end`` must be given.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..boundaries.ghosts import Boundaries, MirrorWall, PeriodicBox, box_walls, segment_wall
+from ..boundaries.inlet_outlet import InletBox
+from ..config.schema import ConfigError
+from ..particles.arrays import FLUID, INLET, ParticleArrays
+from ..physics.eos import tait_p
+from .lattice import lattice
+
+NAME = "generic"
+DESCRIPTION = "a case built from [[fluid_blocks]], [[walls]], [[inlets]], [[outlets]], [domain], [periodic]"
+
+
+def resolve(cfg):
+    for key, val in (("fluid.c0", cfg.fluid.c0), ("discretisation.dx", cfg.discretisation.dx),
+                     ("time.t_end", cfg.time.t_end)):
+        if val is None:
+            raise ConfigError(f"missing value for {key}: a case built from the generic sections must set it", key)
+    if not cfg.fluid_blocks and not cfg.inlets:
+        raise ConfigError("no fluid: give at least one [[fluid_blocks]] or [[inlets]] section", "fluid_blocks")
+    return cfg
+
+
+def hydrostatic_pressure(cfg, x, top):
+    r"""Exact hydrostatic Tait pressure below a free surface at ``top`` (a point of the surface plane).
+
+    Integrating :math:`dp/\rho(p) = g\cdot dx` with the Tait enthalpy
+    :math:`\int dp/\rho = \frac{c_0^2}{\gamma-1}\left((\rho/\rho_0)^{\gamma-1} - 1\right)` gives
+    :math:`\rho = \rho_0 \left(1 + (\gamma-1)\, g\cdot(x - x_s)/c_0^2\right)^{1/(\gamma-1)}`.
+    """
+    fl = cfg.fluid
+    g = np.asarray(fl.gravity, float)
+    depth_term = np.einsum("k,kn->n", g, x - np.asarray(top, float)[:, None])  # g.(x - x_s) >= 0 below
+    rho = fl.rho0 * np.maximum(1.0 + (fl.gamma - 1.0) * depth_term / fl.c0**2, 1e-12) ** (1.0 / (fl.gamma - 1.0))
+    return tait_p(rho, fl.rho0, fl.c0, fl.gamma, fl.p0), rho
+
+
+def block_particles(cfg, block):
+    """Positions, velocities, densities and pressures of one fluid block."""
+    dx = float(cfg.discretisation.dx)
+    fl = cfg.fluid
+    x = lattice(block.min, block.max, dx)
+    v = np.repeat(np.asarray(block.velocity, float)[:, None], x.shape[1], axis=1)
+    g = np.asarray(fl.gravity, float)
+    if block.hydrostatic and np.any(g != 0):
+        # free surface: the block face opposite to gravity
+        top = np.where(g < 0, block.max, np.where(g > 0, block.min, block.max))
+        p, rho = hydrostatic_pressure(cfg, x, top)
+    else:
+        rho = np.full(x.shape[1], fl.rho0)
+        p = np.full(x.shape[1], fl.p0)
+    return x, v, rho, p
+
+
+def inlet_boxes(cfg):
+    return [InletBox(np.asarray(i.min, float), np.asarray(i.max, float), np.asarray(i.velocity, float))
+            for i in cfg.inlets]
+
+
+def make_particles(cfg):
+    dx = float(cfg.discretisation.dx)
+    h = float(cfg.discretisation.h_over_dx) * dx
+    dim = int(cfg.case.dim)
+    parts = [block_particles(cfg, b) for b in cfg.fluid_blocks]
+    n = sum(p[0].shape[1] for p in parts)
+    pa = ParticleArrays.empty(dim, int(1.5 * n) + 256)
+    for x, v, rho, p in parts:
+        pa.add(x, v, dx**dim, rho, p, h, kind=FLUID)
+    for inlet in inlet_boxes(cfg):
+        xb = inlet.rows(dx)
+        vb = np.repeat(inlet.velocity[:, None], xb.shape[1], axis=1)
+        pa.add(xb, vb, dx**dim, cfg.fluid.rho0, cfg.fluid.p0, h, kind=INLET)
+    return pa
+
+
+def boundaries(cfg):
+    walls = []
+    for w in cfg.walls:
+        if w.shape == "segment":
+            walls += segment_wall(w.start, w.end)
+        elif w.shape == "box":
+            walls += box_walls(w.min, w.max)
+        else:
+            nrm = np.asarray(w.normal, float)
+            walls.append(MirrorWall(np.asarray(w.point, float), nrm / np.linalg.norm(nrm)))
+    periodic = None
+    if cfg.periodic is not None:
+        periodic = PeriodicBox(np.asarray(cfg.periodic.min, float), np.asarray(cfg.periodic.max, float),
+                               tuple(cfg.periodic.axes))
+    domain = None
+    if cfg.domain is not None:
+        domain = (np.asarray(cfg.domain.min, float), np.asarray(cfg.domain.max, float))
+    outlets = [(np.asarray(o.min, float), np.asarray(o.max, float)) for o in cfg.outlets]
+    return Boundaries(periodic=periodic, walls=walls, inlets=inlet_boxes(cfg), outlets=outlets, domain=domain)
+
+
+def summary(state, solver):
+    pa = state.particles
+    n = pa.n_real
+    speed = np.sqrt((pa.v[:, :n] ** 2).sum(axis=0))
+    return {"max_speed": float(speed.max(initial=0.0)), "wall_crossings": int(state.counters.get("wall_crossings", 0)),
+            "particles_removed": int(state.counters.get("n_removed", 0))}
+
+
+def live_metric(state, solver):
+    pa = state.particles
+    return ("max |v|", float(np.sqrt((pa.v[:, : pa.n_real] ** 2).sum(axis=0)).max(initial=0.0)))
