@@ -87,7 +87,6 @@ def test_config_is_frozen_and_round_trips():
     ("fluid.gravity=[0,0,-9.81]", "fluid.gravity"),
     ("walls.0.shape=circle", "allowed values: 'segment', 'box', 'plane'"),
     ("scheme.corrections=['motion','velocity']", "allowed values: 'motion', 'gradient'"),
-    ("fluid.c0=none", "missing required key 'fluid.c0'"),
 ])
 def test_bad_overrides_name_the_key(override, expected):
     with pytest.raises(ConfigError) as e:
@@ -95,12 +94,13 @@ def test_bad_overrides_name_the_key(override, expected):
     assert expected in str(e.value)
 
 
-def load_generic(overrides):
-    import sphale.cases as reg
-
-    if "generic" not in reg._templates():
-        pytest.skip("generic template not written yet")
-    return load(FAKE, ["case.template=generic"] + overrides)
+@pytest.mark.skipif(not (ROOT / "src/sphale/cases/generic.py").exists(),
+                    reason="generic template not written yet")
+def test_generic_case_must_give_c0(tmp_path):
+    p = write(tmp_path, (ROOT / "examples/water_column.toml").read_text().replace("c0 = 35.0", ""))
+    r = sphale("run", p, "--out", tmp_path / "out")
+    assert_clean_error(r, 2, "fluid.c0")
+    assert not (tmp_path / "out").exists()
 
 
 def test_geometry_checks(tmp_path):
