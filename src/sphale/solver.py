@@ -20,11 +20,16 @@ from .neighbours import build_neighbours, cell_order
 from .neighbours.cell_list import close_pairs
 from .particles.arrays import FLUID, ParticleArrays
 from .physics.eos import tait_rho
+from .physics.motion import _update_motion_correction
 from .physics.variables import MOTION_NAMES, _update_primitives
 from .reconstruction.gradients import _interact_gradients
 from .reconstruction.limiters import LIMITER_NAMES
 from .riemann.ids import RIEMANN_NAMES
 from .time.explicit import SCHEMES, _combine
+
+
+#: Shepard sum above which a particle has a full kernel support (not at a free surface)
+FULL_SUPPORT = 0.98
 
 
 @dataclass
@@ -91,6 +96,9 @@ class Solver:
         self.lim_id = int(LIMITER_NAMES[sc.limiter])
         self.motion_id = int(MOTION_NAMES[sc.motion])
         self.eta = float(sc.eta)
+        self.motion_corr = "motion" in sc.corrections
+        self.alpha = float(sc.alpha)
+        self.dv0_max = 0.1 * self.c0 if self.motion_corr else 0.0  # cap of the correction velocity
         self.tableau = SCHEMES[cfg.time.integrator]
         self.cfl = float(cfg.time.cfl)
         self.bnd: Boundaries = case.boundaries(cfg)
@@ -161,7 +169,7 @@ class Solver:
         self._sync_ghosts(pa)
         n = pa.n_real
         vmax = float(np.sqrt((pa.v0[:, :n] ** 2).sum(axis=0)).max(initial=0.0))
-        margin = 2.2 * dt * vmax + 1e-9 * self.h0
+        margin = 2.2 * dt * (vmax + self.dv0_max) + 1e-9 * self.h0
         self.pairs = close_pairs(self.nl, pa.x, pa.h, KAPPA, min(margin, self.skin))
 
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
@@ -195,6 +203,10 @@ class Solver:
         wk = self.work
         self._sync_ghosts(pa)
         self.gradients(pa)
+        if self.motion_corr:
+            _update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
+                                      FULL_SUPPORT, self.dv0_max)
+            self._sync_ghosts(pa)
         k = wk.k
         _interact_sph_ale(pa.n_real, self.kid, self.rs_id, self.lim_id, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.v0,
                           pa.kind, wk.grad_rho, wk.grad_v, self.pairs.ptr, self.pairs.idx, self.rho0, self.c0,

@@ -1,0 +1,35 @@
+r"""Particle-motion correction of the transport velocity (METHOD.md section 6).
+
+.. math:: v_{0,i} = v_i + \delta v_{0,i},\qquad \delta v_{0,i} = \alpha\, c_0\, h_i\, b_i,
+          \qquad b_i = \sum_j \omega_j \nabla_i W_{ij}
+
+:math:`b_i` points towards the denser neighbours, so ``alpha < 0`` moves particles
+down the concentration gradient and regularises the tiling (a particle shifting
+written as an ALE transport velocity: the fluxes stay conservative). At a free
+surface :math:`b_i` is dominated by the truncated support and is normal to the
+surface; its normal component must go, so particles without a full support
+(Shepard sum below ``full_support``) are not shifted.
+"""
+from .._numba import pnjit, prange
+
+FLUID = 0
+
+
+@pnjit
+def _update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max):
+    """Add the correction to v0 (fresh from the motion model: v, or 0 when Eulerian)."""
+    dim = v0.shape[0]
+    for i in prange(n_real):
+        if kind[i] != FLUID:
+            continue
+        if shepard[i] < full_support:
+            continue
+        s = alpha_c0 * h[i]
+        norm2 = 0.0
+        for a in range(dim):
+            norm2 += (s * b[a, i]) ** 2
+        scale = 1.0
+        if norm2 > dv_max * dv_max:
+            scale = dv_max / norm2**0.5
+        for a in range(dim):
+            v0[a, i] += scale * s * b[a, i]
