@@ -1,0 +1,115 @@
+"""Ghost particles (periodic images, mirror walls), inlets and outlets."""
+import numpy as np
+import pytest
+
+from sphale.boundaries.ghosts import Boundaries, MirrorWall, PeriodicBox, box_walls, make_ghosts, segment_wall
+from sphale.boundaries.inlet_outlet import InletBox, apply_inlets, apply_outlets
+from sphale.particles.arrays import FLUID, GHOST_PERIODIC, GHOST_WALL, INLET, ParticleArrays
+
+
+def _particles(x, h=0.05):
+    pa = ParticleArrays.empty(x.shape[0], x.shape[1])
+    pa.add(x, 0.0, 0.01, 1000.0, 0.0, h)
+    return pa
+
+
+def _images(pa):
+    g = slice(pa.n_real, pa.n_total)
+    return pa.x_ref[:, g], pa.src[g], pa.kind[g]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_periodic_images_cover_the_band_and_corners(dim):
+    rng = np.random.default_rng(dim)
+    x = rng.random((dim, 400))
+    pa = _particles(x)
+    r_g = 0.15
+    make_ghosts(pa, Boundaries(periodic=PeriodicBox(np.zeros(dim), np.ones(dim), (True,) * dim)), r_g)
+    xg, src, kind = _images(pa)
+    assert np.all(kind == GHOST_PERIODIC)
+    # each image is its source shifted by a lattice vector of the box
+    shift = xg - x[:, src]
+    assert np.allclose(shift, np.round(shift))
+    # expected count: every combination of shifts that lands within r_g of the box
+    expected = 0
+    for s in np.array(np.meshgrid(*([[-1, 0, 1]] * dim), indexing="ij")).reshape(dim, -1).T:
+        if not s.any():
+            continue
+        y = x + s[:, None]
+        expected += int(np.all((y > -r_g) & (y < 1 + r_g), axis=0).sum())
+    assert src.size == expected
+
+
+def test_mirror_wall_reflects_and_respects_segment_extent():
+    rng = np.random.default_rng(1)
+    x = np.stack([rng.uniform(-1, 1, 500), rng.uniform(0, 0.5, 500)])
+    pa = _particles(x)
+    walls = segment_wall([-0.5, 0.0], [0.5, 0.0], fluid_side=(0.0, 1.0))
+    make_ghosts(pa, Boundaries(walls=walls), 0.2)
+    xg, src, kind = _images(pa)
+    assert np.all(kind == GHOST_WALL)
+    assert np.allclose(xg[0], x[0, src]) and np.allclose(xg[1], -x[1, src])
+    sel = (x[1] < 0.2) & (np.abs(x[0]) <= 0.7)
+    assert np.array_equal(np.sort(src), np.flatnonzero(sel))
+    # the ghost orthogonal matrix is the reflection
+    a = pa.ga[:, :, pa.n_real]
+    assert np.allclose(a, np.diag([1.0, -1.0]))
+
+
+def test_box_tank_corner_ghosts():
+    x = np.array([[0.05], [0.05]])
+    pa = _particles(x)
+    make_ghosts(pa, Boundaries(walls=box_walls([0, 0], [1, 1])), 0.2)
+    xg, src, _ = _images(pa)
+    pts = {tuple(np.round(p, 12)) for p in xg.T}
+    assert pts == {(-0.05, 0.05), (0.05, -0.05), (-0.05, -0.05)}
+
+
+def test_oblique_plane_mirror():
+    n = np.array([1.0, 1.0]) / np.sqrt(2)
+    wall = MirrorWall(np.zeros(2), n)
+    x = np.array([[0.1, 0.3], [0.0, 0.05]])
+    pa = _particles(x)
+    make_ghosts(pa, Boundaries(walls=[wall]), 0.2)
+    xg, src, _ = _images(pa)
+    for k, s in enumerate(src):
+        d = np.dot(x[:, s], n)
+        assert np.allclose(xg[:, k], x[:, s] - 2 * d * n)
+
+
+def test_inlet_spawns_rows_and_converts_particles():
+    dx = 0.1
+    inlet = InletBox(np.array([0.0, 1.0]), np.array([0.5, 1.5]), np.array([0.0, -2.0]))
+    pa = ParticleArrays.empty(2, 64)
+    xb = inlet.rows(dx)
+    pa.add(xb, np.repeat(inlet.velocity[:, None], xb.shape[1], axis=1), dx**2, 1000.0, 0.0, 2 * dx, kind=INLET)
+    n0 = pa.n_real
+    assert n0 == 25
+    counters = {}
+    dt = 0.01
+    for step in range(40):  # 0.4 s: rows move by 0.8 = 8 dx
+        apply_inlets(pa, [inlet], counters, dx, 2 * dx, 1000.0, 0.0, dt if step else 0.0)
+        n = pa.n_real
+        pa.x[:, :n] += dt * pa.v[:, :n]
+    apply_inlets(pa, [inlet], counters, dx, 2 * dx, 1000.0, 0.0, dt)
+    n = pa.n_real
+    n_in = int((pa.kind[:n] == INLET).sum())
+    n_fluid = int((pa.kind[:n] == FLUID).sum())
+    # the buffer keeps its 5 rows of 5 (give or take the row being converted); the rest became fluid
+    assert 20 <= n_in <= 30
+    assert n_fluid == n - n_in and n_fluid >= 35
+    assert counters["mass_in"] == pytest.approx(n_fluid * dx**2 * 1000.0)
+    # new rows sit on the lattice: y spacing dx
+    y = np.sort(np.unique(np.round(pa.x[1, :n], 9)))
+    assert np.allclose(np.diff(y), dx)
+
+
+def test_outlet_removes_and_counts():
+    x = np.array([[0.1, 0.5, 0.9], [0.5, 0.5, 0.5]])
+    pa = _particles(x)
+    bnd = Boundaries(outlets=[(np.array([0.8, 0.0]), np.array([1.0, 1.0]))],
+                     half_spaces=[(np.array([0.2, 0.0]), np.array([-1.0, 0.0]))])
+    counters = {}
+    assert apply_outlets(pa, bnd, counters)
+    assert pa.n_real == 1 and pa.x[0, 0] == 0.5
+    assert counters["mass_out"] == pytest.approx(2 * 0.01 * 1000.0)
