@@ -1,0 +1,175 @@
+r"""Dual-time stepping (DTS): implicit physical step solved by pseudo-time marching.
+
+Backward Euler in physical time (METHOD.md section 6),
+
+.. math:: F_n(\Psi) = \Psi - \Psi^n - \Delta t\, R(\Psi) = 0, \qquad R = -\mathcal{H},
+
+is solved by explicit iterations in pseudo-time with a local pseudo-step per particle
+and the point-implicit treatment of the physical term (Jameson 1991):
+
+.. math:: \Psi^{(m+1)} = \Psi^{(m)} + \Delta\tau_i \Big[R(\Psi^{(m)}) - \frac{\Psi^{(m)} - \Psi^n}{\Delta t}\Big],
+          \qquad \Delta\tau_i = \frac{\Delta\tau_{0,i}}{1 + \Delta\tau_{0,i}/\Delta t},
+          \qquad \Delta\tau_{0,i} = K^* \frac{h_i}{c_0 + |v_i|}.
+
+BDF2 (``dual_time.physical = "bdf2"``, constant dt) replaces the physical term by
+:math:`(3\Psi - 4\Psi^n + \Psi^{n-1})/(2\Delta t)`; the first step uses BDF1.
+The iterations stop when the residual norm has dropped by ``tol`` relative to its
+first value, or is below ``atol``, after at least ``min_iter`` and at most
+``max_iter`` iterations; ``fixed_iterations`` reproduces the thesis' fixed M*.
+Positions and volumes are iterated with the state; the inlet buffer is explicit
+(its particles move at their imposed velocity, frozen during the iterations).
+
+References: Jameson (1991), AIAA paper 91-1596, doi:10.2514/6.1991-1596.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._numba import njit, pnjit, prange
+from ..physics.variables import primitives_of
+
+FLUID = 0
+
+
+@njit(inline="always")
+def _bdf_target(c, i, y_n, y_nm1, bdf2):
+    # physical term: (Psi - target) * coef / dt  with BDF1: target = Psi^n, coef = 1;
+    # BDF2: (3 Psi - 4 Psi^n + Psi^{n-1}) / 2 = 1.5 (Psi - (4 Psi^n - Psi^{n-1})/3)
+    if bdf2:
+        return (4.0 * y_n[c, i] - y_nm1[c, i]) / 3.0
+    return y_n[c, i]
+
+
+@njit(inline="always")
+def _update_field(i, mode, y, y_n, y_nm1, k, dtau, inv_dt_eff, bdf2, scale, acc):
+    """mode 0: residual only; 1: pseudo-time update; 2: final (conservative) physical update.
+
+    Returns the accumulated squared scaled residual F/dt = R - (Psi - target) coef/dt.
+    """
+    for c in range(y.shape[0]):
+        target = _bdf_target(c, i, y_n, y_nm1, bdf2)
+        f = k[0, c, i] - (y[c, i] - target) * inv_dt_eff
+        if mode == 1:
+            y[c, i] += dtau * f
+        elif mode == 2:
+            y[c, i] = target + k[0, c, i] / inv_dt_eff
+        acc += (f * scale) ** 2
+    return acc
+
+
+@pnjit
+def _pseudo_step(n, mode, kind, h, c0, k_pseudo, dt, bdf2, x, w, m, mv, x_n, w_n, m_n, mv_n, x_nm1, w_nm1, m_nm1,
+                 mv_nm1, k_x, k_w, k_m, k_mv, rho, v, v0, p, motion_id, rho0, gamma, p0, res):
+    """Residual (mode 0), pseudo-time iteration (1) or final update (2) of every real particle.
+
+    res[i] = the squared scaled residual of particle i before the update.
+    """
+    dim = x.shape[0]
+    coef = 1.5 if bdf2 else 1.0
+    inv_dt_eff = coef / dt
+    for i in prange(n):
+        if kind[i] != FLUID:
+            # explicit inlet buffer: imposed motion over the whole physical step
+            if mode != 0:
+                for a in range(dim):
+                    x[a, i] = x_n[a, i] + dt * v0[a, i]
+            res[i] = 0.0
+            continue
+        speed = 0.0
+        for a in range(dim):
+            speed += v[a, i] * v[a, i]
+        dtau0 = k_pseudo * h[i] / (c0 + math.sqrt(speed))
+        dtau = dtau0 / (1.0 + dtau0 * inv_dt_eff)
+        acc = 0.0
+        mi = m[0, i]
+        _update_field(i, mode, x, x_n, x_nm1, k_x, dtau, inv_dt_eff, bdf2, 0.0, 0.0)
+        acc = _update_field(i, mode, w, w_n, w_nm1, k_w, dtau, inv_dt_eff, bdf2, 0.0, acc)
+        acc = _update_field(i, mode, m, m_n, m_nm1, k_m, dtau, inv_dt_eff, bdf2, h[i] / (c0 * mi), acc)
+        acc = _update_field(i, mode, mv, mv_n, mv_nm1, k_mv, dtau, inv_dt_eff, bdf2, h[i] / (c0 * c0 * mi), acc)
+        res[i] = acc
+        if mode != 0:
+            primitives_of(i, kind, w[0], m[0], mv, rho, v, v0, p, motion_id, rho0, c0, gamma, p0)
+
+
+class DualTime:
+    """The pseudo-time loop of one physical step, driven by a :class:`~sphale.solver.Solver`."""
+
+    def __init__(self, cfg):
+        d = cfg.dual_time
+        self.max_iter = int(d.max_iter)
+        self.min_iter = int(d.min_iter)
+        self.tol = float(d.tol)
+        self.atol = float(getattr(d, "atol", 0.0) or 0.0)
+        self.k_pseudo = float(d.k_pseudo)
+        self.fixed = d.fixed_iterations
+        self.bdf2 = d.physical == "bdf2"
+
+    def converged(self, m_iter, r, r0) -> bool:
+        if self.fixed is not None:
+            return m_iter >= self.fixed
+        if m_iter < max(self.min_iter, 1):
+            return False
+        return r <= self.tol * r0 or r <= self.atol or m_iter >= self.max_iter
+
+    def step(self, solver, state, dt):
+        """Advance ``state`` by dt; returns (iterations, final relative residual, converged)."""
+        pa = state.particles
+        n = pa.n_real
+        wk = solver.work
+        fields = solver._fields(pa)
+        cs = state.case_state
+        # BDF2 needs Psi^{n-1} of the same particles in the same order, at the same dt
+        have_prev = (self.bdf2 and state.counters.get("dts_prev_valid", 0.0) == 1.0
+                     and state.counters.get("dts_prev_dt", 0.0) == dt)
+        y_nm1 = wk.y_prev
+        if have_prev:
+            for name in fields:
+                y_nm1[name][:, :n] = cs["_dts_prev_" + name]
+        for name, arr in fields.items():
+            wk.y0[name][:, :n] = arr[:, :n]
+        if not have_prev:
+            y_nm1 = wk.y0
+        res = wk.res
+        r0 = None
+        r = 0.0
+        m_iter = 0
+        n_fluid = max(int((pa.kind[:n] == FLUID).sum()), 1)
+
+        def sweep(mode):
+            k = wk.k
+            _pseudo_step(n, mode, pa.kind, pa.h, solver.c0, self.k_pseudo, dt, have_prev, pa.x, pa.w[None, :],
+                         pa.m[None, :], pa.mv, wk.y0["x"], wk.y0["w"], wk.y0["m"], wk.y0["mv"], y_nm1["x"],
+                         y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"], k["mv"], pa.rho, pa.v,
+                         pa.v0, pa.p, solver.motion_id, solver.rho0, solver.gamma, solver.p0, res)
+            return math.sqrt(float(res[:n].sum()) / n_fluid)
+
+        while True:
+            solver.refresh_if_moved(pa)
+            solver.rates(pa, 0)
+            r = sweep(0)  # residual of the current iterate
+            if r0 is None:
+                r0 = max(r, 1e-300)
+            m_iter += 1
+            if self.converged(m_iter, r, r0):
+                # last update in physical time, Psi = target + dt R / coef: the pair-antisymmetric
+                # rates then conserve mass and momentum to round-off whatever the pseudo-steps
+                sweep(2)
+                break
+            sweep(1)
+        if self.bdf2:
+            # stored in the state so that a resumed run continues bit for bit
+            for name in fields:
+                cs["_dts_prev_" + name] = wk.y0[name][:, :n].copy()
+            state.counters["dts_prev_dt"] = dt
+            state.counters["dts_prev_valid"] = 1.0
+        ok = self.fixed is not None or r <= self.tol * r0 or r <= self.atol
+        return m_iter, r / r0, ok
+
+
+def allocate_dual(work, dim, cap):
+    """DTS scratch: residual per particle and the previous state for BDF2."""
+    work.res = np.zeros(cap)
+    work.y_prev = {"x": np.zeros((dim, cap)), "w": np.zeros((1, cap)), "m": np.zeros((1, cap)),
+                   "mv": np.zeros((dim, cap))}
