@@ -19,11 +19,20 @@ import numpy as np
 from ..particles.arrays import FLUID, INLET
 
 
+def ramp(t, t_ramp):
+    """Smooth start factor 3 s^2 - 2 s^3, s = t / t_ramp in [0, 1] (1 when t_ramp is 0)."""
+    if t_ramp <= 0.0 or t >= t_ramp:
+        return 1.0
+    s = max(t, 0.0) / t_ramp
+    return s * s * (3.0 - 2.0 * s)
+
+
 @dataclass(frozen=True)
 class InletBox:
     lo: np.ndarray
     hi: np.ndarray
-    velocity: np.ndarray
+    velocity: np.ndarray  # the imposed velocity (reached after the ramp)
+    ramp_time: float = 0.0  # soft start: velocity x ramp(t / ramp_time)
 
     @property
     def axis(self) -> int:
@@ -68,10 +77,11 @@ class InletBox:
         return np.concatenate(out, axis=1)
 
 
-def apply_inlets(pa, inlets, counters, dx, h, rho, p, dt_moved) -> bool:
+def apply_inlets(pa, inlets, counters, dx, h, rho, p, dt_moved, t=np.inf) -> bool:
     """Convert the buffer particles past the inlet section to fluid, spawn new rows.
 
-    ``dt_moved`` is the time since the last call (the rows moved by |v| dt_moved).
+    ``dt_moved`` is the time since the last call: the rows moved by the speed set at
+    the last call times ``dt_moved``. The buffer velocity is then set for time ``t``.
     Returns True when the particle set changed.
     """
     changed = False
@@ -79,15 +89,13 @@ def apply_inlets(pa, inlets, counters, dx, h, rho, p, dt_moved) -> bool:
     for k, inlet in enumerate(inlets):
         ax, sg = inlet.axis, inlet.sign
         key = f"inlet{k}_upstream"
-        counters[key] = counters.get(key, inlet.upstream_start(dx)) + sg * abs(inlet.velocity[ax]) * dt_moved
+        skey = f"inlet{k}_speed"
+        speed = counters.get(skey, abs(inlet.velocity[ax]) * ramp(0.0, inlet.ramp_time))
+        counters[key] = counters.get(key, inlet.upstream_start(dx)) + sg * speed * dt_moved
         # buffer particles past the inlet section become fluid
         is_in = pa.kind[:n] == INLET
         # which inlet a buffer particle belongs to: inside its lateral extent
-        lateral = np.ones(n, dtype=bool)
-        for d in range(pa.dim):
-            if d != ax:
-                lateral &= (pa.x[d, :n] >= inlet.lo[d]) & (pa.x[d, :n] <= inlet.hi[d])
-        past = is_in & lateral & (sg * (pa.x[ax, :n] - inlet.section) > 0.0)
+        past = is_in & _inside_lateral(pa, inlet, n) & (sg * (pa.x[ax, :n] - inlet.section) > 0.0)
         if past.any():
             pa.kind[:n][past] = FLUID
             counters["mass_in"] = counters.get("mass_in", 0.0) + float(pa.m[:n][past].sum())
@@ -104,7 +112,23 @@ def apply_inlets(pa, inlets, counters, dx, h, rho, p, dt_moved) -> bool:
             pa.add(x, vel, dx**pa.dim, rho, p, h, kind=INLET)
             changed = True
         n = pa.n_real
+        # the buffer velocity for the coming step (soft start)
+        factor = ramp(t, inlet.ramp_time)
+        counters[skey] = abs(inlet.velocity[ax]) * factor
+        if inlet.ramp_time > 0.0:
+            mine = (pa.kind[:n] == INLET) & _inside_lateral(pa, inlet, n)
+            pa.v[:, :n][:, mine] = factor * inlet.velocity[:, None]
+            pa.v0[:, :n][:, mine] = pa.v[:, :n][:, mine]
+            pa.mv[:, :n][:, mine] = pa.m[:n][mine] * pa.v[:, :n][:, mine]
     return changed
+
+
+def _inside_lateral(pa, inlet, n):
+    sel = np.ones(n, dtype=bool)
+    for d in range(pa.dim):
+        if d != inlet.axis:
+            sel &= (pa.x[d, :n] >= inlet.lo[d]) & (pa.x[d, :n] <= inlet.hi[d])
+    return sel
 
 
 def apply_outlets(pa, bnd, counters) -> bool:

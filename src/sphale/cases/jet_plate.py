@@ -28,7 +28,7 @@ from .lattice import lattice, particles_from_pressure
 NAME = "jet-plate"
 DESCRIPTION = "2D jet impinging on a flat plate vs free-streamline theory (the thesis case)"
 
-#: the pre-filled jet column stops this far above the plate (in B): the front lands at t = B/U
+#: impulsive start (ramp_time = 0): the pre-filled free jet stops this far above the plate (in B)
 PREFILL_GAP = 1.0
 
 
@@ -48,6 +48,8 @@ def resolve(cfg):
         upd["jet.plate_half_length"] = 4.0 * b
     if j.average_from is None:
         upd["jet.average_from"] = 10.0 * b / u
+    if j.ramp_time is None:
+        upd["jet.ramp_time"] = 3.0 * b / u
     return cfg.with_updates(upd) if upd else cfg
 
 
@@ -65,18 +67,31 @@ def _geometry(cfg):
 
 def _inlet(cfg):
     b, u, height, _, _, _, dx, _, n_rows = _geometry(cfg)
-    return InletBox(np.array([-0.5 * b, height]), np.array([0.5 * b, height + n_rows * dx]), np.array([0.0, -u]))
+    return InletBox(np.array([-0.5 * b, height]), np.array([0.5 * b, height + n_rows * dx]), np.array([0.0, -u]),
+                    float(cfg.jet.ramp_time or 0.0))
 
 
 def make_particles(cfg):
-    b, u, height, _, _, _, dx, _, _ = _geometry(cfg)
+    """The inlet buffer and the jet column.
+
+    Soft start (``jet.ramp_time`` > 0): the column fills the gap down to the plate, at rest,
+    and the inlet accelerates it smoothly: no water hammer, no acoustic ringing, and no
+    particle pushed through the plate by an impact. Impulsive start: a free jet at speed U
+    whose front lands on the plate at t = PREFILL_GAP B / U.
+    """
+    b, u, height, _, tangent, normal, dx, _, _ = _geometry(cfg)
     inlet = _inlet(cfg)
+    soft = inlet.ramp_time > 0.0
     xb = inlet.rows(dx)
-    xc = lattice([-0.5 * b, PREFILL_GAP * b], [0.5 * b, height], dx)
-    xc = xc[:, xc[1] < height]
+    # oblique plate: fill down to the plate line (half a spacing above it)
+    xc = lattice([-0.5 * b, 0.0 if soft else PREFILL_GAP * b], [0.5 * b, height], dx)
+    keep = xc[1] < height
+    if soft:
+        keep &= normal @ xc >= 0.5 * dx * 0.999
+    xc = xc[:, keep]
     x = np.concatenate([xc, xb], axis=1)
     v = np.zeros_like(x)
-    v[1] = -u
+    v[1] = 0.0 if soft else -u
     pa = particles_from_pressure(cfg, x, v, np.full(x.shape[1], cfg.fluid.p0), capacity=8 * x.shape[1])
     pa.kind[xc.shape[1] : pa.n_real] = INLET
     return pa

@@ -112,6 +112,9 @@ class DualTimeSection(Section):
     fixed_iterations: Optional[int] = F(None, "", "dual time: exactly this many iterations "
                                         "(unset: iterate to tol)", ge=1)
     physical: Literal["bdf1", "bdf2"] = F("bdf1", "", "dual time: physical-time discretisation")
+    atol: float = F(0.0, "", "dual time: absolute residual floor (scaled residual, 0: none)", ge=0)
+    predictor: bool = F(True, "", "dual time: start the iterations from the explicit Euler "
+                                  "predictor Psi^n + dt R(Psi^n) instead of Psi^n")
 
     @model_validator(mode="after")
     def _order(self):
@@ -201,6 +204,9 @@ class JetSection(Section):
     inlet_height: Optional[float] = F(None, "m", "inlet above the plate (unset: 3 width)", gt=0)
     plate_half_length: Optional[float] = F(None, "m", "plate half length (unset: 4 width)", gt=0)
     angle: float = F(0.0, "deg", "jet angle from the plate normal", ge=0, lt=80)
+    ramp_time: Optional[float] = F(None, "s", "soft start: the jet, pre-filled down to the plate and "
+                                   "at rest, accelerates smoothly to its speed over this time (unset: "
+                                   "3 width/speed; 0: impulsive start of a free jet)", ge=0)
     average_from: Optional[float] = F(None, "s", "time averaging starts here "
                                       "(unset: 10 width/speed)", ge=0)
 

@@ -105,6 +105,7 @@ class DualTime:
         self.k_pseudo = float(d.k_pseudo)
         self.fixed = d.fixed_iterations
         self.bdf2 = d.physical == "bdf2"
+        self.predictor = bool(getattr(d, "predictor", True))
 
     def converged(self, m_iter, r, r0) -> bool:
         if self.fixed is not None:
@@ -149,9 +150,15 @@ class DualTime:
             solver.refresh_if_moved(pa)
             solver.rates(pa, 0)
             r = sweep(0)  # residual of the current iterate
-            if r0 is None:
-                r0 = max(r, 1e-300)
             m_iter += 1
+            if r0 is None:
+                # first iterate Psi^n: its residual is the step's rate, the reference of the
+                # relative tolerance; an explicit predictor Psi^n + dt R(Psi^n) starts the
+                # iterations closer to the implicit solution at no extra residual evaluation
+                r0 = max(r, 1e-300)
+                if self.predictor and self.fixed is None:
+                    sweep(2)
+                    continue
             if self.converged(m_iter, r, r0):
                 # last update in physical time, Psi = target + dt R / coef: the pair-antisymmetric
                 # rates then conserve mass and momentum to round-off whatever the pseudo-steps

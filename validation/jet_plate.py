@@ -1,0 +1,126 @@
+"""Validation of the jet-on-plate case against free-streamline theory (issue 4).
+
+Runs the configurations of docs/validation.md, one at a time, writes each run to
+runs/validation/<name>/ and regenerates the tables and figures:
+
+    python validation/jet_plate.py            # every run (long: about an hour on 2 cores)
+    python validation/jet_plate.py --only b20 u5 u20
+    python validation/jet_plate.py --report   # tables and figures from the runs already there
+
+A run already complete in runs/validation/ is not repeated (delete its folder to redo it).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = ROOT / "runs" / "validation"
+FIG = ROOT / "docs" / "figures"
+B = 0.03
+
+#: name -> (description, overrides)
+RUNSET = {
+    "b10": ("dx = B/10", {"discretisation.dx": B / 10}),
+    "b20": ("dx = B/20", {"discretisation.dx": B / 20}),
+    "b30": ("dx = B/30 (default)", {}),
+    "b20_acoustic": ("dx = B/20, acoustic Riemann solver", {"discretisation.dx": B / 20, "scheme.riemann": "acoustic"}),
+    "b20_impulsive": ("dx = B/20, impulsive start (free jet front hits the plate)",
+                      {"discretisation.dx": B / 20, "jet.ramp_time": 0.0}),
+    "b20_h15": ("dx = B/20, h = 1.5 dx", {"discretisation.dx": B / 20, "discretisation.h_over_dx": 1.5}),
+    "b30_h15": ("dx = B/30, h = 1.5 dx", {"discretisation.h_over_dx": 1.5}),
+    "u5": ("dx = B/20, U = 5 m/s", {"discretisation.dx": B / 20, "jet.speed": 5.0}),
+    "u20": ("dx = B/20, U = 20 m/s", {"discretisation.dx": B / 20, "jet.speed": 20.0}),
+    "oblique30": ("dx = B/20, jet at 30 degrees", {"discretisation.dx": B / 20, "jet.angle": 30.0}),
+    "b60": ("dx = B/60 (benchmark run)", {"discretisation.dx": B / 60}),
+}
+METRICS = ["e_cp", "cp0", "cp_fluct", "force_ratio", "mass_balance", "disorder", "wall_crossings",
+           "n_particles", "steps", "wall_seconds", "particle_steps_per_s"]
+
+
+def run(name):
+    import sphale.api as sph
+
+    out = RUNS / name
+    if (out / "summary.json").exists():
+        return json.loads((out / "summary.json").read_text())
+    desc, over = RUNSET[name]
+    over = dict(over)
+    over.setdefault("output.vtk", name in ("b30",))
+    print(f"[{name}] {desc} ...", flush=True)
+    res = sph.run(sph.load_case("jet-plate", over), out_dir=out, quiet=True)
+    return res.summary
+
+
+def load(name):
+    f = RUNS / name / "summary.json"
+    return json.loads(f.read_text()) if f.exists() else None
+
+
+def fmt(v):
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.3g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.1e}"
+    return str(v)
+
+
+def table(names):
+    rows = ["| run | " + " | ".join(METRICS) + " |", "|---" * (len(METRICS) + 1) + "|"]
+    for n in names:
+        s = load(n)
+        if s is None:
+            continue
+        rows.append(f"| {RUNSET[n][0]} | " + " | ".join(fmt(s.get(m)) for m in METRICS) + " |")
+    return "\n".join(rows)
+
+
+def figures():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sys.path.insert(0, str(ROOT / "src"))
+    from sphale.cases import jet_plate, jet_theory
+
+    FIG.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    xs = np.linspace(-3, 3, 601)
+    ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
+    for n in ("b10", "b20", "b30", "b60", "b20_acoustic"):
+        if (RUNS / n / "plate_cp.csv").exists():
+            xb, mean, std, _ = jet_plate.read_profile(RUNS / n)
+            ax.plot(xb, mean, label=RUNSET[n][0])
+    ax.set_xlim(-3, 3)
+    ax.set_xlabel("x / B")
+    ax.set_ylabel("time-mean Cp")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(FIG / "jet_cp_convergence.png", dpi=120)
+    plt.close(fig)
+    for n in ("b30",):
+        if (RUNS / n / "cp.png").exists():
+            (FIG / f"jet_cp_{n}.png").write_bytes((RUNS / n / "cp.png").read_bytes())
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", nargs="*", help="run only these (names: " + ", ".join(RUNSET) + ")")
+    ap.add_argument("--report", action="store_true", help="no runs: tables and figures from existing runs")
+    args = ap.parse_args(argv)
+    if not args.report:
+        for n in args.only or list(RUNSET):
+            s = run(n)
+            print(f"[{n}] " + ", ".join(f"{m}={fmt(s.get(m))}" for m in METRICS), flush=True)
+    figures()
+    print(table(list(RUNSET)))
+
+
+if __name__ == "__main__":
+    main()
