@@ -14,15 +14,14 @@ import numpy as np
 
 from .boundaries.ghosts import Boundaries, _update_ghost_gradients, _update_ghosts, make_ghosts
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
-from .fluxes.sph_ale import _interact_sph_ale
+from .fluxes.sph_ale import _interact_sph_ale_pairs, _update_sph_ale_rates, flux_columns
 from .kernels import KAPPA, KERNEL_NAMES
-from .neighbours import build_neighbours, cell_order
-from .neighbours.cell_list import close_pairs
+from .neighbours import build_neighbours, cell_order, plan_blocks
 from .particles.arrays import FLUID, ParticleArrays
 from .physics.eos import tait_rho
 from .physics.motion import _update_motion_correction
 from .physics.variables import MOTION_NAMES, _update_primitives
-from .reconstruction.gradients import _interact_gradients
+from .reconstruction.gradients import _interact_gradients_pairs, _update_gradients, gradient_columns
 from .reconstruction.limiters import LIMITER_NAMES
 from .riemann.ids import RIEMANN_NAMES
 from .time.explicit import SCHEMES, _combine
@@ -64,6 +63,8 @@ class Work:
     y0: dict
     k: dict
     m_in: np.ndarray  # per stage: fluid mass rate received from inlet buffer particles
+    shepard_nb: np.ndarray = None  # Shepard sum without the self term (kernel-gradient correction)
+    pair_buf: np.ndarray = None  # block buffers of the pair-symmetric loops (flat, grown when needed)
 
     @classmethod
     def allocate(cls, dim, cap, stages):
@@ -73,8 +74,15 @@ class Work:
             y0={"x": f((dim, cap)), "w": f((1, cap)), "m": f((1, cap)), "mv": f((dim, cap))},
             k={"x": f((stages, dim, cap)), "w": f((stages, 1, cap)), "m": f((stages, 1, cap)),
                "mv": f((stages, dim, cap))},
-            m_in=f((stages, cap)),
+            m_in=f((stages, cap)), shepard_nb=f(cap), pair_buf=np.zeros(0),
         )
+
+    def buffer(self, rows, cols):
+        """A (rows, cols) view of the pair buffer, grown (x1.25) only when too small."""
+        need = rows * cols
+        if self.pair_buf.size < need:
+            self.pair_buf = np.empty(int(need * 1.25) + 64)
+        return self.pair_buf[:need].reshape(rows, cols)
 
 
 class Solver:
@@ -143,10 +151,15 @@ class Solver:
         r_g = KAPPA * float(pa.real("h").max()) + self.skin
         make_ghosts(pa, self.bnd, r_g)
         self._sync_ghosts(pa)
-        self.nl = build_neighbours(pa.x_ref, pa.h, pa.n_real, pa.n_total, KAPPA, self.skin)
+        # half Verlet list: each real-real pair once (j > i), every real-ghost pair; the
+        # pair-symmetric loops skip the skin pairs with a distance test
+        self.nl = build_neighbours(pa.x_ref, pa.h, pa.n_real, pa.n_total, KAPPA, self.skin, half=True)
         self.pairs = self.nl
+        self.blocks = plan_blocks(self.nl)
+        self.grad_corr = "gradient" in self.cfg.scheme.corrections  # kernel-gradient correction of the flux
         if self.work is None or self.work.shepard.size < pa.capacity:
             self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
+        self.work.buffer(self.blocks.n_rows, max(gradient_columns(self.dim), flux_columns(self.dim)))
 
     def open_boundaries(self, state: State) -> bool:
         """Inlets, outlets, wall safety net, between steps. True when the particle set changed."""
@@ -165,12 +178,13 @@ class Solver:
         return changed
 
     def select_pairs(self, pa: ParticleArrays, dt: float) -> None:
-        """The pairs that can interact during a step of length dt (a sub-list of the Verlet list)."""
+        """The pairs that can interact during a step of length dt: the (half) Verlet list itself.
+
+        A per-step close-pair sub-list (``neighbours.cell_list.close_pairs``) cost more to
+        build than the distance test that the pair loops apply to the skin pairs (RK3).
+        """
         self._sync_ghosts(pa)
-        n = pa.n_real
-        vmax = float(np.sqrt((pa.v0[:, :n] ** 2).sum(axis=0)).max(initial=0.0))
-        margin = 2.2 * dt * (vmax + self.dv0_max) + 1e-9 * self.h0
-        self.pairs = close_pairs(self.nl, pa.x, pa.h, KAPPA, min(margin, self.skin))
+        self.pairs = self.nl
 
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
         n = pa.n_real
@@ -187,9 +201,14 @@ class Solver:
                        pa.p, pa.h, self.gravity, self.rho0, self.c0, self.gamma, self.p0)
 
     def gradients(self, pa):
+        """Renormalised gradients, b and the Shepard sums (pair-symmetric, then per particle)."""
         wk = self.work
-        _interact_gradients(pa.n_real, self.kid, pa.x, pa.h, pa.w, pa.rho, pa.v, self.pairs.ptr, self.pairs.idx,
-                            self.det_min, wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.det_m)
+        bl = self.blocks
+        buf = wk.buffer(bl.n_rows, gradient_columns(self.dim))
+        _interact_gradients_pairs(pa.n_real, self.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, self.pairs.ptr,
+                                  self.pairs.idx, bl.start, bl.off, buf)
+        _update_gradients(pa.n_real, self.kid, pa.h, pa.w, self.det_min, bl.start, bl.off, bl.first, buf,
+                          wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.shepard_nb, wk.det_m)
         _update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, self.gravity, self.rho0,
                                 self.c0, self.gamma, wk.grad_rho, wk.grad_v)
 
@@ -208,12 +227,14 @@ class Solver:
                                       FULL_SUPPORT, self.dv0_max)
             self._sync_ghosts(pa)
         k = wk.k
-        _interact_sph_ale(pa.n_real, self.kid, self.rs_id, self.lim_id, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.v0,
-                          pa.kind, wk.grad_rho, wk.grad_v, self.pairs.ptr, self.pairs.idx, self.rho0, self.c0,
-                          self.gamma, self.p0, self.eta, self.gravity, k["w"][s, 0], k["m"][s, 0], k["mv"][s],
-                          wk.m_in[s])
-        n = pa.n_real
-        k["x"][s, :, :n] = pa.v0[:, :n]
+        bl = self.blocks
+        buf = wk.buffer(bl.n_rows, flux_columns(self.dim))
+        _interact_sph_ale_pairs(pa.n_real, self.kid, self.rs_id, self.lim_id, self.grad_corr, KAPPA, pa.x, pa.h,
+                                pa.w, pa.rho, pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b, wk.shepard_nb,
+                                self.pairs.ptr, self.pairs.idx, bl.start, bl.off, self.rho0, self.c0, self.gamma,
+                                self.p0, self.eta, buf)
+        _update_sph_ale_rates(pa.n_real, pa.kind, pa.w, pa.rho, pa.v0, self.gravity, bl.start, bl.off, bl.first,
+                              buf, k["w"][s, 0], k["m"][s, 0], k["mv"][s], wk.m_in[s], k["x"][s])
 
     # ------------------------------------------------------------------ stepping
     def stable_dt(self, state: State) -> float:

@@ -17,17 +17,115 @@ the pair midpoint, sampled on the ray moving with :math:`v_{0,ij}\cdot n_{ij}`.
 The pair term is computed so that it is *bitwise* antisymmetric (i <-> j gives
 the exact negative): with a pair-symmetric h_ij, total mass and momentum are
 conserved to round-off.
+
+Two loops compute the same rates:
+
+* :func:`_interact_sph_ale_reference`, a gather over full neighbour rows that solves
+  each pair's Riemann problem twice, once from each side (kept as the test reference);
+* :func:`_interact_sph_ale_pairs` + :func:`_update_sph_ale_rates` (the solver's): each
+  unordered pair of a *half* list is reconstructed and solved **once**; the interface
+  state (rho_E, v_E, p_E) is combined with each particle's own kernel gradient, and the
+  two contributions are summed into per-block buffers (``neighbours.plan_blocks``: no
+  atomics, a fixed summation order whatever the thread count), then per particle. With
+  the plain gradient the j term is the exact negative of the i term (the same floats
+  negated), so the conservation of the reference is kept bit for bit pair by pair.
+
+Kernel-gradient correction (METHOD.md section 6, ``grad_corr``):
+
+.. math::
+    \widetilde{\nabla W}_{ij} = \nabla_i W_{ij} - \beta_{ij} b_i,\qquad
+    \beta_{ij} = \frac{W_{ij}}{\sum_{k \ne i} \omega_k W_{ik}},\qquad
+    b_i = \sum_j \omega_j \nabla_i W_{ij}
+
+so that :math:`\sum_j \omega_j \widetilde{\nabla W}_{ij} = 0`. The Riemann problem
+stays along :math:`n_{ij}`; the fluxes are :math:`F_E \cdot \widetilde{\nabla W}_{ij}`
+with the full vector. The pair terms are no longer antisymmetric: mass and momentum
+drift (measured in ``tests/consistency/test_pair_symmetric_flux.py``).
+
+Special rules (both loops): inlet buffer particles (kind 1) get zero rates but act on
+their fluid neighbours; a wall-ghost partner (kind 3) carries no mass flux; ``dm_in``
+is the part of the mass rate received from inlet particles; gravity acts on
+:math:`\omega_i\rho_i`.
 """
 import math
 
+import numpy as np
+
 from .._numba import njit, pnjit, prange
 from ..kernels import kernel_fac
-from ..physics.eos import tait_p, tait_rho
-from ..reconstruction.limiters import limited_slope
+from ..physics.eos import _pow_ratio, tait_p, tait_rho
+from ..reconstruction.gradients import kernel_pair
+from ..reconstruction.limiters import LimiterId, limited_slope
 from ..riemann import riemann_solve
 
 FLUID = 0
+INLET = 1
 GHOST_WALL = 3
+_MINMOD = int(LimiterId.MINMOD)
+
+
+@njit(inline="always")
+def _slope(lim_id, s, delta):
+    """``limited_slope`` with a branch-free minmod (the default; equal to it bit for bit).
+
+    minmod(s, d) = (sign s + sign d)/2 min(|s|, |d|): no data-dependent branch, which
+    the pair loop's sign tests otherwise mispredict (measured: 17 % of the flux loop).
+    """
+    if lim_id != _MINMOD:
+        return limited_slope(lim_id, s, delta)
+    a = abs(s)
+    b = abs(delta)
+    m = a if a < b else b
+    sg = (1.0 if s > 0.0 else 0.0) - (1.0 if s < 0.0 else 0.0)
+    sd = (1.0 if delta > 0.0 else 0.0) - (1.0 if delta < 0.0 else 0.0)
+    return 0.5 * (sg + sd) * m
+
+
+@njit(inline="always")
+def _muscl_pair(lim_id, grad, a, i, j, phi_i, phi_j, e0, e1, e2, dim):
+    """:func:`_muscl_component` with :func:`_slope`."""
+    delta = phi_j - phi_i
+    s_i = grad[a, 0, i] * e0
+    s_j = grad[a, 0, j] * e0
+    if dim > 1:
+        s_i += grad[a, 1, i] * e1
+        s_j += grad[a, 1, j] * e1
+    if dim > 2:
+        s_i += grad[a, 2, i] * e2
+        s_j += grad[a, 2, j] * e2
+    return phi_i + 0.5 * _slope(lim_id, s_i, delta), phi_j - 0.5 * _slope(lim_id, s_j, delta)
+
+
+@njit(inline="always")
+def _tait_rho_near(p, rho_guess, rho0, c0, gamma, p0):
+    r"""``tait_rho(p)`` by Halley iterations from a nearby density (gamma = 7), to round-off.
+
+    ``arg**(1/gamma)`` is a libm ``pow`` call that cost a third of the flux loop. The pair's
+    interface density is close to the mean of its two states; Halley's iteration on
+    :math:`f(y) = y^7 - a`, :math:`a = 1 + \gamma (p - p_0)/(\rho_0 c_0^2)`,
+
+    .. math:: y \leftarrow y - y\,\frac{y^7 - a}{4 y^7 + 3 a}
+
+    (integer power, one division) converges cubically, the error after a step being about
+    ``4 e^3``: a step below 1e-6 (relative) leaves an error under 1e-17, so it stops there
+    (two steps from a guess within 1e-3). A guess more than 5 % off, another gamma or a
+    state near cavitation falls back to ``tait_rho``.
+    """
+    if gamma != 7.0:
+        return tait_rho(p, rho0, c0, gamma, p0)
+    arg = 1.0 + gamma * (p - p0) / (rho0 * c0 * c0)
+    if arg < 0.5:
+        return tait_rho(p, rho0, c0, gamma, p0)
+    y = rho_guess / rho0
+    for _ in range(4):
+        pw = _pow_ratio(y, 7.0)
+        dy = y * (pw - arg) / (4.0 * pw + 3.0 * arg)
+        if abs(dy) > 0.05 * y:
+            break
+        y -= dy
+        if abs(dy) < 1e-6 * y:
+            return rho0 * y
+    return tait_rho(p, rho0, c0, gamma, p0)
 
 
 @njit(inline="always")
@@ -46,7 +144,7 @@ def _muscl_component(lim_id, grad, a, i, j, phi_i, phi_j, e0, e1, e2, dim):
 
 
 @pnjit
-def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
+def _interact_sph_ale_reference(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
                       grad_rho, grad_v, ptr, idx, rho0, c0, gamma, p0, eta, gravity,
                       dw, dm, dmv, dm_in):
     dim = x.shape[0]
@@ -109,7 +207,8 @@ def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
             p_r = tait_p(rho_r, rho0, c0, gamma, p0)
             u_l = vl0 * n0 + vl1 * n1 + vl2 * n2
             u_r = vr0 * n0 + vr1 * n1 + vr2 * n2
-            p_s, u_s = riemann_solve(rs_id, rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0, eta)
+            rs_pair = 0 if kind[j] == GHOST_WALL else rs_id  # wall: partial Riemann problem, full acoustic
+            p_s, u_s = riemann_solve(rs_pair, rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0, eta)
             rho_e = tait_rho(p_s, rho0, c0, gamma, p0)
             # interface moves with the pair midpoint
             v0n = 0.5 * (v0[0, i] + v0[0, j]) * n0
@@ -153,3 +252,250 @@ def _interact_sph_ale(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
             dmv[1, i] = -2.0 * wi * acc_q1 + mi * gravity[1]
         if dim > 2:
             dmv[2, i] = -2.0 * wi * acc_q2 + mi * gravity[2]
+
+
+#: the reference gather loop under its historical name
+_interact_sph_ale = _interact_sph_ale_reference
+
+
+def flux_columns(dim):
+    """Columns of the flux pass buffer: mass, momentum (dim), volume, mass from inlets."""
+    return dim + 3
+
+
+@pnjit
+def _interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, w, rho, v, v0, kind,
+                            grad_rho, grad_v, b, shepard_nb, ptr, idx, bstart, boff,
+                            rho0, c0, gamma, p0, eta, buf):
+    """Pair-symmetric SPH-ALE sums into the block buffers (module docstring).
+
+    ``ptr, idx``: a half list; ``bstart, boff``: its ``PairBlocks``; ``buf``: (rows,
+    ``flux_columns(dim)``), columns: sum_j w_j rho_E (v_E - v0_ij).G, sum_j w_j
+    [rho_E v_E ((v_E - v0_ij).G) + p_E G] (dim), sum_j w_j (v0_j - v0_i).G, and the
+    mass part from inlet partners, with G the plain or (``grad_corr``) corrected gradient.
+    ``b`` and ``shepard_nb`` (S') are read only with ``grad_corr``.
+    """
+    dim = x.shape[0]
+    nc = buf.shape[1]
+    o_w = 1 + dim
+    o_in = 2 + dim
+    for c in prange(bstart.shape[0] - 1):
+        s0 = bstart[c]
+        base = boff[c] - s0  # buffer row of particle j: base + j
+        for rr in range(boff[c], boff[c + 1]):
+            for a in range(nc):
+                buf[rr, a] = 0.0
+        for i in range(s0, bstart[c + 1]):
+            fluid_i = kind[i] == FLUID
+            inlet_i = kind[i] == INLET
+            hi = h[i]
+            rhoi = rho[i]
+            wi = w[i]
+            acc_w = 0.0
+            acc_m = 0.0
+            acc_m_in = 0.0
+            acc_q0 = 0.0
+            acc_q1 = 0.0
+            acc_q2 = 0.0
+            binv_i = 0.0
+            bi0 = bi1 = bi2 = 0.0
+            if grad_corr:
+                if shepard_nb[i] > 0.0:
+                    binv_i = 1.0 / shepard_nb[i]
+                bi0 = b[0, i]
+                bi1 = b[1, i] if dim > 1 else 0.0
+                bi2 = b[2, i] if dim > 2 else 0.0
+            for k in range(ptr[i], ptr[i + 1]):
+                j = idx[k]
+                kj = kind[j]
+                fluid_j = j < n_real and kj == FLUID
+                if not (fluid_i or fluid_j):
+                    continue
+                # geometry: e = x_j - x_i
+                e0 = x[0, j] - x[0, i]
+                e1 = (x[1, j] - x[1, i]) if dim > 1 else 0.0
+                e2 = (x[2, j] - x[2, i]) if dim > 2 else 0.0
+                r2 = e0 * e0 + e1 * e1 + e2 * e2
+                hij = 0.5 * (hi + h[j])
+                rc = kappa * hij
+                if r2 >= rc * rc or r2 == 0.0:
+                    continue  # outside the support (a skin pair of the Verlet list), or coincident
+                r = math.sqrt(r2)
+                wk, fac = kernel_pair(kid, r, hij, dim)
+                if fac == 0.0:
+                    continue
+                # grad_i W_ij = fac (x_i - x_j) = gn n, gn = -fac r > 0
+                inv_r = 1.0 / r
+                n0 = e0 * inv_r
+                n1 = e1 * inv_r
+                n2 = e2 * inv_r
+                gn = -fac * r
+                wj = w[j]
+                # MUSCL: limited extrapolation of rho and v to the midpoint
+                delta = rho[j] - rhoi
+                s_i = grad_rho[0, i] * e0
+                s_j = grad_rho[0, j] * e0
+                if dim > 1:
+                    s_i += grad_rho[1, i] * e1
+                    s_j += grad_rho[1, j] * e1
+                if dim > 2:
+                    s_i += grad_rho[2, i] * e2
+                    s_j += grad_rho[2, j] * e2
+                rho_l = rhoi + 0.5 * _slope(lim_id, s_i, delta)
+                rho_r = rho[j] - 0.5 * _slope(lim_id, s_j, delta)
+                vl0, vr0 = _muscl_pair(lim_id, grad_v, 0, i, j, v[0, i], v[0, j], e0, e1, e2, dim)
+                vl1 = vr1 = vl2 = vr2 = 0.0
+                if dim > 1:
+                    vl1, vr1 = _muscl_pair(lim_id, grad_v, 1, i, j, v[1, i], v[1, j], e0, e1, e2, dim)
+                if dim > 2:
+                    vl2, vr2 = _muscl_pair(lim_id, grad_v, 2, i, j, v[2, i], v[2, j], e0, e1, e2, dim)
+                p_l = tait_p(rho_l, rho0, c0, gamma, p0)
+                p_r = tait_p(rho_r, rho0, c0, gamma, p0)
+                u_l = vl0 * n0 + vl1 * n1 + vl2 * n2
+                u_r = vr0 * n0 + vr1 * n1 + vr2 * n2
+                # a wall pair is the wall's partial Riemann problem, p* = p + rho c (u - u_w): always the
+                # full acoustic solver (a low-dissipation p* would let particles through the wall)
+                rs_pair = 0 if kj == GHOST_WALL else rs_id
+                p_s, u_s = riemann_solve(rs_pair, rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0, eta)
+                rho_e = _tait_rho_near(p_s, 0.5 * (rho_l + rho_r), rho0, c0, gamma, p0)
+                # interface moves with the pair midpoint
+                v0n = 0.5 * (v0[0, i] + v0[0, j]) * n0
+                dv0g = (v0[0, j] - v0[0, i]) * n0
+                if dim > 1:
+                    v0n += 0.5 * (v0[1, i] + v0[1, j]) * n1
+                    dv0g += (v0[1, j] - v0[1, i]) * n1
+                if dim > 2:
+                    v0n += 0.5 * (v0[2, i] + v0[2, j]) * n2
+                    dv0g += (v0[2, j] - v0[2, i]) * n2
+                # tangential velocity upwinded with respect to the moving interface
+                if u_s >= v0n:
+                    t0 = vl0 - u_l * n0
+                    t1 = vl1 - u_l * n1
+                    t2 = vl2 - u_l * n2
+                else:
+                    t0 = vr0 - u_r * n0
+                    t1 = vr1 - u_r * n1
+                    t2 = vr2 - u_r * n2
+                ve0 = u_s * n0 + t0
+                ve1 = u_s * n1 + t1
+                ve2 = u_s * n2 + t2
+                wall = kj == GHOST_WALL  # the interface is the wall itself: impermeable
+                if not grad_corr:
+                    # i term; the j term is its exact negative (volume: the same)
+                    mflux = 0.0 if wall else rho_e * (u_s - v0n) * gn
+                    f0 = ve0 * mflux + p_s * gn * n0
+                    f1 = ve1 * mflux + p_s * gn * n1
+                    f2 = ve2 * mflux + p_s * gn * n2
+                    if fluid_i:
+                        acc_m += wj * mflux
+                        if kj == INLET and j < n_real:
+                            acc_m_in += wj * mflux
+                        acc_q0 += wj * f0
+                        acc_q1 += wj * f1
+                        acc_q2 += wj * f2
+                        acc_w += wj * dv0g * gn
+                    if fluid_j:
+                        row = base + j
+                        buf[row, 0] -= wi * mflux
+                        buf[row, 1] -= wi * f0
+                        if dim > 1:
+                            buf[row, 2] -= wi * f1
+                        if dim > 2:
+                            buf[row, 3] -= wi * f2
+                        buf[row, o_w] += wi * dv0g * gn
+                        if inlet_i:
+                            buf[row, o_in] -= wi * mflux
+                    continue
+                # corrected gradients: G_i = gn n - beta_ij b_i, G_j = -gn n - beta_ji b_j
+                vr_0 = ve0 - 0.5 * (v0[0, i] + v0[0, j])
+                vr_1 = (ve1 - 0.5 * (v0[1, i] + v0[1, j])) if dim > 1 else 0.0
+                vr_2 = (ve2 - 0.5 * (v0[2, i] + v0[2, j])) if dim > 2 else 0.0
+                dw0 = v0[0, j] - v0[0, i]
+                dw1 = (v0[1, j] - v0[1, i]) if dim > 1 else 0.0
+                dw2 = (v0[2, j] - v0[2, i]) if dim > 2 else 0.0
+                if fluid_i:
+                    beta = wk * binv_i
+                    gi0 = gn * n0 - beta * bi0
+                    gi1 = gn * n1 - beta * bi1
+                    gi2 = gn * n2 - beta * bi2
+                    mf = 0.0
+                    if not wall:
+                        mf = rho_e * ((u_s - v0n) * gn - beta * (vr_0 * bi0 + vr_1 * bi1 + vr_2 * bi2))
+                    acc_m += wj * mf
+                    if kj == INLET and j < n_real:
+                        acc_m_in += wj * mf
+                    acc_q0 += wj * (ve0 * mf + p_s * gi0)
+                    acc_q1 += wj * (ve1 * mf + p_s * gi1)
+                    acc_q2 += wj * (ve2 * mf + p_s * gi2)
+                    acc_w += wj * (dv0g * gn - beta * (dw0 * bi0 + dw1 * bi1 + dw2 * bi2))
+                if fluid_j:
+                    sj = shepard_nb[j]
+                    beta = wk / sj if sj > 0.0 else 0.0
+                    bj0 = b[0, j]
+                    bj1 = b[1, j] if dim > 1 else 0.0
+                    bj2 = b[2, j] if dim > 2 else 0.0
+                    gj0 = -gn * n0 - beta * bj0
+                    gj1 = -gn * n1 - beta * bj1
+                    gj2 = -gn * n2 - beta * bj2
+                    mf = rho_e * (-(u_s - v0n) * gn - beta * (vr_0 * bj0 + vr_1 * bj1 + vr_2 * bj2))
+                    row = base + j
+                    buf[row, 0] += wi * mf
+                    buf[row, 1] += wi * (ve0 * mf + p_s * gj0)
+                    if dim > 1:
+                        buf[row, 2] += wi * (ve1 * mf + p_s * gj1)
+                    if dim > 2:
+                        buf[row, 3] += wi * (ve2 * mf + p_s * gj2)
+                    buf[row, o_w] += wi * (dv0g * gn + beta * (dw0 * bj0 + dw1 * bj1 + dw2 * bj2))
+                    if inlet_i:
+                        buf[row, o_in] += wi * mf
+            if fluid_i:
+                row = base + i
+                buf[row, 0] += acc_m
+                buf[row, 1] += acc_q0
+                if dim > 1:
+                    buf[row, 2] += acc_q1
+                if dim > 2:
+                    buf[row, 3] += acc_q2
+                buf[row, o_w] += acc_w
+                buf[row, o_in] += acc_m_in
+
+
+@pnjit
+def _update_sph_ale_rates(n_real, kind, w, rho, v0, gravity, bstart, boff, bfirst, buf,
+                          dw, dm, dmv, dm_in, dx):
+    """Sum the block buffers of :func:`_interact_sph_ale_pairs` into the rates of each particle.
+
+    dw = w_i S_w, dm = -2 w_i S_m, dmv = -2 w_i S_q + w_i rho_i g, dm_in = -2 w_i S_in and
+    dx = v0 (the position rate); zero rates (dx = v0) for non-fluid particles.
+    """
+    dim = dmv.shape[0]
+    nc = buf.shape[1]
+    o_w = 1 + dim
+    o_in = 2 + dim
+    for c in prange(bstart.shape[0] - 1):
+        tot = np.empty(nc)
+        for i in range(bstart[c], bstart[c + 1]):
+            for a in range(dim):
+                dx[a, i] = v0[a, i]
+            if kind[i] != FLUID:
+                dw[i] = 0.0
+                dm[i] = 0.0
+                dm_in[i] = 0.0
+                for a in range(dim):
+                    dmv[a, i] = 0.0
+                continue
+            for a in range(nc):
+                tot[a] = 0.0
+            for cc in range(bfirst[c], c + 1):
+                rr = i - bstart[cc]
+                if rr < boff[cc + 1] - boff[cc]:
+                    row = boff[cc] + rr
+                    for a in range(nc):
+                        tot[a] += buf[row, a]
+            wi = w[i]
+            mi = wi * rho[i]
+            dw[i] = wi * tot[o_w]
+            dm[i] = -2.0 * wi * tot[0]
+            dm_in[i] = -2.0 * wi * tot[o_in]
+            for a in range(dim):
+                dmv[a, i] = -2.0 * wi * tot[1 + a] + mi * gravity[a]

@@ -1,3 +1,3 @@
-from .cell_list import NeighbourList, build_neighbours, cell_order
+from .cell_list import NeighbourList, PairBlocks, build_neighbours, cell_order, full_list, plan_blocks
 
-__all__ = ["NeighbourList", "build_neighbours", "cell_order"]
+__all__ = ["NeighbourList", "PairBlocks", "build_neighbours", "cell_order", "full_list", "plan_blocks"]

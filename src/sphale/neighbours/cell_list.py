@@ -4,7 +4,10 @@ Particle j is a neighbour of query particle i (i < n_query, j < n_total, j != i)
 
 .. math:: |x_i - x_j| < \kappa h_{ij} + s, \qquad h_{ij} = (h_i + h_j)/2
 
-where s is the skin length. The list stays valid while no particle has moved more
+where s is the skin length. A *half* list (``half=True``) keeps each unordered pair of
+query particles once, in the row of its smaller index (j > i), and every query-ghost pair
+(j >= n_query) in the row of the query particle: the pair-symmetric loops evaluate each
+pair once (:func:`plan_blocks` prepares their deterministic partition). The list stays valid while no particle has moved more
 than s/2 since it was built. Periodic boxes and walls are handled by ghost
 particles placed in ``[n_query, n_total)`` before the build, so the search itself
 is non-periodic. The list is a deterministic function of the positions and the
@@ -28,10 +31,19 @@ class NeighbourList:
     n_query: int
     n_total: int
     skin: float
+    half: bool = False  # rows hold j > i among query particles, plus every ghost j >= n_query
 
     @property
     def n_pairs(self) -> int:
+        """Number of stored entries (a half list stores each query-query pair once)."""
         return int(self.ptr[-1])
+
+    @property
+    def n_interactions(self) -> int:
+        """Number of ordered (i, j) entries of the equivalent full list over the query rows."""
+        if not self.half:
+            return self.n_pairs
+        return 2 * self.n_pairs - _count_ghost_entries(self.ptr, self.idx, self.n_query)
 
 
 def _offsets(dim):
@@ -74,8 +86,11 @@ def _bin(x, n_total, lo, cell, ncell):
 
 
 @pnjit
-def _search(x, h, n_query, ccoord, order, start, ncell, offsets, kappa, skin, counts, ptr, idx, fill):
-    """Count (fill=False) or write (fill=True) the neighbours of each query particle."""
+def _search(x, h, n_query, ccoord, order, start, ncell, offsets, kappa, skin, counts, ptr, idx, fill, half):
+    """Count (fill=False) or write (fill=True) the neighbours of each query particle.
+
+    ``half``: drop the query neighbours j < i (each query pair is kept in the row of its smaller index).
+    """
     dim = x.shape[0]
     n_off = offsets.shape[0]
     for i in prange(n_query):
@@ -96,7 +111,7 @@ def _search(x, h, n_query, ccoord, order, start, ncell, offsets, kappa, skin, co
                 continue
             for s in range(start[f], start[f + 1]):
                 j = order[s]
-                if j == i:
+                if j == i or (half and j < i):
                     continue
                 r2 = 0.0
                 for k in range(dim):
@@ -123,19 +138,22 @@ def cell_size(h, n_total, kappa, skin):
     return kappa * float(h[:n_total].max()) + skin
 
 
-def build_neighbours(x, h, n_query, n_total, kappa, skin) -> NeighbourList:
+def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> NeighbourList:
     """Build the CSR list of the ``n_query`` first particles among the ``n_total`` first ones.
 
     Parameters
     ----------
     x : (dim, cap) float64 positions; h : (cap,) smoothing lengths
     kappa : support radius in units of h; skin : absolute skin length
+    half : keep each pair of query particles once, in the row of the smaller index
+        (module docstring); query-ghost pairs are all kept
     """
     dim = x.shape[0]
     xs = np.ascontiguousarray(x[:, :n_total])
     hs = np.ascontiguousarray(h[:n_total])
     if n_query == 0 or n_total == 0:
-        return NeighbourList(np.zeros(n_query + 1, np.int64), np.zeros(0, np.int32), n_query, n_total, skin)
+        return NeighbourList(np.zeros(n_query + 1, np.int64), np.zeros(0, np.int32), n_query, n_total, skin,
+                             half)
     lo = xs.min(axis=1)
     hi = xs.max(axis=1)
     cell = cell_size(hs, n_total, kappa, skin)
@@ -149,12 +167,12 @@ def build_neighbours(x, h, n_query, n_total, kappa, skin) -> NeighbourList:
     counts = np.zeros(n_query, dtype=np.int64)
     ptr = np.zeros(n_query + 1, dtype=np.int64)
     dummy = np.zeros(1, dtype=np.int32)
-    _search(xs, hs, n_query, ccoord, order, start, ncell, offsets, kappa, skin, counts, ptr, dummy, False)
+    _search(xs, hs, n_query, ccoord, order, start, ncell, offsets, kappa, skin, counts, ptr, dummy, False, half)
     np.cumsum(counts, out=ptr[1:])
     idx = np.empty(int(ptr[-1]), dtype=np.int32)
-    _search(xs, hs, n_query, ccoord, order, start, ncell, offsets, kappa, skin, counts, ptr, idx, True)
+    _search(xs, hs, n_query, ccoord, order, start, ncell, offsets, kappa, skin, counts, ptr, idx, True, half)
     _sort_rows(ptr, idx)
-    return NeighbourList(ptr, idx, n_query, n_total, skin)
+    return NeighbourList(ptr, idx, n_query, n_total, skin, half)
 
 
 def cell_order(x, h, n, kappa, skin) -> np.ndarray:
@@ -221,4 +239,134 @@ def close_pairs(nl: NeighbourList, x, h, kappa, margin) -> NeighbourList:
     np.cumsum(counts, out=ptr2[1:])
     idx2 = np.empty(int(ptr2[-1]), dtype=np.int32)
     _fill_close(x, h, n, nl.ptr, nl.idx, kappa, margin, ptr2, idx2)
-    return NeighbourList(ptr2, idx2, n, nl.n_total, margin)
+    return NeighbourList(ptr2, idx2, n, nl.n_total, margin, nl.half)
+
+
+# ---------------------------------------------------------------------------
+# Half lists: expansion and the block partition of the pair-symmetric loops
+# ---------------------------------------------------------------------------
+@njit
+def _count_ghost_entries(ptr, idx, n_query):
+    c = 0
+    for k in range(ptr[-1]):
+        if idx[k] >= n_query:
+            c += 1
+    return c
+
+
+@njit
+def _expand_half(ptr, idx, n_query, ptr_full, idx_full):
+    n = n_query
+    counts = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        counts[i] += ptr[i + 1] - ptr[i]
+        for k in range(ptr[i], ptr[i + 1]):
+            j = idx[k]
+            if j < n:
+                counts[j] += 1
+    ptr_full[0] = 0
+    for i in range(n):
+        ptr_full[i + 1] = ptr_full[i] + counts[i]
+    fill = ptr_full[:-1].copy()
+    for i in range(n):  # mirrored entries j < i arrive in increasing i: rows stay sorted
+        for k in range(ptr[i], ptr[i + 1]):
+            j = idx[k]
+            if j < n:
+                idx_full[fill[j]] = i
+                fill[j] += 1
+    for i in range(n):
+        for k in range(ptr[i], ptr[i + 1]):
+            idx_full[fill[i]] = idx[k]
+            fill[i] += 1
+
+
+def full_list(nl: NeighbourList) -> NeighbourList:
+    """The full list (every ordered pair, sorted rows) equivalent to a half list; a full list as is."""
+    if not nl.half:
+        return nl
+    n = nl.n_query
+    n_full = nl.n_interactions
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    idx = np.empty(n_full, dtype=np.int32)
+    _expand_half(nl.ptr, nl.idx, n, ptr, idx)
+    return NeighbourList(ptr, idx, n, nl.n_total, nl.skin, False)
+
+
+@dataclass
+class PairBlocks:
+    """Deterministic partition of a half list for the pair-symmetric loops.
+
+    Block c owns the rows (query particles) ``[start[c], start[c+1])`` and a private
+    accumulation buffer of ``off[c+1] - off[c]`` rows for the particles
+    ``[start[c], start[c] + off[c+1] - off[c])``: its own rows plus the *window* of later
+    particles that its pairs reach (j > i, cell-sorted order keeps it short). A particle's
+    total is the sum of the buffer rows of every block covering it, in increasing block
+    order: a fixed summation order, whatever the number of threads. ``first[c]`` is the
+    lowest block whose buffer reaches into block c.
+    """
+
+    start: np.ndarray  # (n_blocks + 1,) int64
+    off: np.ndarray  # (n_blocks + 1,) int64
+    first: np.ndarray  # (n_blocks,) int64
+
+    @property
+    def n_blocks(self) -> int:
+        return self.first.size
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.off[-1])
+
+
+@njit
+def _row_reach(ptr, idx, n_query, reach):
+    """reach[i]: the largest query index in row i (i itself when none is larger)."""
+    for i in range(n_query):
+        r = i
+        for k in range(ptr[i + 1] - 1, ptr[i] - 1, -1):  # rows sorted: last query entry is the largest
+            j = idx[k]
+            if j < n_query:
+                if j > r:
+                    r = j
+                break
+        reach[i] = r
+
+
+def _blocks_for(ptr, reach, n, n_blocks):
+    total = int(ptr[-1])
+    targets = (np.arange(1, n_blocks) * (total / n_blocks)).astype(np.int64)
+    cuts = np.searchsorted(ptr[1:n + 1], targets, side="left") + 1
+    start = np.concatenate([[0], np.clip(cuts, 0, n), [n]]).astype(np.int64)
+    start = np.maximum.accumulate(start)
+    ends = np.empty(n_blocks, dtype=np.int64)
+    for c in range(n_blocks):
+        a, b = start[c], start[c + 1]
+        ends[c] = max(b, int(reach[a:b].max()) + 1) if b > a else b
+    off = np.concatenate([[0], np.cumsum(ends - start[:-1])]).astype(np.int64)
+    first = np.empty(n_blocks, dtype=np.int64)
+    for c in range(n_blocks):
+        cover = np.flatnonzero(ends[: c + 1] > start[c])
+        first[c] = cover[0] if cover.size else c
+    return PairBlocks(start, off, first)
+
+
+def plan_blocks(nl: NeighbourList, max_blocks: int = 64, max_extra: float = 0.25) -> PairBlocks:
+    """Split the rows of a half list into a power-of-two number of blocks of equal entry counts.
+
+    The number of blocks is the largest power of two <= ``max_blocks`` whose windows add at
+    most ``max_extra * n_query`` (at least 4096) buffer rows, and at most one block per 256
+    rows; it depends on the list only (never on the thread count), so results are bitwise
+    the same on any number of threads.
+    """
+    n = nl.n_query
+    reach = np.empty(n, dtype=np.int64)
+    _row_reach(nl.ptr, nl.idx, n, reach)
+    n_blocks = 1
+    while 2 * n_blocks <= max_blocks and 2 * n_blocks * 256 <= n:
+        n_blocks *= 2
+    budget = max(max_extra * n, 4096)
+    while True:
+        blocks = _blocks_for(nl.ptr, reach, n, n_blocks)
+        if n_blocks == 1 or blocks.n_rows - n <= budget:
+            return blocks
+        n_blocks //= 2
