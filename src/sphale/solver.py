@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .boundaries.ghosts import Boundaries, _update_ghost_gradients, _update_ghosts, make_ghosts
+from .boundaries.ghosts import (Boundaries, _limit_wall_approach, _update_ghost_gradients, _update_ghosts,
+                               make_ghosts, wall_arrays)
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .fluxes.sph_ale import _interact_sph_ale_pairs, _update_sph_ale_rates, flux_columns
 from .kernels import KAPPA, KERNEL_NAMES
@@ -24,6 +25,7 @@ from .physics.variables import MOTION_NAMES, _update_primitives
 from .reconstruction.gradients import _interact_gradients_pairs, _update_gradients, gradient_columns
 from .reconstruction.limiters import LIMITER_NAMES
 from .riemann.ids import RIEMANN_NAMES
+from .time.dual import DualTime, allocate_dual
 from .time.explicit import SCHEMES, _combine
 
 
@@ -107,9 +109,13 @@ class Solver:
         self.motion_corr = "motion" in sc.corrections
         self.alpha = float(sc.alpha)
         self.dv0_max = 0.1 * self.c0 if self.motion_corr else 0.0  # cap of the correction velocity
-        self.tableau = SCHEMES[cfg.time.integrator]
+        self.dual = DualTime(cfg) if cfg.time.integrator == "dts" else None
+        self.tableau = SCHEMES["euler" if self.dual else cfg.time.integrator]
         self.cfl = float(cfg.time.cfl)
         self.bnd: Boundaries = case.boundaries(cfg)
+        guarded = [wl for wl in self.bnd.walls if wl.enforce]
+        self.wall_guard = bool(guarded) and self.motion_id == 0
+        self.wall_geo = wall_arrays(guarded)
         self.dx = float(cfg.discretisation.dx)
         self.h0 = float(cfg.discretisation.h_over_dx) * self.dx
         self.skin = float(cfg.neighbours.skin) * KAPPA * self.h0
@@ -170,7 +176,7 @@ class Solver:
             moved = state.t - c.get("inlet_t", 0.0)
             c["inlet_t"] = state.t
             rho_in = tait_rho(self.p0, self.rho0, self.c0, self.gamma, self.p0)
-            changed |= apply_inlets(pa, self.bnd.inlets, c, self.dx, self.h0, rho_in, self.p0, moved)
+            changed |= apply_inlets(pa, self.bnd.inlets, c, self.dx, self.h0, rho_in, self.p0, moved, state.t)
         if self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None:
             changed |= apply_outlets(pa, self.bnd, c)
         if self.bnd.walls:
@@ -225,6 +231,9 @@ class Solver:
         if self.motion_corr:
             _update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
                                       FULL_SUPPORT, self.dv0_max)
+        if self.wall_guard:
+            _limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, *self.wall_geo, 0.25 * self.dx, 0.5 * self.dx)
+        if self.motion_corr or self.wall_guard:
             self._sync_ghosts(pa)
         k = wk.k
         bl = self.blocks
@@ -252,7 +261,44 @@ class Solver:
                  pa.x, pa.w[None, :], pa.m[None, :], pa.mv, pa.kind, pa.rho, pa.v, pa.v0, pa.p, self.motion_id,
                  self.rho0, self.c0, self.gamma, self.p0)
 
+    def refresh_if_moved(self, pa: ParticleArrays) -> None:
+        """Inside an implicit step: new ghosts and neighbour list (same order) once a particle
+        has moved more than half the skin since the last build."""
+        if self.needs_rebuild(pa):
+            n = pa.n_real
+            pa.x_ref[:, :n] = pa.x[:, :n]
+            self._build(pa)
+
     def step(self, state: State, dt: float) -> StepStatus:
+        """One physical step: explicit Runge-Kutta, or dual time when ``time.integrator = "dts"``."""
+        if self.dual is not None:
+            return self.step_dual(state, dt)
+        return self.step_explicit(state, dt)
+
+    def step_dual(self, state: State, dt: float) -> StepStatus:
+        """One implicit step by dual time (see :mod:`sphale.time.dual`)."""
+        pa = state.particles
+        if self.open_boundaries(state) or self.needs_rebuild(pa):
+            self.rebuild(state)
+            state.counters["dts_prev_valid"] = 0.0  # new order or particle set: BDF2 restarts with BDF1
+        if getattr(self.work, "res", None) is None or self.work.res.size < pa.capacity:
+            allocate_dual(self.work, self.dim, pa.capacity)
+        self._update_primitives(pa)
+        self.pairs = self.nl  # positions move by up to dt |v|: the whole Verlet list
+        n_inner, res, ok = self.dual.step(self, state, dt)
+        if self.bnd.inlets:
+            state.counters["mass_in"] += dt * float(self.work.m_in[0, : pa.n_real].sum())
+        state.t += dt
+        state.step += 1
+        c = state.counters
+        c["pseudo_iterations"] = c.get("pseudo_iterations", 0.0) + n_inner
+        c["dts_not_converged"] = c.get("dts_not_converged", 0.0) + (0.0 if ok else 1.0)
+        on_step = getattr(self.case, "on_step", None)
+        if on_step is not None:
+            on_step(state, self)
+        return StepStatus(ok=True, dt=dt, n_inner=n_inner, residual=res)
+
+    def step_explicit(self, state: State, dt: float) -> StepStatus:
         """One explicit Runge-Kutta step.
 
         1. rebuild the neighbour list if a particle moved more than half the skin;
@@ -317,6 +363,10 @@ class Solver:
         out = {"n_particles": int(state.particles.n_real), "n_ghosts": int(state.particles.n_ghost),
                "steps": int(state.step), "t": float(state.t)}
         cons = self.conservation(state)
+        c = state.counters
+        if self.dual is not None and state.step:
+            out["pseudo_iterations_per_step"] = c.get("pseudo_iterations", 0.0) / state.step
+            out["dts_steps_not_converged"] = int(c.get("dts_not_converged", 0.0))
         open_system = bool(self.bnd.inlets or self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain)
         if not open_system:
             out["mass_drift"] = cons["mass_drift"]

@@ -239,3 +239,55 @@ ablaho_h`, so that a still
                         acc += ga[a, c, g] * grad_v[c, d, s] * ga[b, d, g]
                 grad_v[a, b, g] = acc
 
+
+
+def wall_arrays(walls):
+    """Walls as arrays for compiled loops: point, normal, tangent (0 if none), length (inf if none)."""
+    dim = walls[0].point.size if walls else 2
+    m = len(walls)
+    point = np.zeros((m, dim))
+    normal = np.zeros((m, dim))
+    tangent = np.zeros((m, dim))
+    length = np.full(m, np.inf)
+    for k, wl in enumerate(walls):
+        point[k] = wl.point
+        normal[k] = wl.normal
+        if wl.tangent is not None:
+            tangent[k] = wl.tangent
+            length[k] = wl.length
+    return point, normal, tangent, length
+
+
+@pnjit
+def _limit_wall_approach(n_real, kind, x, v0, point, normal, tangent, length, d_min, d_max):
+    r"""ALE transport velocity near walls: no approach closer than ``d_min``.
+
+    A fluid particle at distance d < d_max of a wall keeps only the fraction
+    :math:`s = (d - d_{min})/(d_{max} - d_{min})` (clipped to [0, 1]) of the
+    wall-ward normal component of its transport velocity. The fluid still flows towards
+    the wall through the mass fluxes of the ALE formulation; the particle slides along the
+    wall instead of being pushed through it (the mirror-pair repulsion vanishes as d -> 0,
+    the kernel gradient being zero at the origin).
+    """
+    dim = x.shape[0]
+    m = point.shape[0]
+    for i in prange(n_real):
+        if kind[i] != 0:
+            continue
+        for k in range(m):
+            d = 0.0
+            t = 0.0
+            vn = 0.0
+            for a in range(dim):
+                d += (x[a, i] - point[k, a]) * normal[k, a]
+                t += (x[a, i] - point[k, a]) * tangent[k, a]
+                vn += v0[a, i] * normal[k, a]
+            if d < 0.0 or d >= d_max or vn >= 0.0:
+                continue
+            if length[k] < np.inf and (t < 0.0 or t > length[k]):
+                continue
+            s = (d - d_min) / (d_max - d_min)
+            if s < 0.0:
+                s = 0.0
+            for a in range(dim):
+                v0[a, i] -= (1.0 - s) * vn * normal[k, a]
