@@ -107,8 +107,8 @@ class TimeSection(Section):
 class DualTimeSection(Section):
     max_iter: int = F(50, "", "dual time: maximum pseudo-time iterations per step", ge=1)
     min_iter: int = F(2, "", "dual time: minimum pseudo-time iterations per step", ge=0)
-    tol: float = F(1e-3, "", "dual time: relative residual tolerance", gt=0)
-    k_pseudo: float = F(0.5, "", "dual time: pseudo-time CFL factor", gt=0)
+    tol: float = F(1e-2, "", "dual time: relative residual tolerance", gt=0)
+    k_pseudo: float = F(1.0, "", "dual time: pseudo-time CFL factor", gt=0)
     fixed_iterations: Optional[int] = F(None, "", "dual time: exactly this many iterations "
                                         "(unset: iterate to tol)", ge=1)
     physical: Literal["bdf1", "bdf2"] = F("bdf1", "", "dual time: physical-time discretisation")

@@ -9,7 +9,9 @@ and the point-implicit treatment of the physical term (Jameson 1991):
 
 .. math:: \Psi^{(m+1)} = \Psi^{(m)} + \Delta\tau_i \Big[R(\Psi^{(m)}) - \frac{\Psi^{(m)} - \Psi^n}{\Delta t}\Big],
           \qquad \Delta\tau_i = \frac{\Delta\tau_{0,i}}{1 + \Delta\tau_{0,i}/\Delta t},
-          \qquad \Delta\tau_{0,i} = K^* \frac{h_i}{c_0 + |v_i|}.
+          \qquad \Delta\tau_{0,i} = K^* \frac{h_i}{c_0 + |v_i|},
+
+capped at 0.5 h_i/(c0 + |v_i|), the stability limit of the explicit pseudo-time update.
 
 BDF2 (``dual_time.physical = "bdf2"``, constant dt) replaces the physical term by
 :math:`(3\Psi - 4\Psi^n + \Psi^{n-1})/(2\Delta t)`; the first step uses BDF1.
@@ -31,6 +33,8 @@ from .._numba import njit, pnjit, prange
 from ..physics.variables import primitives_of
 
 FLUID = 0
+#: largest stable pseudo-step, in units of h / (c0 + |v|), of the explicit pseudo-time update
+DTAU_MAX = 0.5
 
 
 @njit(inline="always")
@@ -82,6 +86,10 @@ def _pseudo_step(n, mode, kind, h, c0, k_pseudo, dt, bdf2, x, w, m, mv, x_n, w_n
             speed += v[a, i] * v[a, i]
         dtau0 = k_pseudo * h[i] / (c0 + math.sqrt(speed))
         dtau = dtau0 / (1.0 + dtau0 * inv_dt_eff)
+        # stability of the explicit pseudo-time update itself (measured: 0.83 h/c diverges)
+        cap = DTAU_MAX * h[i] / (c0 + math.sqrt(speed))
+        if dtau > cap:
+            dtau = cap
         acc = 0.0
         mi = m[0, i]
         _update_field(i, mode, x, x_n, x_nm1, k_x, dtau, inv_dt_eff, bdf2, 0.0, 0.0)
