@@ -186,7 +186,7 @@ class Solver:
     def select_pairs(self, pa: ParticleArrays, dt: float) -> None:
         """The pairs that can interact during a step of length dt: the (half) Verlet list itself.
 
-        A per-step close-pair sub-list (``neighbours.cell_list.close_pairs``) cost more to
+        A per-step close-pair sub-list (tried, removed) cost more to
         build than the distance test that the pair loops apply to the skin pairs (RK3).
         """
         self._sync_ghosts(pa)

@@ -191,60 +191,6 @@ def cell_order(x, h, n, kappa, skin) -> np.ndarray:
     return order
 
 
-@pnjit
-def _count_close(x, h, n_query, ptr, idx, kappa, margin, counts):
-    dim = x.shape[0]
-    for i in prange(n_query):
-        c = 0
-        for k in range(ptr[i], ptr[i + 1]):
-            j = idx[k]
-            r2 = 0.0
-            for a in range(dim):
-                d = x[a, i] - x[a, j]
-                r2 += d * d
-            rc = kappa * 0.5 * (h[i] + h[j]) + margin
-            if r2 < rc * rc:
-                c += 1
-        counts[i] = c
-
-
-@pnjit
-def _fill_close(x, h, n_query, ptr, idx, kappa, margin, ptr2, idx2):
-    dim = x.shape[0]
-    for i in prange(n_query):
-        c = ptr2[i]
-        for k in range(ptr[i], ptr[i + 1]):
-            j = idx[k]
-            r2 = 0.0
-            for a in range(dim):
-                d = x[a, i] - x[a, j]
-                r2 += d * d
-            rc = kappa * 0.5 * (h[i] + h[j]) + margin
-            if r2 < rc * rc:
-                idx2[c] = j
-                c += 1
-
-
-def close_pairs(nl: NeighbourList, x, h, kappa, margin) -> NeighbourList:
-    """The sub-list of pairs closer than ``kappa h_ij + margin`` at positions ``x``.
-
-    Built once per time step with ``margin`` >= twice the largest displacement
-    within the step, it holds every pair that can interact during the step and
-    spares the Verlet skin's extra pairs to each of the step's passes.
-    """
-    n = nl.n_query
-    counts = np.zeros(n, dtype=np.int64)
-    _count_close(x, h, n, nl.ptr, nl.idx, kappa, margin, counts)
-    ptr2 = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(counts, out=ptr2[1:])
-    idx2 = np.empty(int(ptr2[-1]), dtype=np.int32)
-    _fill_close(x, h, n, nl.ptr, nl.idx, kappa, margin, ptr2, idx2)
-    return NeighbourList(ptr2, idx2, n, nl.n_total, margin, nl.half)
-
-
-# ---------------------------------------------------------------------------
-# Half lists: expansion and the block partition of the pair-symmetric loops
-# ---------------------------------------------------------------------------
 @njit
 def _count_ghost_entries(ptr, idx, n_query):
     c = 0
