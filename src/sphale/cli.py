@@ -7,6 +7,7 @@
     sphale cases
     sphale show CASE [--set KEY=VALUE ...]
     sphale plot DIR
+    sphale bench [--quick] [--json FILE]
 
 Exit codes: 0 success, 1 nothing to do (plot without a plot function), 2 a bad case file,
 override or missing file, 3 blow-up (last good checkpoint kept), 130/143 interrupted by
@@ -67,6 +68,13 @@ def _parser() -> argparse.ArgumentParser:
     q = sub.add_parser("plot", help="redraw the figures of a finished run",
                        description="Redraw the run's figures with its case module's plot().")
     q.add_argument("dir", metavar="DIR")
+
+    q = sub.add_parser("bench", help="run the benchmark suite",
+                       description="Time residual evaluations and RK3 steps (taylor-green 2D/3D, 1 and 2 "
+                       "threads) and the jet-plate time to solution; see benchmarks/README.md.")
+    from .bench import add_arguments
+
+    add_arguments(q)
     return p
 
 
@@ -131,8 +139,14 @@ def _cmd_plot(args, solver_cls) -> int:
     return EXIT_OK
 
 
+def _cmd_bench(args, solver_cls) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(args)
+
+
 _COMMANDS = {"run": _cmd_run, "resume": _cmd_resume, "cases": _cmd_cases, "show": _cmd_show,
-             "plot": _cmd_plot}
+             "plot": _cmd_plot, "bench": _cmd_bench}
 
 
 def _error(text: str) -> None:

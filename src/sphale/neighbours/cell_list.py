@@ -316,3 +316,35 @@ def plan_blocks(nl: NeighbourList, max_blocks: int = 64, max_extra: float = 0.25
         if n_blocks == 1 or blocks.n_rows - n <= budget:
             return blocks
         n_blocks //= 2
+
+
+@pnjit
+def _count_in_support(x, h, n_query, ptr, idx, kappa, counts):
+    dim = x.shape[0]
+    for i in prange(n_query):
+        c = 0
+        for k in range(ptr[i], ptr[i + 1]):
+            j = idx[k]
+            r2 = 0.0
+            for a in range(dim):
+                d = x[a, i] - x[a, j]
+                r2 += d * d
+            rc = kappa * 0.5 * (h[i] + h[j])
+            if r2 < rc * rc:
+                c += 2 if j < n_query else 1
+        counts[i] = c
+
+
+def count_interactions(nl: NeighbourList, x, h, kappa) -> int:
+    """Ordered (i, j) pairs with i a query particle and r_ij < kappa h_ij at positions ``x``.
+
+    The number of pair terms a residual evaluation sums (a full list counts each query pair
+    from both sides; a half list stores it once): the denominator of the benchmarks'
+    ns per pair and pair interactions per second.
+    """
+    counts = np.zeros(nl.n_query, dtype=np.int64)
+    if nl.half:
+        _count_in_support(x, h, nl.n_query, nl.ptr, nl.idx, kappa, counts)
+        return int(counts.sum())
+    _count_close(x, h, nl.n_query, nl.ptr, nl.idx, kappa, 0.0, counts)
+    return int(counts.sum())

@@ -1,0 +1,326 @@
+r"""The benchmark suite (``sphale bench``): residual and RK3 step costs, jet time to solution.
+
+Separate from the tests: it times, it does not check. Each measurement runs in its own
+subprocess (``python -m sphale.bench --worker SPEC``) so that its peak memory is its own:
+
+* ``taylor-green`` 2D at N = 1e4, 1e5, 1e6 and 3D (``taylor-green-3d``) at N = 1e5, on 1 and
+  2 threads (``numba.set_num_threads`` inside the worker, thread counts interleaved round by
+  round so that a change of machine load hits both): one residual evaluation
+  (``Solver.rates``: ghosts, gradients, fluxes) and one full RK3 step, median of the rounds;
+* ``jet-plate`` (N-RK3) to ``t_end = 30 B/U`` at ``dx = B/30`` (``--jet-n``), 2 threads:
+  time to solution.
+
+Records (JSON list, one per case, size and thread count)::
+
+    {case, dim, integrator, n_particles, threads, steps, wall_seconds, particle_steps_per_s,
+     pair_interactions_per_s, peak_rss_mb, ...}
+
+``steps`` is the number of timed evaluations; ``pair_interactions_per_s`` counts the ordered
+pairs (i, j) inside the kernel support summed per evaluation (``count_interactions``: a
+residual sums each such pair term once, an RK3 step three times). Extra keys: the median
+``cpu_seconds`` (process CPU time, all threads), ``ns_per_interaction`` (wall, times the
+thread count: the cost on one core), ``bytes_per_particle`` (peak RSS growth over the
+worker's warm start, divided by N), the load average and the threading layer.
+
+``--quick`` (about a minute): 2D at N = 1e4 and 1e5, 3D at N = 1.5e4, the jet at dx = B/8
+to 3 B/U. ``--smoke`` (seconds, for the tests): 2D at N = 2500, 3D at N = 1000, 1 round,
+the jet at dx = B/6 for 5 steps. The plot (cost per particle-step against N, log-log) goes
+next to the JSON file, or into ``--out``.
+
+The threading layer is ``workqueue`` (``sphale._numba``): on a loaded 2-core machine the
+OpenMP layer collapsed with 2 threads; a worker inherits ``NUMBA_THREADING_LAYER`` when set.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+#: full suite: (template case, dim, particles per side)
+FULL_TG = [("taylor-green", 2, 100), ("taylor-green", 2, 316), ("taylor-green", 2, 1000),
+           ("taylor-green-3d", 3, 46)]
+QUICK_TG = [("taylor-green", 2, 100), ("taylor-green", 2, 316), ("taylor-green-3d", 3, 25)]
+SMOKE_TG = [("taylor-green", 2, 50), ("taylor-green-3d", 3, 10)]
+
+KEYS = ("case", "dim", "integrator", "n_particles", "threads", "steps", "wall_seconds",
+        "particle_steps_per_s", "pair_interactions_per_s", "peak_rss_mb")
+
+
+def add_arguments(q) -> None:
+    """The options of ``sphale bench`` (the CLI adds the subcommand and calls :func:`main`)."""
+    q.add_argument("--quick", action="store_true", help="smaller sizes and a short jet (about a minute)")
+    q.add_argument("--smoke", action="store_true", help="tiny sizes, one round (seconds; for the tests)")
+    q.add_argument("--json", metavar="FILE", help="write the records as a JSON list to FILE")
+    q.add_argument("--out", metavar="DIR", help="folder for the plot (default: next to --json, else .)")
+    q.add_argument("--threads", default="1,2", metavar="LIST", help="thread counts, comma separated "
+                   "(default 1,2)")
+    q.add_argument("--rounds", type=int, metavar="K", help="timed rounds per size (median; default 5, "
+                   "3 from N = 1e6 or in 3D, 1 with --smoke)")
+    q.add_argument("--jet-n", type=float, metavar="B_OVER_DX", help="jet resolution B/dx (default 30; "
+                   "--quick 8)")
+    q.add_argument("--jet-t-end", type=float, metavar="T_U_OVER_B", help="jet end time in B/U "
+                   "(default 30; --quick 3)")
+    q.add_argument("--no-jet", action="store_true", help="skip the jet time to solution")
+    q.add_argument("--no-plot", action="store_true", help="no PNG")
+
+
+# ---------------------------------------------------------------------------
+# Workers (one subprocess per size)
+# ---------------------------------------------------------------------------
+def _rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
+
+
+def _load() -> float:
+    try:
+        return float(os.getloadavg()[0])
+    except OSError:
+        return float("nan")
+
+
+def _layer() -> str:
+    import numba
+
+    try:
+        return str(numba.threading_layer())
+    except ValueError:
+        return str(numba.config.THREADING_LAYER)
+
+
+def _solver_for(case, n_side, extra=None):
+    import sphale.api as sph
+    from sphale.cases import get_case_module
+    from sphale.solver import Solver
+
+    cfg = sph.load_case(case, {"taylor_green.n": int(n_side), "time.t_end": 1e3, **(extra or {})})
+    solver = Solver(cfg, get_case_module(cfg.case.template))
+    state = solver.initial_state()
+    return solver, state
+
+
+def _warm(case):
+    """Load the compiled loops (cache) and touch every code path on a tiny case."""
+    solver, state = _solver_for(case, 6 if case.endswith("3d") else 12)
+    for _ in range(2):
+        solver.step(state, solver.stable_dt(state))
+
+
+def _median(xs):
+    xs = sorted(xs)
+    k = len(xs)
+    return 0.5 * (xs[(k - 1) // 2] + xs[k // 2])
+
+
+def _worker_tg(spec: dict) -> list[dict]:
+    import numba
+
+    from sphale.kernels import KAPPA
+    from sphale.neighbours.cell_list import count_interactions
+
+    case, dim, n_side = spec["case"], spec["dim"], spec["n_side"]
+    threads = [t for t in spec["threads"] if t <= numba.config.NUMBA_NUM_THREADS]
+    _warm(case)
+    rss0 = _rss_mb()
+    load0 = _load()
+    solver, state = _solver_for(case, n_side)
+    pa = state.particles
+    n = pa.n_real
+    dt = solver.stable_dt(state)
+    solver.step(state, dt)  # first touch of every array
+    solver._update_primitives(pa)
+    solver.select_pairs(pa, dt)
+    n_int = count_interactions(solver.pairs, pa.x, pa.h, KAPPA)
+    times = {(kind, t): ([], []) for kind in ("residual", "rk3") for t in threads}
+    for _ in range(spec["rounds"]):
+        for t in threads:
+            numba.set_num_threads(t)
+            solver.rates(pa, 0)  # warm the threads
+            w0, c0 = time.perf_counter(), time.process_time()
+            solver.rates(pa, 0)
+            times[("residual", t)][0].append(time.perf_counter() - w0)
+            times[("residual", t)][1].append(time.process_time() - c0)
+            w0, c0 = time.perf_counter(), time.process_time()
+            solver.step(state, dt)
+            times[("rk3", t)][0].append(time.perf_counter() - w0)
+            times[("rk3", t)][1].append(time.process_time() - c0)
+    rss = _rss_mb()
+    load1 = _load()
+    stages = solver.tableau.stages
+    out = []
+    for (kind, t), (walls, cpus) in times.items():
+        wall = _median(walls)
+        evals = 1 if kind == "residual" else stages
+        out.append({
+            "case": f"{case}/{kind}", "dim": dim, "integrator": "residual" if kind == "residual" else "rk3",
+            "n_particles": n, "threads": t, "steps": len(walls), "wall_seconds": wall,
+            "particle_steps_per_s": n / wall, "pair_interactions_per_s": evals * n_int / wall,
+            "peak_rss_mb": rss, "cpu_seconds": _median(cpus), "interactions_per_particle": n_int / n,
+            "ns_per_interaction": 1e9 * wall * t / (evals * n_int), "bytes_per_particle": (rss - rss0) * 2**20 / n,
+            "wall_seconds_all": walls, "load_average": [load0, load1], "threading_layer": _layer(),
+            "riemann": solver.cfg.scheme.riemann, "corrections": list(solver.cfg.scheme.corrections),
+            "n_blocks": solver.blocks.n_blocks,
+        })
+    return out
+
+
+def _worker_jet(spec: dict) -> list[dict]:
+    import numba
+
+    import sphale.api as sph
+
+    threads = min(spec["threads"], numba.config.NUMBA_NUM_THREADS)
+    b = 0.03
+    cfg = sph.load_case("jet-plate", {"jet.width": b, "discretisation.dx": b / spec["b_over_dx"],
+                                      "output.vtk": False, **({"time.max_steps": spec["max_steps"]}
+                                                             if spec.get("max_steps") else {})})
+    u = float(cfg.jet.speed)
+    cfg = cfg.with_updates({"time.t_end": spec["t_end_b_over_u"] * b / u})
+    warm = cfg.with_updates({"time.max_steps": 2})
+    sph.run(warm, threads=threads)  # compiled loops from the cache, first touches
+    rss0 = _rss_mb()
+    load0 = _load()
+    res = sph.run(cfg, threads=threads)
+    s = res.summary
+    rss = _rss_mb()
+    steps = int(s["steps"])
+    wall = float(s["wall_seconds"])
+    return [{
+        "case": "jet-plate/time-to-solution", "dim": 2, "integrator": cfg.time.integrator,
+        "n_particles": int(s["n_particles"]), "threads": threads, "steps": steps, "wall_seconds": wall,
+        "particle_steps_per_s": float(s["particle_steps_per_s"]), "pair_interactions_per_s": float("nan"),
+        "peak_rss_mb": rss, "bytes_per_particle": (rss - rss0) * 2**20 / max(int(s["n_particles"]), 1),
+        "b_over_dx": spec["b_over_dx"], "t_end": float(cfg.time.t_end), "t_reached": float(s["t"]),
+        "status": s.get("status"), "load_average": [load0, _load()], "threading_layer": _layer(),
+        "e_cp": s.get("e_cp"), "mass_balance": s.get("mass_balance"),
+    }]
+
+
+def _run_worker(spec: dict) -> list[dict]:
+    env = dict(os.environ)
+    src = str(Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([src] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    proc = subprocess.run([sys.executable, "-m", "sphale.bench", "--worker", json.dumps(spec)],
+                          capture_output=True, text=True, env=env)
+    if proc.returncode != 0:
+        raise RuntimeError(f"benchmark worker {spec} failed:\n{proc.stderr[-4000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------------------
+# Report
+# ---------------------------------------------------------------------------
+def _table(records) -> str:
+    head = (f"{'case':<34} {'dim':>3} {'N':>9} {'thr':>3} {'wall s':>9} {'p-steps/s':>10} "
+            f"{'pairs/s':>9} {'ns/pair':>8} {'B/part':>7} {'RSS MB':>7} {'load':>5}")
+    lines = [head, "-" * len(head)]
+    for r in records:
+        ns = r.get("ns_per_interaction", float("nan"))
+        lines.append(f"{r['case']:<34} {r['dim']:>3} {r['n_particles']:>9} {r['threads']:>3} "
+                     f"{r['wall_seconds']:>9.4g} {r['particle_steps_per_s']:>10.3g} "
+                     f"{r['pair_interactions_per_s']:>9.3g} {ns:>8.1f} {r.get('bytes_per_particle', 0):>7.0f} "
+                     f"{r['peak_rss_mb']:>7.0f} {max(r.get('load_average', [float('nan')])):>5.2f}")
+    return "\n".join(lines)
+
+
+def _speedups(records) -> list[str]:
+    out = []
+    by = {(r["case"], r["n_particles"], r["threads"]): r for r in records}
+    for (case, n, t), r in sorted(by.items()):
+        if t == 1 and (case, n, 2) in by:
+            s = r["wall_seconds"] / by[(case, n, 2)]["wall_seconds"]
+            out.append(f"  {case:<34} N = {n:>8}: 1 -> 2 threads speed-up {s:.2f}")
+    return out
+
+
+def plot(records, path: Path) -> Path | None:
+    """Cost per particle-step against N (log-log), one line per evaluation kind and thread count."""
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import matplotlib.pyplot as plt
+
+    series = {}
+    for r in records:
+        if "/time-to-solution" in r["case"]:
+            continue
+        series.setdefault((r["case"], r["dim"], r["threads"]), []).append(
+            (r["n_particles"], r["wall_seconds"] / r["n_particles"]))
+    if not series:
+        return None
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for (case, dim, t), pts in sorted(series.items()):
+        pts.sort()
+        ns, cs = zip(*pts)
+        kind = case.split("/")[-1]
+        ax.loglog(ns, [c * 1e6 for c in cs], "o-" if dim == 2 else "s--",
+                  label=f"{kind}, {dim}D, {t} thread{'s' if t > 1 else ''}")
+    ax.set_xlabel("particles N")
+    ax.set_ylabel("wall time per particle and evaluation [us]")
+    ax.set_title("sphale: cost against N (flat = O(N))")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(args) -> int:
+    """Run the suite; print the table, write ``--json`` and the plot. Returns the exit code."""
+    threads = sorted({int(t) for t in str(args.threads).split(",") if t.strip()})
+    if args.smoke:
+        sizes, rounds, jet = SMOKE_TG, 1, (6.0, 3.0, 5)
+    elif args.quick:
+        sizes, rounds, jet = QUICK_TG, 3, (8.0, 3.0, None)
+    else:
+        sizes, rounds, jet = FULL_TG, 5, (30.0, 30.0, None)
+    b_over_dx = args.jet_n or jet[0]
+    t_end = args.jet_t_end or jet[1]
+    records = []
+    t0 = time.monotonic()
+    print(f"sphale bench: load average {_load():.2f}, {os.cpu_count()} CPUs, threads {threads}", file=sys.stderr)
+    for case, dim, n_side in sizes:
+        k = args.rounds or (rounds if n_side ** dim < 5e5 and dim == 2 else min(rounds, 3))
+        spec = {"kind": "tg", "case": case, "dim": dim, "n_side": n_side, "threads": threads, "rounds": k}
+        print(f"  {case} N = {n_side ** dim:.3g} ...", file=sys.stderr, flush=True)
+        records += _run_worker(spec)
+    if not args.no_jet:
+        print(f"  jet-plate dx = B/{b_over_dx:g} to {t_end:g} B/U ...", file=sys.stderr, flush=True)
+        records += _run_worker({"kind": "jet", "b_over_dx": b_over_dx, "t_end_b_over_u": t_end,
+                                "threads": max(threads), "max_steps": jet[2]})
+    print(_table(records))
+    for line in _speedups(records):
+        print(line)
+    print(f"total {time.monotonic() - t0:.0f} s")
+    out_dir = Path(args.out) if args.out else (Path(args.json).parent if args.json else Path("."))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(records, indent=1, default=float) + "\n")
+        print(f"records: {args.json}")
+    if not args.no_plot:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        png = plot(records, out_dir / "bench_cost_vs_n.png")
+        if png is not None:
+            print(f"plot: {png}")
+    return 0
+
+
+def _worker_main(spec_json: str) -> None:
+    spec = json.loads(spec_json)
+    fn = _worker_tg if spec["kind"] == "tg" else _worker_jet
+    print(json.dumps(fn(spec), default=float))
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "--worker":
+        _worker_main(sys.argv[2])
+    else:
+        import argparse
+
+        parser = argparse.ArgumentParser(prog="python -m sphale.bench")
+        add_arguments(parser)
+        sys.exit(main(parser.parse_args()))

@@ -1,0 +1,34 @@
+"""``sphale bench --smoke``: the benchmark suite runs end to end and writes its records and plot.
+
+Timings are not checked (the suite measures, the tests do not); the records must hold every
+key of the issue's schema with finite values for the Taylor-Green rows.
+"""
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+from sphale.bench import KEYS
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_bench_smoke_writes_records_and_plot(tmp_path):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run([sys.executable, "-m", "sphale.cli", "bench", "--smoke", "--json", str(out)],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    records = json.loads(out.read_text())
+    assert (tmp_path / "bench_cost_vs_n.png").stat().st_size > 1000
+    cases = {r["case"] for r in records}
+    assert {"taylor-green/residual", "taylor-green/rk3", "taylor-green-3d/residual", "taylor-green-3d/rk3",
+            "jet-plate/time-to-solution"} <= cases
+    for r in records:
+        assert set(KEYS) <= set(r), r
+        assert r["wall_seconds"] > 0 and r["n_particles"] > 0 and r["steps"] >= 1
+        if r["case"].startswith("taylor-green"):
+            assert r["threads"] in (1, 2)
+            for k in ("particle_steps_per_s", "pair_interactions_per_s", "peak_rss_mb"):
+                assert math.isfinite(r[k]) and r[k] > 0, (k, r)
+    assert "speed-up" in proc.stdout
