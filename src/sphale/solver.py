@@ -135,6 +135,7 @@ class Solver:
             state.case_state.update(init(state, self))
         state.counters["mass0"] = float(pa.real("m").sum())
         state.counters["momentum0"] = [float(v) for v in pa.real("mv").sum(axis=1)]
+        state.counters["speed0"] = float(np.sqrt((pa.real("v") ** 2).sum(axis=0)).max(initial=0.0))
         return state
 
     def prepare(self, state: State) -> None:
@@ -354,7 +355,10 @@ class Solver:
         m = float(pa.real("m").sum())
         mv = pa.real("mv").sum(axis=1)
         m0 = state.counters.get("mass0", m) or 1.0
-        u_ref = max(float(np.abs(pa.real("v")).max(initial=0.0)), 1e-300)
+        # momentum drift relative to M U with U the initial peak speed (not the current one,
+        # which goes to zero as a flow dies out)
+        u_ref = state.counters.get("speed0") or float(np.abs(pa.real("v")).max(initial=0.0))
+        u_ref = max(u_ref, 1e-300)
         mom0 = np.asarray(state.counters.get("momentum0", mv))
         return {"mass": m, "mass_drift": (m - m0) / m0,
                 "momentum_drift": float(np.abs(mv - mom0).max() / (m0 * u_ref))}

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._numba import pnjit, prange
+from ..config.schema import ConfigError
 from ..particles.arrays import GHOST_PERIODIC, GHOST_WALL
 from ..physics.eos import tait_c, tait_rho
 
@@ -137,6 +138,11 @@ def make_ghosts(pa, bnd: Boundaries, r_g: float) -> None:
         for k, per in enumerate(bnd.periodic.axes):
             if not per:
                 continue
+            if length[k] < r_g:
+                # one image per side would leave kernel supports truncated
+                raise ConfigError(f"periodic box too short along axis {k}: length {length[k]:.4g} m is below "
+                                  f"the ghost band {r_g:.4g} m (support radius plus skin); make the box "
+                                  "longer, dx smaller or discretisation.h_over_dx smaller", "periodic")
             for side, shift in ((pos[k] < lo[k] + r_g, length[k]), (pos[k] > hi[k] - r_g, -length[k])):
                 sel = np.flatnonzero(side)
                 shift_vec = np.zeros((dim, 1))
@@ -206,15 +212,21 @@ def _update_ghosts(n_real, n_ghost, src, ga, gb, kind, x, v, v0, w, rho, p, h, g
 @pnjit
 def _update_ghost_gradients(n_real, n_ghost, src, ga, kind, rho, gravity, rho0, c0, gamma, grad_rho, grad_v):
     r"""Ghost gradients: :math:`A
-ablaho_s`, :math:`A
+abla
+ho_s`, :math:`A
 abla v_s A^T`.
 
     Under gravity a wall mirror keeps the hydrostatic part :math:`
-ablaho_h = ho g / c^2`
+abla
+ho_h = 
+ho g / c^2`
     unreflected, :math:`
-ablaho_g = A
-ablaho_s + (I - A)
-ablaho_h`, so that a still
+abla
+ho_g = A
+abla
+ho_s + (I - A)
+abla
+ho_h`, so that a still
     fluid reconstructs the same density on both sides of the wall.
     """
     dim = ga.shape[0]

@@ -15,7 +15,10 @@ DESCRIPTION = "2D periodic inviscid Taylor-Green vortex: numerical dissipation, 
 
 def resolve(cfg):
     tg = cfg.taylor_green
-    upd = {"discretisation.dx": tg.side / tg.n}
+    n = tg.n
+    if cfg.discretisation.dx is not None:  # an explicit spacing wins over the particle count
+        n = max(int(round(tg.side / cfg.discretisation.dx)), 2)
+    upd = {"discretisation.dx": tg.side / n, "taylor_green.n": n}
     if cfg.fluid.c0 is None:
         upd["fluid.c0"] = 10.0 * tg.speed
     if cfg.time.t_end is None:
