@@ -111,6 +111,45 @@ def _warm(case):
         solver.step(state, solver.stable_dt(state))
 
 
+def _probe_loop():
+    from sphale._numba import pnjit, prange
+
+    @pnjit(cache=False)
+    def probe(n_chunks, n, out):
+        for c in prange(n_chunks):
+            acc = 0.0
+            x = 1.0 + c
+            for _ in range(n):
+                x = x * 1.0000001 + 1e-9
+                acc += x
+            out[c] = acc
+
+    return probe
+
+
+def machine_speedup(threads, rounds=5) -> dict:
+    """Speed-up of an embarrassingly parallel compute loop on this machine, now (``t -> t_1/t_t``).
+
+    The yardstick of the measured thread speed-ups: on a shared machine where another process
+    holds a core it is about 1, whatever the code.
+    """
+    import numba
+    import numpy as np
+
+    probe = _probe_loop()
+    out = np.zeros(64)
+    probe(64, 10, out)
+    times = {t: [] for t in threads}
+    for _ in range(rounds):
+        for t in threads:
+            numba.set_num_threads(t)
+            w0 = time.perf_counter()
+            probe(64, 200_000, out)
+            times[t].append(time.perf_counter() - w0)
+    base = _median(times[threads[0]])
+    return {t: base / _median(v) for t, v in times.items()}
+
+
 def _median(xs):
     xs = sorted(xs)
     k = len(xs)
@@ -151,6 +190,7 @@ def _worker_tg(spec: dict) -> list[dict]:
             times[("rk3", t)][1].append(time.process_time() - c0)
     rss = _rss_mb()
     load1 = _load()
+    probe = machine_speedup(threads)
     stages = solver.tableau.stages
     out = []
     for (kind, t), (walls, cpus) in times.items():
@@ -164,7 +204,7 @@ def _worker_tg(spec: dict) -> list[dict]:
             "ns_per_interaction": 1e9 * wall * t / (evals * n_int), "bytes_per_particle": (rss - rss0) * 2**20 / n,
             "wall_seconds_all": walls, "load_average": [load0, load1], "threading_layer": _layer(),
             "riemann": solver.cfg.scheme.riemann, "corrections": list(solver.cfg.scheme.corrections),
-            "n_blocks": solver.blocks.n_blocks,
+            "n_blocks": solver.blocks.n_blocks, "machine_speedup": probe[t],
         })
     return out
 
@@ -234,7 +274,9 @@ def _speedups(records) -> list[str]:
     for (case, n, t), r in sorted(by.items()):
         if t == 1 and (case, n, 2) in by:
             s = r["wall_seconds"] / by[(case, n, 2)]["wall_seconds"]
-            out.append(f"  {case:<34} N = {n:>8}: 1 -> 2 threads speed-up {s:.2f}")
+            probe = by[(case, n, 2)].get("machine_speedup", float("nan"))
+            out.append(f"  {case:<34} N = {n:>8}: 1 -> 2 threads speed-up {s:.2f} "
+                       f"(machine probe, same worker: {probe:.2f})")
     return out
 
 

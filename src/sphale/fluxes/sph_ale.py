@@ -113,10 +113,10 @@ def _tait_rho_near(p, rho_guess, rho0, c0, gamma, p0):
     """
     if gamma != 7.0:
         return tait_rho(p, rho0, c0, gamma, p0)
-    arg = 1.0 + gamma * (p - p0) / (rho0 * c0 * c0)
+    arg = 1.0 + gamma * (p - p0) * (1.0 / (rho0 * c0 * c0))
     if arg < 0.5:
         return tait_rho(p, rho0, c0, gamma, p0)
-    y = rho_guess / rho0
+    y = rho_guess * (1.0 / rho0)
     for _ in range(4):
         pw = _pow_ratio(y, 7.0)
         dy = y * (pw - arg) / (4.0 * pw + 3.0 * arg)

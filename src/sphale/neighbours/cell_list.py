@@ -86,22 +86,30 @@ def _bin(x, n_total, lo, cell, ncell):
 
 
 @pnjit
-def _search(x, h, n_query, ccoord, order, start, ncell, offsets, kappa, skin, counts, ptr, idx, fill, half):
+def _search(x, h, xo, ho, order, n_query, ccoord, start, ncell, rows, kappa, skin, counts, ptr, idx, fill, half):
     """Count (fill=False) or write (fill=True) the neighbours of each query particle.
 
+    ``xo, ho``: positions and smoothing lengths in cell order (``xo[:, s] = x[:, order[s]]``),
+    so that the candidates of a query particle are read as contiguous runs: the three cells
+    along the first axis of each row of neighbour cells (``rows``: offsets along the other
+    axes) are consecutive in the cell order.
     ``half``: drop the query neighbours j < i (each query pair is kept in the row of its smaller index).
     """
     dim = x.shape[0]
-    n_off = offsets.shape[0]
+    n_rows = rows.shape[0]
     for i in prange(n_query):
         cnt = 0
         pos = ptr[i] if fill else 0
-        for o in range(n_off):
+        c0 = ccoord[0, i]
+        a0 = c0 - 1 if c0 > 0 else 0
+        b0 = c0 + 1 if c0 + 1 < ncell[0] else ncell[0] - 1
+        hi = h[i]
+        for o in range(n_rows):
             f = 0
-            stride = 1
+            stride = ncell[0]
             inside = True
-            for k in range(dim):
-                c = ccoord[k, i] + offsets[o, k]
+            for k in range(1, dim):
+                c = ccoord[k, i] + rows[o, k - 1]
                 if c < 0 or c >= ncell[k]:
                     inside = False
                     break
@@ -109,15 +117,15 @@ def _search(x, h, n_query, ccoord, order, start, ncell, offsets, kappa, skin, co
                 stride *= ncell[k]
             if not inside:
                 continue
-            for s in range(start[f], start[f + 1]):
+            for s in range(start[f + a0], start[f + b0 + 1]):
                 j = order[s]
                 if j == i or (half and j < i):
                     continue
                 r2 = 0.0
                 for k in range(dim):
-                    d = x[k, i] - x[k, j]
+                    d = x[k, i] - xo[k, s]
                     r2 += d * d
-                rc = kappa * 0.5 * (h[i] + h[j]) + skin
+                rc = kappa * 0.5 * (hi + ho[s]) + skin
                 if r2 < rc * rc:
                     if fill:
                         idx[pos + cnt] = j
@@ -126,12 +134,19 @@ def _search(x, h, n_query, ccoord, order, start, ncell, offsets, kappa, skin, co
             counts[i] = cnt
 
 
-@njit
+@pnjit
 def _sort_rows(ptr, idx):
     # neighbours in increasing index: a canonical order, independent of the cell layout
-    for i in range(ptr.shape[0] - 1):
+    for i in prange(ptr.shape[0] - 1):
         row = idx[ptr[i] : ptr[i + 1]]
         row.sort()
+
+
+def _row_offsets(dim):
+    """Offsets of the rows of neighbour cells along the axes after the first: (3^(dim-1), dim-1)."""
+    if dim == 1:
+        return np.zeros((1, 0), dtype=np.int64)
+    return _offsets(dim - 1)
 
 
 def cell_size(h, n_total, kappa, skin):
@@ -163,14 +178,18 @@ def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> Neighbo
         cell *= 1.5
         ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
     ccoord, order, start = _bin(xs, n_total, lo, cell, ncell)
-    offsets = _offsets(dim)
+    xo = np.ascontiguousarray(xs[:, order])
+    ho = hs[order]
+    rows = _row_offsets(dim)
     counts = np.zeros(n_query, dtype=np.int64)
     ptr = np.zeros(n_query + 1, dtype=np.int64)
     dummy = np.zeros(1, dtype=np.int32)
-    _search(xs, hs, n_query, ccoord, order, start, ncell, offsets, kappa, skin, counts, ptr, dummy, False, half)
+    args = (xs, hs, xo, ho, order, n_query, ccoord, start, ncell, rows, kappa, skin, counts, ptr)
+    _search(*args, dummy, False, half)
     np.cumsum(counts, out=ptr[1:])
     idx = np.empty(int(ptr[-1]), dtype=np.int32)
-    _search(xs, hs, n_query, ccoord, order, start, ncell, offsets, kappa, skin, counts, ptr, idx, True, half)
+    _search(*args, idx, True, half)
+    del xo, ho
     _sort_rows(ptr, idx)
     return NeighbourList(ptr, idx, n_query, n_total, skin, half)
 
@@ -319,7 +338,7 @@ def plan_blocks(nl: NeighbourList, max_blocks: int = 64, max_extra: float = 0.25
 
 
 @pnjit
-def _count_in_support(x, h, n_query, ptr, idx, kappa, counts):
+def _count_in_support(x, h, n_query, ptr, idx, kappa, margin, half, counts):
     dim = x.shape[0]
     for i in prange(n_query):
         c = 0
@@ -329,9 +348,9 @@ def _count_in_support(x, h, n_query, ptr, idx, kappa, counts):
             for a in range(dim):
                 d = x[a, i] - x[a, j]
                 r2 += d * d
-            rc = kappa * 0.5 * (h[i] + h[j])
+            rc = kappa * 0.5 * (h[i] + h[j]) + margin
             if r2 < rc * rc:
-                c += 2 if j < n_query else 1
+                c += 2 if (half and j < n_query) else 1
         counts[i] = c
 
 
@@ -343,8 +362,5 @@ def count_interactions(nl: NeighbourList, x, h, kappa) -> int:
     ns per pair and pair interactions per second.
     """
     counts = np.zeros(nl.n_query, dtype=np.int64)
-    if nl.half:
-        _count_in_support(x, h, nl.n_query, nl.ptr, nl.idx, kappa, counts)
-        return int(counts.sum())
-    _count_close(x, h, nl.n_query, nl.ptr, nl.idx, kappa, 0.0, counts)
+    _count_in_support(x, h, nl.n_query, nl.ptr, nl.idx, kappa, 0.0, nl.half, counts)
     return int(counts.sum())
