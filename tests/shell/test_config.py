@@ -189,3 +189,11 @@ def test_cli_show_prints_every_key_with_unit_and_origin(tmp_path):
     p = write(tmp_path, out, "shown.toml")
     assert tomllib.loads(out)["jet"]["speed"] == 12
     assert load_case(p) == load_case("fake", ["jet.speed=12"])
+
+
+def test_set_none_is_a_value_where_the_schema_allows_it():
+    """--set scheme.limiter=none selects the first-order limiter; elsewhere 'none' unsets a key."""
+    from sphale.config.load import parse_overrides
+
+    assert parse_overrides(["scheme.limiter=none"]) == {"scheme.limiter": "none"}
+    assert parse_overrides(["time.max_steps=none"]) == {"time.max_steps": None}

@@ -62,6 +62,26 @@ def parse_value(text: str) -> Any:
         return text
 
 
+def _keys_with_literal(word: str) -> set[str]:
+    """Dotted keys whose allowed values include the string ``word`` (e.g. limiter = "none")."""
+    import typing
+
+    out = set()
+
+    def walk(model, prefix):
+        for name, field in model.model_fields.items():
+            ann = field.annotation
+            args = typing.get_args(ann)
+            if typing.get_origin(ann) is typing.Literal and word in args:
+                out.add(prefix + name)
+            for a in (ann, *args):
+                if isinstance(a, type) and hasattr(a, "model_fields"):
+                    walk(a, prefix + name + ".")
+
+    walk(Config, "")
+    return out
+
+
 def parse_overrides(overrides: dict | Iterable[str] | None) -> dict[str, Any]:
     """``["time.t_end=0.1", ...]`` or ``{"time.t_end": 0.1}`` -> dotted dict."""
     if overrides is None:
@@ -74,7 +94,10 @@ def parse_overrides(overrides: dict | Iterable[str] | None) -> dict[str, Any]:
         key = key.strip()
         if not sep or not key:
             raise ConfigError(f"bad override '{item}': expected KEY=VALUE, e.g. time.t_end=0.5")
-        out[key] = parse_value(value)
+        if value.strip().lower() in _NONE_WORDS and key in _keys_with_literal(value.strip()):
+            out[key] = value.strip()  # a real allowed value (scheme.limiter = "none"), not "unset"
+        else:
+            out[key] = parse_value(value)
     return out
 
 
