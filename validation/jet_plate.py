@@ -35,6 +35,7 @@ RUNSET = {
     "b30_h15": ("dx = B/30, h = 1.5 dx", {"discretisation.h_over_dx": 1.5}),
     "u5": ("dx = B/20, U = 5 m/s", {"discretisation.dx": B / 20, "jet.speed": 5.0}),
     "u20": ("dx = B/20, U = 20 m/s", {"discretisation.dx": B / 20, "jet.speed": 20.0}),
+    "u7": ("dx = B/20, U = 7 m/s (not a power-of-2 scaling of U = 10)", {"discretisation.dx": B / 20, "jet.speed": 7.0}),
     "oblique30": ("dx = B/20, jet at 30 degrees", {"discretisation.dx": B / 20, "jet.angle": 30.0}),
     "b60": ("dx = B/60 (benchmark run)", {"discretisation.dx": B / 60}),
 }
