@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 import sphale.api as sph
+from sphale._numba import pnjit, prange
 from sphale.bench import _median, machine_speedup
 from sphale.boundaries.ghosts import _update_ghost_gradients
 from sphale.cases import get_case_module
@@ -35,9 +36,9 @@ from sphale.reconstruction.gradients import _interact_gradients
 from sphale.solver import Solver
 
 
-@numba.njit(parallel=True, cache=True)
+@pnjit
 def _fill_close(x, h, n_query, ptr, idx, kappa, margin, ptr2, idx2):
-    for i in numba.prange(n_query):
+    for i in prange(n_query):
         c = ptr2[i]
         for k in range(ptr[i], ptr[i + 1]):
             j = idx[k]

@@ -83,6 +83,7 @@ class Work:
         """A (rows, cols) view of the pair buffer, grown (x1.25) only when too small."""
         need = rows * cols
         if self.pair_buf.size < need:
+            self.pair_buf = None
             self.pair_buf = np.empty(int(need * 1.25) + 64)
         return self.pair_buf[:need].reshape(rows, cols)
 
@@ -155,6 +156,7 @@ class Solver:
         state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
 
     def _build(self, pa: ParticleArrays) -> None:
+        self.nl = self.pairs = None  # the old list goes first (peak memory: ~140 B per particle in 2D)
         r_g = KAPPA * float(pa.real("h").max()) + self.skin
         make_ghosts(pa, self.bnd, r_g)
         self._sync_ghosts(pa)

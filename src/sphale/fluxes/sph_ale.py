@@ -1,4 +1,4 @@
-r"""The SPH-ALE residual: one gather loop over the neighbour pairs (second pass of MUSCL).
+r"""The SPH-ALE residual: the loop over the neighbour pairs (second pass of MUSCL).
 
 For every real particle i (Vila 1999; Marongiu 2007):
 
@@ -28,7 +28,15 @@ Two loops compute the same rates:
   two contributions are summed into per-block buffers (``neighbours.plan_blocks``: no
   atomics, a fixed summation order whatever the thread count), then per particle. With
   the plain gradient the j term is the exact negative of the i term (the same floats
-  negated), so the conservation of the reference is kept bit for bit pair by pair.
+  negated), so the conservation of the reference is kept bit for bit pair by pair. Both
+  particles also see the same v_E at an exact tie of the upwind test (u* = v0_ij.n, where a
+  gather takes each side's own tangential velocity).
+
+  Why buffers and not per-pair interface states gathered in a second pass: storing
+  (rho_E, v_E, p_E) per half pair costs >= 4 doubles x 25 half pairs = 800 B per particle
+  in 2D (plus a full list and an entry -> pair map), against the 1 kB per particle budget;
+  the block buffers cost one row per particle plus short windows, and keep one parallel
+  launch per pass.
 
 Kernel-gradient correction (METHOD.md section 6, ``grad_corr``):
 

@@ -86,13 +86,11 @@ def _bin(x, n_total, lo, cell, ncell):
 
 
 @pnjit
-def _search(x, h, xo, ho, order, n_query, ccoord, start, ncell, rows, kappa, skin, counts, ptr, idx, fill, half):
+def _search(x, h, order, n_query, ccoord, start, ncell, rows, kappa, skin, counts, ptr, idx, fill, half):
     """Count (fill=False) or write (fill=True) the neighbours of each query particle.
 
-    ``xo, ho``: positions and smoothing lengths in cell order (``xo[:, s] = x[:, order[s]]``),
-    so that the candidates of a query particle are read as contiguous runs: the three cells
-    along the first axis of each row of neighbour cells (``rows``: offsets along the other
-    axes) are consecutive in the cell order.
+    The candidates are read as contiguous runs of the cell order: the three cells along the
+    first axis of each row of neighbour cells (``rows``: offsets along the other axes).
     ``half``: drop the query neighbours j < i (each query pair is kept in the row of its smaller index).
     """
     dim = x.shape[0]
@@ -123,9 +121,9 @@ def _search(x, h, xo, ho, order, n_query, ccoord, start, ncell, rows, kappa, ski
                     continue
                 r2 = 0.0
                 for k in range(dim):
-                    d = x[k, i] - xo[k, s]
+                    d = x[k, i] - x[k, j]
                     r2 += d * d
-                rc = kappa * 0.5 * (hi + ho[s]) + skin
+                rc = kappa * 0.5 * (hi + h[j]) + skin
                 if r2 < rc * rc:
                     if fill:
                         idx[pos + cnt] = j
@@ -178,18 +176,17 @@ def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> Neighbo
         cell *= 1.5
         ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
     ccoord, order, start = _bin(xs, n_total, lo, cell, ncell)
-    xo = np.ascontiguousarray(xs[:, order])
-    ho = hs[order]
     rows = _row_offsets(dim)
     counts = np.zeros(n_query, dtype=np.int64)
     ptr = np.zeros(n_query + 1, dtype=np.int64)
     dummy = np.zeros(1, dtype=np.int32)
-    args = (xs, hs, xo, ho, order, n_query, ccoord, start, ncell, rows, kappa, skin, counts, ptr)
+    args = (xs, hs, order, n_query, ccoord, start, ncell, rows, kappa, skin, counts, ptr)
     _search(*args, dummy, False, half)
     np.cumsum(counts, out=ptr[1:])
+    del counts
     idx = np.empty(int(ptr[-1]), dtype=np.int32)
     _search(*args, idx, True, half)
-    del xo, ho
+    del args, ccoord, order, start, xs, hs  # peak memory: the temporaries go before the sort
     _sort_rows(ptr, idx)
     return NeighbourList(ptr, idx, n_query, n_total, skin, half)
 
