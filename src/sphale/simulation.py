@@ -73,6 +73,7 @@ class Progress:
     steps_per_s: float
     eta_s: float  # estimated wall seconds left (nan before there is a rate)
     metric: tuple[str, float] | None = None
+    n_inner: int = 0  # pseudo-iterations of the last step (dual time), 0 for explicit steps
 
 
 @dataclass
@@ -393,6 +394,7 @@ class Simulation:
                         metric = solver.live_metric(state)
                         metric_wall = now
                     p = _progress(window, state, t_end, dt, metric, self._leg_wall())
+                    p.n_inner = int(getattr(status, "n_inner", 0) or 0)
                     if bar is not None:
                         bar.update(p)
                     if self.progress_cb is not None:
@@ -605,6 +607,8 @@ class _Bar:
         eta = "-" if not math.isfinite(p.eta_s) else time.strftime("%H:%M:%S", time.gmtime(p.eta_s))
         sps = "-" if not math.isfinite(p.steps_per_s) else f"{p.steps_per_s:.3g}"
         info = f"t {p.t:.4g}/{p.t_end:.4g} s  ETA {eta}  {sps} steps/s  {p.n_particles} particles"
+        if p.n_inner:
+            info += f"  {p.n_inner} it/step"
         if p.metric:
             info += f"  {p.metric[0]} {p.metric[1]:.4g}"
         self._p.update(self._task, completed=p.t, info=info)

@@ -50,3 +50,11 @@ def test_resume_is_bit_for_bit_with_bdf2(tmp_path):
     assert a.step == b.step and a.t == b.t
     for k in a.particles:
         assert np.array_equal(a.particles[k], b.particles[k]), k
+
+
+def test_progress_reports_pseudo_iterations():
+    seen = []
+    sph.run(sph.load_case("taylor-green", {**TG, "time.max_steps": 3, "time.t_end": 10.0}),
+            progress=lambda p: seen.append(p.n_inner))
+    steps = [k for k in seen if k]  # the last call (end of run) carries no step
+    assert len(steps) == 3 and all(k >= 1 for k in steps)
