@@ -151,6 +151,19 @@ def cell_size(h, n_total, kappa, skin):
     return kappa * float(h[:n_total].max()) + skin
 
 
+def _grid(xs, h, n, kappa, skin):
+    """Lower corner, cell size and cell counts of the grid over the first n particles."""
+    lo = xs.min(axis=1)
+    hi = xs.max(axis=1)
+    cell = cell_size(h, n, kappa, skin)
+    ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
+    # guard against a degenerate spread (one particle far away): cap the cell count
+    while np.prod(ncell.astype(np.float64)) > 8 * n + 64:
+        cell *= 1.5
+        ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
+    return lo, cell, ncell
+
+
 def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> NeighbourList:
     """Build the CSR list of the ``n_query`` first particles among the ``n_total`` first ones.
 
@@ -167,14 +180,7 @@ def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> Neighbo
     if n_query == 0 or n_total == 0:
         return NeighbourList(np.zeros(n_query + 1, np.int64), np.zeros(0, np.int32), n_query, n_total, skin,
                              half)
-    lo = xs.min(axis=1)
-    hi = xs.max(axis=1)
-    cell = cell_size(hs, n_total, kappa, skin)
-    ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
-    # guard against a degenerate spread (one particle far away): cap the cell count
-    while np.prod(ncell.astype(np.float64)) > 8 * n_total + 64:
-        cell *= 1.5
-        ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
+    lo, cell, ncell = _grid(xs, hs, n_total, kappa, skin)
     ccoord, order, start = _bin(xs, n_total, lo, cell, ncell)
     rows = _row_offsets(dim)
     counts = np.zeros(n_query, dtype=np.int64)
@@ -196,13 +202,7 @@ def cell_order(x, h, n, kappa, skin) -> np.ndarray:
     if n == 0:
         return np.zeros(0, np.int64)
     xs = np.ascontiguousarray(x[:, :n])
-    lo = xs.min(axis=1)
-    hi = xs.max(axis=1)
-    cell = cell_size(h, n, kappa, skin)
-    ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
-    while np.prod(ncell.astype(np.float64)) > 8 * n + 64:
-        cell *= 1.5
-        ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
+    lo, cell, ncell = _grid(xs, h, n, kappa, skin)
     _, order, _ = _bin(xs, n, lo, cell, ncell)
     return order
 
