@@ -27,13 +27,15 @@ from sphale._numba import pnjit, prange
 from sphale.bench import _median, machine_speedup
 from sphale.boundaries.ghosts import _update_ghost_gradients
 from sphale.cases import get_case_module
-from sphale.fluxes.sph_ale import _interact_sph_ale_pairs, _interact_sph_ale_reference, _update_sph_ale_rates
+from sphale.fluxes.sph_ale import _interact_sph_ale_pairs, _update_sph_ale_rates
 from sphale.kernels import KAPPA
 from sphale.neighbours import full_list
 from sphale.neighbours import NeighbourList
 from sphale.neighbours.cell_list import _count_in_support, count_interactions
-from sphale.reconstruction.gradients import _interact_gradients
 from sphale.solver import Solver
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
+from reference import _interact_gradients, _interact_sph_ale_reference  # noqa: E402  the gather loops
 
 
 @pnjit

@@ -17,11 +17,12 @@ import pytest
 import sphale.api as sph
 from sphale.boundaries.ghosts import _update_ghost_gradients
 from sphale.cases import get_case_module
-from sphale.fluxes.sph_ale import _interact_sph_ale_reference, _slope, _tait_rho_near
+from reference import _interact_gradients, _interact_sph_ale_reference
+from sphale.fluxes.sph_ale import _slope, _tait_rho_near
 from sphale.kernels import KAPPA, kernel_fac, kernel_w
 from sphale.neighbours import build_neighbours, full_list, plan_blocks
 from sphale.physics.eos import tait_p, tait_rho
-from sphale.reconstruction.gradients import _interact_gradients, kernel_pair
+from sphale.reconstruction.gradients import kernel_pair
 from sphale.reconstruction.limiters import LIMITER_NAMES, limited_slope
 from sphale.riemann import riemann_solve
 from sphale.riemann.ids import RIEMANN_NAMES

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from sphale.neighbours import build_neighbours
-from sphale.reconstruction.gradients import _interact_gradients
+from reference import _interact_gradients
 
 
 @pytest.mark.parametrize("dim", [2, 3])

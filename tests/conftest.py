@@ -1,0 +1,5 @@
+"""Makes tests/reference.py importable from every test folder (``from reference import ...``)."""
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
