@@ -61,7 +61,7 @@ import numpy as np
 
 from .._numba import njit, pnjit, prange
 from ..physics.eos import _pow_ratio, tait_p, tait_rho
-from ..reconstruction.gradients import kernel_pair
+from ..reconstruction.gradients import block_totals, kernel_pair
 from ..reconstruction.limiters import LimiterId, limited_slope
 from ..riemann import acoustic_solve, low_dissipation_solve, riemann_solve
 from ..riemann.ids import RiemannId
@@ -378,14 +378,7 @@ def _update_sph_ale_rates(n_real, kind, w, rho, v0, gravity, bstart, boff, bfirs
                 for a in range(dim):
                     dmv[a, i] = 0.0
                 continue
-            for a in range(nc):
-                tot[a] = 0.0
-            for cc in range(bfirst[c], c + 1):
-                rr = i - bstart[cc]
-                if rr < boff[cc + 1] - boff[cc]:
-                    row = boff[cc] + rr
-                    for a in range(nc):
-                        tot[a] += buf[row, a]
+            block_totals(buf, bstart, boff, bfirst, c, i, tot)
             wi = w[i]
             mi = wi * rho[i]
             dw[i] = wi * tot[o_w]

@@ -262,14 +262,21 @@ def _interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bst
 
 
 @njit(inline="always")
-def block_sum(buf, bstart, boff, bfirst, c, j, col):
-    """Total of column ``col`` for particle j of block c: its buffer rows, in increasing block order."""
-    acc = 0.0
+def block_totals(buf, bstart, boff, bfirst, c, i, tot):
+    """Totals of every buffer column for particle i of block c into ``tot``.
+
+    Its buffer rows are summed in increasing block order: a fixed order whatever the
+    number of threads. Shared by the gradient and the flux passes.
+    """
+    nc = tot.shape[0]
+    for a in range(nc):
+        tot[a] = 0.0
     for cc in range(bfirst[c], c + 1):
-        rr = j - bstart[cc]
+        rr = i - bstart[cc]
         if rr < boff[cc + 1] - boff[cc]:
-            acc += buf[boff[cc] + rr, col]
-    return acc
+            row = boff[cc] + rr
+            for a in range(nc):
+                tot[a] += buf[row, a]
 
 
 @pnjit
@@ -286,14 +293,7 @@ def _update_gradients(n_real, kid, h, w, det_min, bstart, boff, bfirst, buf,
     for c in prange(bstart.shape[0] - 1):
         tot = np.empty(nc)
         for i in range(bstart[c], bstart[c + 1]):
-            for a in range(nc):
-                tot[a] = 0.0
-            for cc in range(bfirst[c], c + 1):
-                rr = i - bstart[cc]
-                if rr < boff[cc + 1] - boff[cc]:
-                    row = boff[cc] + rr
-                    for a in range(nc):
-                        tot[a] += buf[row, a]
+            block_totals(buf, bstart, boff, bfirst, c, i, tot)
             shepard_nb[i] = tot[0]
             shepard[i] = w[i] * kernel_w(kid, 0.0, h[i], dim) + tot[0]
             m00 = tot[o_m]
