@@ -63,7 +63,7 @@ import numpy as np
 
 from ..boundaries.ghosts import Boundaries, PeriodicBox
 from ..config.schema import ConfigError
-from .lattice import lattice, particles_from_pressure
+from .lattice import lattice, particles_from_pressure, read_profile_csv
 from .taylor_green import kinetic_energy
 
 NAME = "gresho"
@@ -218,14 +218,6 @@ def write_outputs(state, solver, out_dir):
     plot(out_dir)
 
 
-def _read_csv(path):
-    with open(path) as f:
-        head = f.readline()
-        cols = f.readline().strip().split(",")
-        data = np.loadtxt(f, delimiter=",", ndmin=2)
-    return head, {c: data[:, k] for k, c in enumerate(cols)}
-
-
 def plot(out_dir):
     """Redraw ``gresho_profile.png`` (u_theta and p against r) from ``gresho_profile.csv``."""
     import matplotlib
@@ -234,7 +226,7 @@ def plot(out_dir):
     import matplotlib.pyplot as plt
 
     out_dir = Path(out_dir)
-    head, d = _read_csv(out_dir / PROFILE_FILE)
+    head, d = read_profile_csv(out_dir / PROFILE_FILE)
     r_fine = np.linspace(0.0, 0.5 * np.sqrt(2.0), 600)
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     ax[0].plot(d["r"], d["u_theta"], ".", ms=2, label="SPH-ALE")

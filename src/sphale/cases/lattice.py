@@ -24,3 +24,12 @@ def particles_from_pressure(cfg, x, v, p, kind=FLUID, capacity=None) -> Particle
     pa = ParticleArrays.empty(dim, capacity or int(1.3 * n) + 64)
     pa.add(x, v, dx**dim, rho, p, float(cfg.discretisation.h_over_dx) * dx, kind=kind)
     return pa
+
+
+def read_profile_csv(path):
+    """A case profile CSV (a header line, the column names, the rows): (header, {name: column})."""
+    with open(path) as f:
+        head = f.readline()
+        names = f.readline().strip().split(",")
+        data = np.loadtxt(f, delimiter=",", ndmin=2)
+    return head, {c: data[:, k] for k, c in enumerate(names)}

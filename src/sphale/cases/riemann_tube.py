@@ -54,7 +54,7 @@ from ..boundaries.ghosts import Boundaries, PeriodicBox
 from ..config.schema import ConfigError
 from ..kernels import KAPPA
 from ..riemann.exact import exact_solve, sample_exact_solution
-from .lattice import lattice, particles_from_pressure
+from .lattice import lattice, particles_from_pressure, read_profile_csv
 
 NAME = "riemann-tube"
 DESCRIPTION = "Tait Riemann problem in a periodic strip: L1 errors of rho and u against the exact solution"
@@ -251,14 +251,6 @@ def write_outputs(state, solver, out_dir):
     plot(out_dir)
 
 
-def _read_csv(path):
-    with open(path) as f:
-        head = f.readline()
-        names = f.readline().strip().split(",")
-        data = np.loadtxt(f, delimiter=",", ndmin=2)
-    return head, {c: data[:, k] for k, c in enumerate(names)}
-
-
 def plot(out_dir):
     """Redraw ``riemann_profile.png`` (rho and u against x, with the exact solution) from the CSV.
 
@@ -271,7 +263,7 @@ def plot(out_dir):
     import matplotlib.pyplot as plt
 
     out_dir = Path(out_dir)
-    head, d = _read_csv(out_dir / PROFILE_FILE)
+    head, d = read_profile_csv(out_dir / PROFILE_FILE)
     try:
         t = float(head.split("t = ")[1].split()[0])
     except (IndexError, ValueError):
