@@ -23,24 +23,41 @@ RUNS = ROOT / "runs" / "validation"
 FIG = ROOT / "docs" / "figures"
 B = 0.03
 
+#: the runs of the first validation (issue 4) started at rest, the inlet ramped over 3 B/U
+SOFT = {"jet.start": "soft"}
+#: N-DTS as in docs/validation.md: BDF2 in physical time, motion correction frozen over each step
+DTS = {"time.integrator": "dts", "dual_time.physical": "bdf2", "scheme.corrections": ["motion"]}
+
 #: name -> (description, overrides)
 RUNSET = {
-    "b10": ("dx = B/10", {"discretisation.dx": B / 10}),
-    "b20": ("dx = B/20", {"discretisation.dx": B / 20}),
-    "b30": ("dx = B/30 (default)", {}),
-    "b20_acoustic": ("dx = B/20, acoustic Riemann solver", {"discretisation.dx": B / 20, "scheme.riemann": "acoustic"}),
+    "b10": ("dx = B/10", {**SOFT, "discretisation.dx": B / 10}),
+    "b20": ("dx = B/20", {**SOFT, "discretisation.dx": B / 20}),
+    "b30": ("dx = B/30 (default)", {**SOFT}),
+    "b20_acoustic": ("dx = B/20, acoustic Riemann solver",
+                     {**SOFT, "discretisation.dx": B / 20, "scheme.riemann": "acoustic"}),
     "b20_impulsive": ("dx = B/20, impulsive start (free jet front hits the plate)",
-                      {"discretisation.dx": B / 20, "jet.ramp_time": 0.0}),
-    "b20_h15": ("dx = B/20, h = 1.5 dx", {"discretisation.dx": B / 20, "discretisation.h_over_dx": 1.5}),
-    "b30_h15": ("dx = B/30, h = 1.5 dx", {"discretisation.h_over_dx": 1.5}),
-    "u5": ("dx = B/20, U = 5 m/s", {"discretisation.dx": B / 20, "jet.speed": 5.0}),
-    "u20": ("dx = B/20, U = 20 m/s", {"discretisation.dx": B / 20, "jet.speed": 20.0}),
-    "u7": ("dx = B/20, U = 7 m/s (not a power-of-2 scaling of U = 10)", {"discretisation.dx": B / 20, "jet.speed": 7.0}),
+                      {"discretisation.dx": B / 20, "jet.start": "impulsive"}),
+    "b20_h15": ("dx = B/20, h = 1.5 dx", {**SOFT, "discretisation.dx": B / 20, "discretisation.h_over_dx": 1.5}),
+    "b30_h15": ("dx = B/30, h = 1.5 dx", {**SOFT, "discretisation.h_over_dx": 1.5}),
+    "u5": ("dx = B/20, U = 5 m/s", {**SOFT, "discretisation.dx": B / 20, "jet.speed": 5.0}),
+    "u20": ("dx = B/20, U = 20 m/s", {**SOFT, "discretisation.dx": B / 20, "jet.speed": 20.0}),
+    "u7": ("dx = B/20, U = 7 m/s (not a power-of-2 scaling of U = 10)",
+           {**SOFT, "discretisation.dx": B / 20, "jet.speed": 7.0}),
     "oblique30": ("dx = B/20, jet at 30 degrees", {"discretisation.dx": B / 20, "jet.angle": 30.0}),
-    "b60": ("dx = B/60 (benchmark run)", {"discretisation.dx": B / 60}),
+    "b60": ("dx = B/60 (benchmark run)", {**SOFT, "discretisation.dx": B / 60}),
+    # issue 5: dual time at dx = B/30, all from the free-streamline initial field
+    "b30_rk3": ("N-RK3, K_CFL 0.3", {}),
+    "b30_dts1": ("N-DTS, K_CFL 1", {**DTS, "time.cfl": 1.0}),
+    "b30_dts2": ("N-DTS, K_CFL 2", {**DTS, "time.cfl": 2.0}),
+    "b30_dts5": ("N-DTS, K_CFL 5 (k_pseudo 0.3, 60 iterations, no motion correction)",
+                 {**DTS, "scheme.corrections": [], "time.cfl": 5.0, "dual_time.k_pseudo": 0.3,
+                  "dual_time.max_iter": 60, "dual_time.stall": 0.0}),
+    "b30_rk3_motion": ("N-RK3 + motion correction", {"scheme.corrections": ["motion"]}),
+    "b30_rk3_corr": ("N-RK3 + motion and kernel-gradient corrections", {"scheme.corrections": ["motion", "gradient"]}),
 }
+DTS_RUNS = ["b30_rk3", "b30_rk3_motion", "b30_rk3_corr", "b30_dts1", "b30_dts2", "b30_dts5"]
 METRICS = ["e_cp", "cp0", "cp_fluct", "force_ratio", "mass_balance", "disorder", "wall_crossings",
-           "n_particles", "steps", "wall_seconds", "particle_steps_per_s"]
+           "n_particles", "steps", "wall_seconds", "particle_steps_per_s", "pseudo_iterations_per_step"]
 
 
 def run(name):
@@ -51,7 +68,7 @@ def run(name):
         return json.loads((out / "summary.json").read_text())
     desc, over = RUNSET[name]
     over = dict(over)
-    over.setdefault("output.vtk", name in ("b30",))
+    over.setdefault("output.vtk", name in ("b30", "b30_rk3", "b30_dts1"))
     print(f"[{name}] {desc} ...", flush=True)
     res = sph.run(sph.load_case("jet-plate", over), out_dir=out, quiet=True)
     return res.summary

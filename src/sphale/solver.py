@@ -15,12 +15,12 @@ import numpy as np
 from .boundaries.ghosts import (Boundaries, _limit_wall_approach, _update_ghost_gradients, _update_ghosts,
                                make_ghosts, wall_arrays)
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
-from .fluxes.sph_ale import _interact_sph_ale_pairs, _update_sph_ale_rates, flux_columns
+from .fluxes.sph_ale import _interact_sph_ale_pairs, _restrict_correction, _update_sph_ale_rates, flux_columns
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import build_neighbours, cell_order, plan_blocks
 from .particles.arrays import FLUID, ParticleArrays
 from .physics.eos import tait_rho
-from .physics.motion import _update_motion_correction
+from .physics.motion import _add_motion_correction, _update_motion_correction
 from .physics.variables import MOTION_NAMES, _update_primitives
 from .reconstruction.gradients import _interact_gradients_pairs, _update_gradients, gradient_columns
 from .reconstruction.limiters import LIMITER_NAMES
@@ -67,6 +67,7 @@ class Work:
     m_in: np.ndarray  # per stage: fluid mass rate received from inlet buffer particles
     shepard_nb: np.ndarray = None  # Shepard sum without the self term (kernel-gradient correction)
     pair_buf: np.ndarray = None  # block buffers of the pair-symmetric loops (flat, grown when needed)
+    dv0: np.ndarray = None  # motion correction of the transport velocity (kept for dual time)
 
     @classmethod
     def allocate(cls, dim, cap, stages):
@@ -76,7 +77,7 @@ class Work:
             y0={"x": f((dim, cap)), "w": f((1, cap)), "m": f((1, cap)), "mv": f((dim, cap))},
             k={"x": f((stages, dim, cap)), "w": f((stages, 1, cap)), "m": f((stages, 1, cap)),
                "mv": f((stages, dim, cap))},
-            m_in=f((stages, cap)), shepard_nb=f(cap), pair_buf=np.zeros(0),
+            m_in=f((stages, cap)), shepard_nb=f(cap), pair_buf=np.zeros(0), dv0=f((dim, cap)),
         )
 
     def buffer(self, rows, cols):
@@ -110,6 +111,7 @@ class Solver:
         self.motion_corr = "motion" in sc.corrections
         self.alpha = float(sc.alpha)
         self.dv0_max = 0.1 * self.c0 if self.motion_corr else 0.0  # cap of the correction velocity
+        self.freeze_motion = False  # set by dual time between its first and last iterate
         self.dual = DualTime(cfg) if cfg.time.integrator == "dts" else None
         self.tableau = SCHEMES["euler" if self.dual else cfg.time.integrator]
         self.cfl = float(cfg.time.cfl)
@@ -232,12 +234,18 @@ class Solver:
         self._sync_ghosts(pa)
         self.gradients(pa)
         if self.motion_corr:
-            _update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
-                                      FULL_SUPPORT, self.dv0_max)
+            if self.freeze_motion:
+                # dual time, motion correction frozen over the step: the value of the first iterate
+                _add_motion_correction(pa.n_real, pa.v0, wk.dv0)
+            else:
+                _update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
+                                          FULL_SUPPORT, self.dv0_max, wk.dv0)
         if self.wall_guard:
             _limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, *self.wall_geo, 0.25 * self.dx, 0.5 * self.dx)
         if self.motion_corr or self.wall_guard:
             self._sync_ghosts(pa)
+        if self.grad_corr:
+            _restrict_correction(pa.n_real, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
         k = wk.k
         bl = self.blocks
         buf = wk.buffer(bl.n_rows, flux_columns(self.dim))
@@ -282,15 +290,14 @@ class Solver:
         """One implicit step by dual time (see :mod:`sphale.time.dual`)."""
         pa = state.particles
         if self.open_boundaries(state) or self.needs_rebuild(pa):
-            self.rebuild(state)
-            state.counters["dts_prev_valid"] = 0.0  # new order or particle set: BDF2 restarts with BDF1
+            self.rebuild(state)  # new order or particle set: BDF2 matches Psi^{n-1} by particle id
         if getattr(self.work, "res", None) is None or self.work.res.size < pa.capacity:
             allocate_dual(self.work, self.dim, pa.capacity)
         self._update_primitives(pa)
         self.pairs = self.nl  # positions move by up to dt |v|: the whole Verlet list
         n_inner, res, ok = self.dual.step(self, state, dt)
         if self.bnd.inlets:
-            state.counters["mass_in"] += dt * float(self.work.m_in[0, : pa.n_real].sum())
+            state.counters["mass_in"] += self.dual.mass_increment(state, dt * float(self.work.m_in[0, : pa.n_real].sum()))
         state.t += dt
         state.step += 1
         c = state.counters

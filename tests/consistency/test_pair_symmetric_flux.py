@@ -20,6 +20,7 @@ from sphale.cases import get_case_module
 from reference import _interact_gradients, _interact_sph_ale_reference
 from sphale.fluxes.sph_ale import _slope, _tait_rho_near
 from sphale.kernels import KAPPA, kernel_fac, kernel_w
+from sphale.solver import FULL_SUPPORT
 from sphale.neighbours import build_neighbours, full_list, plan_blocks
 from sphale.physics.eos import tait_p, tait_rho
 from sphale.reconstruction.gradients import kernel_pair
@@ -299,7 +300,9 @@ def _corrected_python(solver, state):
                 continue
             nn = e * (1.0 / r)
             grad = -kernel_fac(s.kid, r, hij, dim) * e  # grad_i W_ij
-            beta_b = kernel_w(s.kid, r, hij, dim) / wk.shepard_nb[i] * wk.b[:dim, i]
+            # no correction without a full support (the free surface keeps the plain gradient)
+            full_i = wk.shepard[i] >= FULL_SUPPORT
+            beta_b = kernel_w(s.kid, r, hij, dim) / wk.shepard_nb[i] * wk.b[:dim, i] if full_i else 0.0 * grad
             gt = grad - beta_b
             zero_sum[:, i] += w[j] * gt
             if j < i:
@@ -327,8 +330,10 @@ def test_corrected_gradient_flux_equals_a_python_gather(name, overrides):
     new = new_rates(solver, state)
     dm, dmv, dw, zero_sum = _corrected_python(solver, state)
     pa = state.particles
-    fluid = pa.kind[:pa.n_real] == 0
-    # sum_j w_j gradW~_ij = 0: the correction's defining property
+    fluid = (pa.kind[:pa.n_real] == 0) & (solver.work.shepard[:pa.n_real] >= FULL_SUPPORT)
+    if name == "hydrostatic":
+        assert (~fluid).any()  # a free surface: particles left uncorrected
+    # sum_j w_j gradW~_ij = 0 with a full support: the correction's defining property
     scale = np.abs(solver.work.b[:pa.dim, :pa.n_real]).max()
     assert np.abs(zero_sum[:, fluid]).max() < 1e-12 * max(scale, 1.0 / solver.h0)
     assert rel(new["m"], dm) < 1e-10

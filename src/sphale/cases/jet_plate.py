@@ -20,6 +20,7 @@ import numpy as np
 from ..boundaries.ghosts import Boundaries, segment_wall
 from ..boundaries.inlet_outlet import InletBox
 from ..boundaries.sampling import shepard_at
+from ..config.schema import ConfigError
 from ..kernels import KAPPA
 from ..particles.arrays import FLUID, INLET
 from . import jet_theory
@@ -48,8 +49,17 @@ def resolve(cfg):
         upd["jet.plate_half_length"] = 4.0 * b
     if j.average_from is None:
         upd["jet.average_from"] = 10.0 * b / u
-    if j.ramp_time is None:
-        upd["jet.ramp_time"] = 3.0 * b / u
+    start = j.start
+    if start is None:
+        start = "impulsive" if j.ramp_time == 0.0 else ("theory" if j.angle == 0.0 else "soft")
+        upd["jet.start"] = start
+    if start == "theory" and j.angle != 0.0:
+        raise ConfigError(f"bad value for jet.start = 'theory' with jet.angle = {j.angle}: the "
+                          "free-streamline solution is the normal jet's; use 'soft' or 'impulsive'", "jet.start")
+    if start == "soft" and j.ramp_time == 0.0:
+        raise ConfigError("bad value for jet.ramp_time = 0 with jet.start = 'soft': must be > 0", "jet.ramp_time")
+    if j.ramp_time is None or start != "soft":
+        upd["jet.ramp_time"] = 3.0 * b / u if start == "soft" else 0.0
     return cfg.with_updates(upd) if upd else cfg
 
 
@@ -72,17 +82,32 @@ def _inlet(cfg):
 
 
 def make_particles(cfg):
-    """The inlet buffer and the jet column.
+    """The inlet buffer and the jet.
 
-    Soft start (``jet.ramp_time`` > 0): the column fills the gap down to the plate, at rest,
-    and the inlet accelerates it smoothly: no water hammer, no acoustic ringing, and no
-    particle pushed through the plate by an impact. Impulsive start: a free jet at speed U
-    whose front lands on the plate at t = PREFILL_GAP B / U.
+    Theory start (``jet.start = "theory"``, normal jet): the lattice points inside the
+    free-streamline flow, with its velocity and Bernoulli pressure
+    (:func:`~sphale.cases.jet_theory.flow_field`): the run starts from the steady state
+    it should converge to, with no start-up transient to wait out. Soft start: the column
+    fills the gap down to the plate, at rest, and the inlet accelerates it smoothly over
+    ``jet.ramp_time``: no water hammer, no particle pushed through the plate by an impact,
+    but the inlet outruns the column while it accelerates (a compression under the inlet).
+    Impulsive start: a free jet at speed U whose front lands on the plate at
+    t = PREFILL_GAP B / U.
     """
-    b, u, height, _, tangent, normal, dx, _, _ = _geometry(cfg)
+    b, u, height, half, tangent, normal, dx, _, _ = _geometry(cfg)
     inlet = _inlet(cfg)
-    soft = inlet.ramp_time > 0.0
     xb = inlet.rows(dx)
+    if cfg.jet.start == "theory":
+        xc = lattice([-half, 0.0], [half, height], dx)
+        xc = xc[:, jet_theory.inside(xc[0], xc[1], b) & (xc[1] < height)]
+        vx, vy, cp = jet_theory.flow_field(xc[0], xc[1], b, u)
+        x = np.concatenate([xc, xb], axis=1)
+        v = np.concatenate([np.stack([vx, vy]), np.tile([[0.0], [-u]], xb.shape[1])], axis=1)
+        p = cfg.fluid.p0 + 0.5 * cfg.fluid.rho0 * u * u * np.concatenate([cp, np.zeros(xb.shape[1])])
+        pa = particles_from_pressure(cfg, x, v, p, capacity=8 * x.shape[1])
+        pa.kind[xc.shape[1] : pa.n_real] = INLET
+        return pa
+    soft = inlet.ramp_time > 0.0
     # oblique plate: fill down to the plate line (half a spacing above it)
     xc = lattice([-0.5 * b, 0.0 if soft else PREFILL_GAP * b], [0.5 * b, height], dx)
     keep = xc[1] < height

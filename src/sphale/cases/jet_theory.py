@@ -175,3 +175,81 @@ def plate_force_over_rho_u2_b(n_gauss=32):
     float
     """
     return 0.5 * plate_cp_integral(n_gauss)
+
+
+# ---------------------------------------------------------------------- the whole flow field
+def _z_of_zeta(zeta, b):
+    r""":math:`z(\zeta) = \frac{2B}{\pi}(\operatorname{artanh}\zeta + \arctan\zeta)`, the hodograph map."""
+    return (2.0 * b / np.pi) * (np.arctanh(zeta) + np.arctan(zeta))
+
+
+def inside(x, y, b):
+    r"""True where :math:`(x, y)`, :math:`y \ge 0`, lies in the theoretical flow.
+
+    The free streamline (:math:`\zeta = e^{i\theta}`) is
+    :math:`\tanh^2 X + \tanh^2 Y = 1` with :math:`X = \pi(|x| - B/2)/B`,
+    :math:`Y = \pi(y - B/2)/B`: it leaves the jet edge :math:`|x| = B/2` far
+    upstream and ends on the wall-jet surface :math:`y = B/2` far downstream.
+    """
+    xx = np.pi * (np.abs(np.asarray(x, dtype=np.float64)) - 0.5 * b) / b
+    yy = np.pi * (np.asarray(y, dtype=np.float64) - 0.5 * b) / b
+    return (xx <= 0.0) | (yy <= 0.0) | (np.tanh(xx) ** 2 + np.tanh(yy) ** 2 < 1.0)
+
+
+def flow_field(x, y, b, u, n_newton=40):
+    r"""Velocity and pressure coefficient of the free-streamline flow at points of the fluid.
+
+    The complex velocity :math:`\zeta = (v_x - i v_y)/U` of the quarter
+    :math:`x \ge 0` fills the quarter disk :math:`|\zeta| < 1`,
+    :math:`\arg\zeta \in [0, \pi/2]`, and :math:`z(\zeta)` maps it onto the flow.
+    The flow is symmetric about the diagonal, :math:`\zeta(y + ix) = i\,\overline{\zeta(x + iy)}`,
+    so only points with :math:`y \le x` are solved, in :math:`\sigma = \operatorname{artanh}\zeta`,
+    where the wall jet (:math:`\zeta \to 1`) is well conditioned:
+
+    .. math:: z = \frac{2B}{\pi}\big(\sigma + \arctan\tanh\sigma\big), \qquad
+              \frac{dz}{d\sigma} = \frac{2B}{\pi}\Big(1 + \frac{1}{\cosh 2\sigma}\Big),
+
+    by Newton's method started from the plate law; then :math:`C_p = 1 - |\zeta|^2`
+    (Bernoulli) and the half :math:`x < 0` by symmetry.
+
+    Parameters
+    ----------
+    x, y : array_like
+        Points with :math:`y \ge 0` inside the flow (:func:`inside`).
+    b, u : float
+        Jet width and speed.
+
+    Returns
+    -------
+    (vx, vy, cp) : ndarrays
+
+    Raises
+    ------
+    ValueError
+        If Newton's method does not converge at some point (a point outside the flow).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    ax = np.abs(x)
+    swap = y > ax
+    p = np.where(swap, y, ax)  # the point reflected into the sector y <= x
+    q = np.where(swap, ax, y)
+    zp = p + 1j * q
+    a = _a_of_distance(p / b)
+    sigma = a + 1j * np.minimum(0.5 * np.pi * q / (b * (1.0 + 1.0 / np.cosh(2.0 * a))), 0.25 * np.pi - 1e-3)
+    c = 2.0 * b / np.pi
+    for _ in range(n_newton):
+        f = c * (sigma + np.arctan(np.tanh(sigma))) - zp
+        step = f / (c * (1.0 + 1.0 / np.cosh(2.0 * sigma)))
+        big = np.abs(step) > 0.5
+        step = np.where(big, step * 0.5 / np.maximum(np.abs(step), 1e-300), step)
+        sigma = sigma - step
+    err = np.abs(c * (sigma + np.arctan(np.tanh(sigma))) - zp)
+    if err.size and float(err.max()) > 1e-9 * b:
+        worst = int(np.argmax(err))
+        raise ValueError(f"jet theory: no flow solution at ({x.flat[worst]:.6g}, {y.flat[worst]:.6g}) "
+                         f"(residual {float(err.max()):.3g} m): outside the jet?")
+    zeta = np.tanh(sigma)
+    zeta = np.where(swap, 1j * np.conj(zeta), zeta)
+    sign = np.where(x < 0.0, -1.0, 1.0)
+    return sign * u * zeta.real, -u * zeta.imag, 1.0 - np.abs(zeta) ** 2

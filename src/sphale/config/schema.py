@@ -114,7 +114,14 @@ class DualTimeSection(Section):
     physical: Literal["bdf1", "bdf2"] = F("bdf1", "", "dual time: physical-time discretisation")
     atol: float = F(0.0, "", "dual time: absolute residual floor (scaled residual, 0: none)", ge=0)
     predictor: bool = F(True, "", "dual time: start the iterations from the explicit Euler "
-                                  "predictor Psi^n + dt R(Psi^n) instead of Psi^n")
+                                  "predictor Psi^n + dt R(Psi^n) instead of Psi^n (at K_CFL <= 1 "
+                                  "only: beyond, that explicit step is unstable)")
+    stall: float = F(0.9, "", "dual time: stop iterating when, after 10 and below 0.1 of the first residual, 5 iterations reduced it "
+                              "by less than this factor (0: never; the step counts as not converged)",
+                     ge=0, lt=1)
+    motion: Literal["frozen", "iterated"] = F(
+        "frozen", "", "dual time: the motion correction of the first iterate kept over the step "
+                      "(frozen), or recomputed at every pseudo-iteration (iterated, as in the thesis)")
 
     @model_validator(mode="after")
     def _order(self):
@@ -204,9 +211,13 @@ class JetSection(Section):
     inlet_height: Optional[float] = F(None, "m", "inlet above the plate (unset: 3 width)", gt=0)
     plate_half_length: Optional[float] = F(None, "m", "plate half length (unset: 4 width)", gt=0)
     angle: float = F(0.0, "deg", "jet angle from the plate normal", ge=0, lt=80)
+    start: Optional[Literal["theory", "soft", "impulsive"]] = F(
+        None, "", "initial flow: 'theory' (the free-streamline solution, steady from the first step), "
+                  "'soft' (column at rest, inlet ramped over ramp_time), 'impulsive' (a free jet at "
+                  "speed U hits the plate); unset: 'theory' for a normal jet, 'soft' for an oblique one")
     ramp_time: Optional[float] = F(None, "s", "soft start: the jet, pre-filled down to the plate and "
                                    "at rest, accelerates smoothly to its speed over this time (unset: "
-                                   "3 width/speed; 0: impulsive start of a free jet)", ge=0)
+                                   "3 width/speed; 0 with start unset: impulsive start)", ge=0)
     average_from: Optional[float] = F(None, "s", "time averaging starts here "
                                       "(unset: 10 width/speed)", ge=0)
 

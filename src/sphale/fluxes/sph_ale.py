@@ -45,7 +45,11 @@ Kernel-gradient correction (METHOD.md section 6, ``grad_corr``):
     \beta_{ij} = \frac{W_{ij}}{\sum_{k \ne i} \omega_k W_{ik}},\qquad
     b_i = \sum_j \omega_j \nabla_i W_{ij}
 
-so that :math:`\sum_j \omega_j \widetilde{\nabla W}_{ij} = 0`. The Riemann problem
+so that :math:`\sum_j \omega_j \widetilde{\nabla W}_{ij} = 0`, for particles with a full
+support only (:func:`_restrict_correction`): at a free surface :math:`b_i` is the truncated
+support itself, through which a uniform pressure pushes the surface particle outwards (the
+weak free-surface condition p = 0); corrected away, the jet case loses its free surface
+(measured at dx = B/10: e_cp 9, mass balance 7e-2). The Riemann problem
 stays along :math:`n_{ij}`; the fluxes are :math:`F_E \cdot \widetilde{\nabla W}_{ij}`
 with the full vector. The pair terms are no longer antisymmetric: mass and momentum
 drift (measured in ``tests/consistency/test_pair_symmetric_flux.py``).
@@ -150,6 +154,14 @@ def _tait_rho_near(p, rho_guess, rho0, c0, gamma, p0):
         if abs(dy) < 1e-6 * y:
             return rho0 * y
     return tait_rho(p, rho0, c0, gamma, p0)
+
+
+@pnjit
+def _restrict_correction(n_real, shepard, shepard_nb, full_support):
+    """No kernel-gradient correction (S' = 0 reads as none) for particles without a full support."""
+    for i in prange(n_real):
+        if shepard[i] < full_support:
+            shepard_nb[i] = 0.0
 
 
 def flux_columns(dim):

@@ -16,10 +16,12 @@ FLUID = 0
 
 
 @pnjit
-def _update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max):
-    """Add the correction to v0 (fresh from the motion model: v, or 0 when Eulerian)."""
+def _update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max, dv0):
+    """Add the correction to v0 (fresh from the motion model: v, or 0 when Eulerian); dv0 = it."""
     dim = v0.shape[0]
     for i in prange(n_real):
+        for a in range(dim):
+            dv0[a, i] = 0.0
         if kind[i] != FLUID:
             continue
         if shepard[i] < full_support:
@@ -32,4 +34,14 @@ def _update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_su
         if norm2 > dv_max * dv_max:
             scale = dv_max / norm2**0.5
         for a in range(dim):
-            v0[a, i] += scale * s * b[a, i]
+            dv0[a, i] = scale * s * b[a, i]
+            v0[a, i] += dv0[a, i]
+
+
+@pnjit
+def _add_motion_correction(n_real, v0, dv0):
+    """v0 += dv0: a correction computed earlier (frozen over a dual-time step)."""
+    dim = v0.shape[0]
+    for i in prange(n_real):
+        for a in range(dim):
+            v0[a, i] += dv0[a, i]

@@ -35,6 +35,10 @@ from ..physics.variables import primitives_of
 FLUID = 0
 #: largest stable pseudo-step, in units of h / (c0 + |v|), of the explicit pseudo-time update
 DTAU_MAX = 0.5
+#: the stall test compares the residual with its value this many iterations earlier
+STALL_WINDOW = 5
+#: an unconverged step still ends with the conservative update when its residual fell this far
+FINAL_TOL = 0.1
 
 
 @njit(inline="always")
@@ -114,13 +118,23 @@ class DualTime:
         self.fixed = d.fixed_iterations
         self.bdf2 = d.physical == "bdf2"
         self.predictor = bool(getattr(d, "predictor", True))
+        self.stall = float(getattr(d, "stall", 0.0) or 0.0)
+        self.freeze_motion = getattr(d, "motion", "frozen") == "frozen"
+        self._used_bdf2 = False
 
-    def converged(self, m_iter, r, r0) -> bool:
+    def converged(self, m_iter, r, r0, history=()) -> bool:
+        """Stop: fixed count, or tolerance / floor / maximum count / stall (see the module doc)."""
         if self.fixed is not None:
             return m_iter >= self.fixed
         if m_iter < max(self.min_iter, 1):
             return False
-        return r <= self.tol * r0 or r <= self.atol or m_iter >= self.max_iter
+        if r <= self.tol * r0 or r <= self.atol or m_iter >= self.max_iter:
+            return True
+        # stalled close to the tolerance: limiter switches and the free surface can leave a
+        # residual floor that more iterations only circle around; they would cost without
+        # improving the step (which still ends with the conservative update: r <= FINAL_TOL r0)
+        return (self.stall > 0.0 and len(history) > 2 * STALL_WINDOW and r <= FINAL_TOL * r0
+                and r > self.stall * history[-1 - STALL_WINDOW])
 
     def step(self, solver, state, dt):
         """Advance ``state`` by dt; returns (iterations, final relative residual, converged)."""
@@ -129,16 +143,23 @@ class DualTime:
         wk = solver.work
         fields = solver._fields(pa)
         cs = state.case_state
-        # BDF2 needs Psi^{n-1} of the same particles in the same order, at the same dt
+        # BDF2 needs Psi^{n-1} at the same dt, matched by particle id: the order changes at
+        # every rebuild and the inlet and outlets change the set; a particle born since the
+        # last step has no Psi^{n-1} and takes Psi^n (BDF2 then reads as BDF1 for it)
         have_prev = (self.bdf2 and state.counters.get("dts_prev_valid", 0.0) == 1.0
-                     and state.counters.get("dts_prev_dt", 0.0) == dt)
-        y_nm1 = wk.y_prev
-        if have_prev:
-            for name in fields:
-                y_nm1[name][:, :n] = cs["_dts_prev_" + name]
+                     and state.counters.get("dts_prev_dt", 0.0) == dt and "_dts_prev_gid" in cs)
         for name, arr in fields.items():
             wk.y0[name][:, :n] = arr[:, :n]
-        if not have_prev:
+        y_nm1 = wk.y_prev
+        if have_prev:
+            prev_gid = cs["_dts_prev_gid"]
+            order = np.argsort(prev_gid, kind="stable")
+            pos = np.searchsorted(prev_gid[order], pa.gid[:n]).clip(0, max(prev_gid.size - 1, 0))
+            src = order[pos]
+            found = prev_gid[src] == pa.gid[:n] if prev_gid.size else np.zeros(n, bool)
+            for name in fields:
+                y_nm1[name][:, :n] = np.where(found, cs["_dts_prev_" + name][:, src], wk.y0[name][:, :n])
+        else:
             y_nm1 = wk.y0
         res = wk.res
         r0 = None
@@ -154,33 +175,61 @@ class DualTime:
                          pa.v0, pa.p, solver.motion_id, solver.rho0, solver.gamma, solver.p0, res)
             return math.sqrt(float(res[:n].sum()) / n_fluid)
 
+        # the explicit Euler predictor is stable up to about the acoustic CFL only
+        predictor = self.predictor and self.fixed is None and dt * solver.c0 <= float(pa.real("h").min()) * 1.000001
+        history = []
+        solver.freeze_motion = False
         while True:
             solver.refresh_if_moved(pa)
             solver.rates(pa, 0)
+            # motion correction frozen after the first iterate: a smooth, fixed transport-velocity
+            # correction over the step, which the pseudo-iterations converge with
+            solver.freeze_motion = self.freeze_motion
             r = sweep(0)  # residual of the current iterate
             m_iter += 1
+            history.append(r)
             if r0 is None:
                 # first iterate Psi^n: its residual is the step's rate, the reference of the
                 # relative tolerance; an explicit predictor Psi^n + dt R(Psi^n) starts the
                 # iterations closer to the implicit solution at no extra residual evaluation
                 r0 = max(r, 1e-300)
-                if self.predictor and self.fixed is None:
+                if predictor:
                     sweep(2)
                     continue
-            if self.converged(m_iter, r, r0):
-                # last update in physical time, Psi = target + dt R / coef: the pair-antisymmetric
-                # rates then conserve mass and momentum to round-off whatever the pseudo-steps
-                sweep(2)
+            if self.converged(m_iter, r, r0, history):
+                if self.fixed is not None or r <= max(FINAL_TOL * r0, self.atol):
+                    # last update in physical time, Psi = target + dt R / coef: the pair-antisymmetric
+                    # rates then conserve mass and momentum to round-off whatever the pseudo-steps
+                    sweep(2)
+                else:
+                    # not converged: that update would apply the whole residual F at once,
+                    # dt/dtau times a pseudo-step (10x at K_CFL 5), and amplify the error left
+                    # in the iterate; one more pseudo-step instead (conservation to the residual)
+                    sweep(1)
                 break
             sweep(1)
+        solver.freeze_motion = False
         if self.bdf2:
             # stored in the state so that a resumed run continues bit for bit
             for name in fields:
                 cs["_dts_prev_" + name] = wk.y0[name][:, :n].copy()
+            cs["_dts_prev_gid"] = pa.gid[:n].copy()
             state.counters["dts_prev_dt"] = dt
             state.counters["dts_prev_valid"] = 1.0
+        self._used_bdf2 = have_prev
         ok = self.fixed is not None or r <= self.tol * r0 or r <= self.atol
         return m_iter, r / r0, ok
+
+    def mass_increment(self, state, dt_rate):
+        """Mass received over the step from a rate integrated as the update did.
+
+        BDF2 updates Psi^{n+1} - Psi^n = (Psi^n - Psi^{n-1})/3 + (2/3) dt R: the received mass
+        follows the same recursion, so that the mass balance of an open case closes to round-off.
+        """
+        c = state.counters
+        inc = c.get("dts_prev_inc", 0.0) / 3.0 + 2.0 / 3.0 * dt_rate if self._used_bdf2 else dt_rate
+        c["dts_prev_inc"] = inc
+        return inc
 
 
 def allocate_dual(work, dim, cap):
