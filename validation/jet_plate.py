@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -122,9 +123,56 @@ def figures():
     fig.tight_layout()
     fig.savefig(FIG / "jet_cp_convergence.png", dpi=120)
     plt.close(fig)
+    dts_figures(plt, jet_plate, jet_theory)
     for n in ("b30",):
         if (RUNS / n / "cp.png").exists():
             (FIG / f"jet_cp_{n}.png").write_bytes((RUNS / n / "cp.png").read_bytes())
+
+
+def dts_figures(plt, jet_plate, jet_theory):
+    """Issue 5: mean Cp of each integrator against theory; pressure snapshots N-RK3 | N-DTS."""
+    import glob
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    xs = np.linspace(-3, 3, 601)
+    ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
+    for n in DTS_RUNS:
+        if (RUNS / n / "plate_cp.csv").exists():
+            xb, mean, _, _ = jet_plate.read_profile(RUNS / n)
+            ax.plot(xb, mean, label=RUNSET[n][0])
+    ax.set_xlim(-3, 3)
+    ax.set_xlabel("x / B")
+    ax.set_ylabel("time-mean Cp")
+    ax.set_title("jet on a plate, dx = B/30")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(FIG / "jet_cp_dts.png", dpi=120)
+    plt.close(fig)
+    pair = [n for n in ("b30_rk3", "b30_dts1") if glob.glob(str(RUNS / n / "snapshots" / "*.vtu"))]
+    if len(pair) < 2:
+        return
+    import meshio
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
+    for ax, n in zip(axes, pair):
+        f = sorted(glob.glob(str(RUNS / n / "snapshots" / "*.vtu")))[-1]
+        m = meshio.read(f)
+        fluid = m.point_data["kind"] == 0
+        summ = json.loads((RUNS / n / "summary.json").read_text())
+        with open(RUNS / n / "config.toml", "rb") as fh:
+            cfg = tomllib.load(fh)
+        u, b = cfg["jet"]["speed"], cfg["jet"]["width"]
+        q = 0.5 * cfg["fluid"]["rho0"] * u**2
+        sc = ax.scatter(m.points[fluid, 0] / B, m.points[fluid, 1] / B, c=m.point_data["pressure"][fluid] / q,
+                        s=1.5, cmap="viridis", vmin=-0.1, vmax=1.1, rasterized=True)
+        ax.set_title(f"{RUNSET[n][0]}, t = {summ.get('t', 0.0) * u / b:.0f} B/U", fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x / B")
+    axes[0].set_ylabel("y / B")
+    fig.colorbar(sc, ax=axes, label="Cp = p / (rho U^2 / 2)", shrink=0.8)
+    fig.savefig(FIG / "jet_pressure_rk3_dts.png", dpi=130)
+    plt.close(fig)
 
 
 def main(argv=None):
@@ -138,6 +186,8 @@ def main(argv=None):
             print(f"[{n}] " + ", ".join(f"{m}={fmt(s.get(m))}" for m in METRICS), flush=True)
     figures()
     print(table(list(RUNSET)))
+    print()
+    print(table(DTS_RUNS))
 
 
 if __name__ == "__main__":

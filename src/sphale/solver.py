@@ -303,6 +303,7 @@ class Solver:
         c = state.counters
         c["pseudo_iterations"] = c.get("pseudo_iterations", 0.0) + n_inner
         c["dts_not_converged"] = c.get("dts_not_converged", 0.0) + (0.0 if ok else 1.0)
+        c["dts_bdf2_steps"] = c.get("dts_bdf2_steps", 0.0) + (1.0 if self.dual._used_bdf2 else 0.0)
         on_step = getattr(self.case, "on_step", None)
         if on_step is not None:
             on_step(state, self)
@@ -380,6 +381,9 @@ class Solver:
         if self.dual is not None and state.step:
             out["pseudo_iterations_per_step"] = c.get("pseudo_iterations", 0.0) / state.step
             out["dts_steps_not_converged"] = int(c.get("dts_not_converged", 0.0))
+            if self.dual.bdf2:
+                out["dts_bdf2_steps"] = int(c.get("dts_bdf2_steps", 0.0))
+        out["rebuilds"] = int(c.get("rebuilds", 0.0))
         open_system = bool(self.bnd.inlets or self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain)
         if not open_system:
             out["mass_drift"] = cons["mass_drift"]

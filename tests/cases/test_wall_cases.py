@@ -61,3 +61,39 @@ def test_oblique_jet_runs():
     assert abs(s["mass_balance"]) < 1e-9
     assert s["wall_crossings"] == 0
     assert "e_cp" not in s
+
+
+def test_jet_starts_from_the_free_streamline_field():
+    """jet.start = theory (the default for a normal jet): Bernoulli pressure, steady from step 0."""
+    import sphale.api as sph
+    from sphale.cases import get_case_module, jet_theory
+
+    cfg = sph.load_case("jet-plate", {"discretisation.dx": 0.003})
+    assert cfg.jet.start == "theory" and cfg.jet.ramp_time == 0.0
+    pa = get_case_module(cfg.case.template).make_particles(cfg)
+    n = pa.n_real
+    fl = pa.kind[:n] == FLUID
+    x, y = pa.x[0, :n][fl], pa.x[1, :n][fl]
+    assert jet_theory.inside(x, y, cfg.jet.width).all()
+    vx, vy, cp = jet_theory.flow_field(x, y, cfg.jet.width, cfg.jet.speed)
+    np.testing.assert_allclose(pa.p[:n][fl], 0.5 * cfg.fluid.rho0 * cfg.jet.speed**2 * cp, rtol=1e-12)
+    np.testing.assert_allclose(pa.v[0, :n][fl], vx)
+    assert np.abs(x).max() > 3.5 * cfg.jet.width  # wall jets filled out to the plate ends
+    assert sph.load_case("jet-plate", {"jet.angle": 30.0}).jet.start == "soft"
+    assert sph.load_case("jet-plate", {"jet.ramp_time": 0.0}).jet.start == "impulsive"
+    with pytest.raises(sph.ConfigError, match="jet.start"):
+        sph.load_case("jet-plate", {"jet.angle": 30.0, "jet.start": "theory"})
+
+
+def test_jet_dual_time_bdf2_keeps_its_history_across_rebuilds():
+    """Open case, K_CFL 2: the inlet adds rows and every rebuild reorders; BDF2 follows particle ids."""
+    res = _run("jet-plate", {"discretisation.dx": 0.003, "time.t_end": 0.006, "jet.average_from": 0.003,
+                             "time.integrator": "dts", "time.cfl": 2.0, "dual_time.physical": "bdf2",
+                             "scheme.corrections": ["motion"]})
+    s = res.summary
+    assert s["rebuilds"] >= 5
+    # every step but the first (no history) and the last (shortened to t_end: another dt)
+    assert s["dts_bdf2_steps"] >= s["steps"] - 2
+    assert s["dts_steps_not_converged"] == 0
+    assert abs(s["mass_balance"]) < 1e-12
+    assert s["wall_crossings"] == 0

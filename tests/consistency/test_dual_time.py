@@ -58,3 +58,31 @@ def test_progress_reports_pseudo_iterations():
             progress=lambda p: seen.append(p.n_inner))
     steps = [k for k in seen if k]  # the last call (end of run) carries no step
     assert len(steps) == 3 and all(k >= 1 for k in steps)
+
+
+def test_stall_stops_only_near_the_tolerance():
+    """The stall test: after 10 iterations, below FINAL_TOL r0, 5 iterations gained < (1 - stall)."""
+    from types import SimpleNamespace
+
+    from sphale.time.dual import DualTime
+
+    d = SimpleNamespace(max_iter=100, min_iter=2, tol=1e-2, atol=0.0, k_pseudo=1.0, fixed_iterations=None,
+                        physical="bdf1", predictor=True, stall=0.9, motion="frozen")
+    dt = DualTime(SimpleNamespace(dual_time=d))
+    flat_low = [0.05] * 12  # stuck at 5 % of r0 = 1
+    assert dt.converged(12, 0.05, 1.0, flat_low)
+    assert not dt.converged(12, 0.5, 1.0, [0.5] * 12)  # stuck far from it: keep iterating
+    assert not dt.converged(8, 0.05, 1.0, flat_low[:8])  # too early to call
+    falling = list(0.09 * 0.95 ** np.arange(12))  # 5 iterations gain 23 %, still above tol
+    assert not dt.converged(12, falling[-1], 1.0, falling)  # still converging
+    d.stall = 0.0
+    assert not DualTime(SimpleNamespace(dual_time=d)).converged(12, 0.05, 1.0, flat_low)
+
+
+@pytest.mark.parametrize("motion", ["frozen", "iterated"])
+def test_motion_correction_inside_dual_time_conserves(motion):
+    s = _run({"time.max_steps": 20, "time.t_end": 10.0, "scheme.corrections": ["motion"],
+              "dual_time.motion": motion}).summary
+    assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-12
+    if motion == "frozen":
+        assert s["dts_steps_not_converged"] == 0

@@ -69,3 +69,60 @@ def test_scalar_in_scalar_out():
     assert isinstance(cp_plate(0.5), float)
     assert isinstance(x_over_b_of_s(0.5), float)
     assert cp_plate([0.0, 1.0]).shape == (2,)
+
+
+# ---------------------------------------------------------------------- the whole flow field
+from sphale.cases.jet_theory import flow_field, inside  # noqa: E402
+
+B, U = 0.03, 10.0
+
+
+def _grid():
+    xs = np.linspace(-4 * B, 4 * B, 81)
+    ys = np.linspace(1e-4, 3 * B, 61)
+    x, y = (a.ravel() for a in np.meshgrid(xs, ys))
+    keep = inside(x, y, B)
+    return x[keep], y[keep]
+
+
+def test_flow_field_is_exact_on_the_plate_and_the_axis():
+    xp = np.linspace(-4 * B, 4 * B, 41)
+    vx, vy, cp = flow_field(xp, np.zeros_like(xp), B, U)
+    np.testing.assert_allclose(cp, cp_plate(xp / B), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.abs(vx), U * speed_ratio_plate(xp / B), rtol=0, atol=1e-9)
+    assert np.abs(vy).max() < 1e-9  # the plate is a streamline
+    assert (np.sign(vx[xp != 0]) == np.sign(xp[xp != 0])).all()  # the wall jets leave both ways
+    yp = np.linspace(0.0, 3 * B, 31)
+    vx, vy, cp = flow_field(np.zeros_like(yp), yp, B, U)
+    np.testing.assert_allclose(cp, cp_axis(yp / B), rtol=0, atol=1e-12)
+    assert np.abs(vx).max() < 1e-12 and (vy <= 0).all()
+
+
+def test_flow_field_free_streamline_has_zero_pressure_and_speed_u():
+    th = np.linspace(0.02, 0.5 * np.pi - 0.02, 25)
+    xf = 0.5 * B + B / np.pi * np.arctanh(np.cos(th))
+    yf = 0.5 * B + B / np.pi * np.arctanh(np.sin(th))
+    vx, vy, cp = flow_field(xf, yf, B, U)
+    assert np.abs(cp).max() < 1e-9
+    np.testing.assert_allclose(np.hypot(vx, vy), U, rtol=1e-9)
+    # just outside the free streamline is outside the flow, just inside is inside
+    assert inside(0.999 * xf, 0.999 * yf, B).all() and not inside(1.001 * xf, 1.001 * yf, B).any()
+
+
+def test_flow_field_is_divergence_free_and_irrotational():
+    x, y = _grid()
+    x, y = x[::7], y[::7]
+    e = 1e-7 * B
+    u_px, v_px, _ = flow_field(x + e, y, B, U)
+    u_mx, v_mx, _ = flow_field(x - e, y, B, U)
+    u_py, v_py, _ = flow_field(x, y + e, B, U)
+    u_my, v_my, _ = flow_field(x, y - e, B, U)
+    div = (u_px - u_mx + v_py - v_my) / (2 * e)
+    curl = (v_px - v_mx - (u_py - u_my)) / (2 * e)
+    assert np.abs(div).max() < 1e-5 * U / B
+    assert np.abs(curl).max() < 1e-5 * U / B
+
+
+def test_flow_field_refuses_points_outside_the_flow():
+    with pytest.raises(ValueError, match="outside the jet"):
+        flow_field(np.array([0.1]), np.array([0.08]), B, U)

@@ -183,7 +183,7 @@ def _z_of_zeta(zeta, b):
     return (2.0 * b / np.pi) * (np.arctanh(zeta) + np.arctan(zeta))
 
 
-def inside(x, y, b):
+def inside(x, y, b, tol=0.0):
     r"""True where :math:`(x, y)`, :math:`y \ge 0`, lies in the theoretical flow.
 
     The free streamline (:math:`\zeta = e^{i\theta}`) is
@@ -193,7 +193,7 @@ def inside(x, y, b):
     """
     xx = np.pi * (np.abs(np.asarray(x, dtype=np.float64)) - 0.5 * b) / b
     yy = np.pi * (np.asarray(y, dtype=np.float64) - 0.5 * b) / b
-    return (xx <= 0.0) | (yy <= 0.0) | (np.tanh(xx) ** 2 + np.tanh(yy) ** 2 < 1.0)
+    return (xx <= 0.0) | (yy <= 0.0) | (np.tanh(xx) ** 2 + np.tanh(yy) ** 2 < 1.0 + tol)
 
 
 def flow_field(x, y, b, u, n_newton=40):
@@ -226,10 +226,15 @@ def flow_field(x, y, b, u, n_newton=40):
     Raises
     ------
     ValueError
-        If Newton's method does not converge at some point (a point outside the flow).
+        For a point outside the flow, or if Newton's method does not converge.
     """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
+    out = ~inside(x, y, b, tol=1e-9) | (y < 0.0)  # the free streamline itself included
+    if out.any():
+        k = int(np.flatnonzero(out.ravel())[0])
+        raise ValueError(f"jet theory: ({x.flat[k]:.6g}, {y.flat[k]:.6g}) is outside the jet "
+                         f"(above the free streamline or below the plate)")
     ax = np.abs(x)
     swap = y > ax
     p = np.where(swap, y, ax)  # the point reflected into the sector y <= x

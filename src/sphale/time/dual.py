@@ -121,6 +121,7 @@ class DualTime:
         self.stall = float(getattr(d, "stall", 0.0) or 0.0)
         self.freeze_motion = getattr(d, "motion", "frozen") == "frozen"
         self._used_bdf2 = False
+        self._hist_dm = 0.0
 
     def converged(self, m_iter, r, r0, history=()) -> bool:
         """Stop: fixed count, or tolerance / floor / maximum count / stall (see the module doc)."""
@@ -159,8 +160,12 @@ class DualTime:
             found = prev_gid[src] == pa.gid[:n] if prev_gid.size else np.zeros(n, bool)
             for name in fields:
                 y_nm1[name][:, :n] = np.where(found, cs["_dts_prev_" + name][:, src], wk.y0[name][:, :n])
+            fl = pa.kind[:n] == FLUID
+            # (4 m^n - m^{n-1})/3 = m^n + (m^n - m^{n-1})/3: the history part of the mass update
+            self._hist_dm = float((wk.y0["m"][0, :n][fl] - y_nm1["m"][0, :n][fl]).sum())
         else:
             y_nm1 = wk.y0
+            self._hist_dm = 0.0
         res = wk.res
         r0 = None
         r = 0.0
@@ -223,13 +228,14 @@ class DualTime:
     def mass_increment(self, state, dt_rate):
         """Mass received over the step from a rate integrated as the update did.
 
-        BDF2 updates Psi^{n+1} - Psi^n = (Psi^n - Psi^{n-1})/3 + (2/3) dt R: the received mass
-        follows the same recursion, so that the mass balance of an open case closes to round-off.
+        BDF2 updates m^{n+1} - m^n = (m^n - m^{n-1})/3 + (2/3) dt R_m per particle; summed
+        over the fluid, the pair terms cancel and R_m leaves the inlet's rate, so the step
+        changes the fluid mass by the history term plus (2/3) dt (inlet rate): counted so,
+        the mass balance of an open case closes to round-off if the scheme conserves.
         """
-        c = state.counters
-        inc = c.get("dts_prev_inc", 0.0) / 3.0 + 2.0 / 3.0 * dt_rate if self._used_bdf2 else dt_rate
-        c["dts_prev_inc"] = inc
-        return inc
+        if self._used_bdf2:
+            return self._hist_dm / 3.0 + 2.0 / 3.0 * dt_rate
+        return dt_rate
 
 
 def allocate_dual(work, dim, cap):
