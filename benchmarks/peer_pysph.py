@@ -180,6 +180,9 @@ def run_sphale(args) -> dict:
     if args.max_steps:
         over["time.max_steps"] = args.max_steps
     cfg = sph.load_case(str(CASE), over)
+    if args.set:
+        cfg = sph.load_case(str(CASE), [f"{k}={json.dumps(v)}" for k, v in over.items()] + list(args.set))
+        over = {**over, **dict(a.split("=", 1) for a in args.set)}
     dx = float(cfg.discretisation.dx)
     rec = {"t": [], "wall": [], "xmax": [], "bed": [], "n_ghost": []}
 
@@ -336,6 +339,9 @@ def main(argv=None) -> int:
     ap.add_argument("--order", default="pysph,sphale", choices=["pysph,sphale", "sphale,pysph"])
     ap.add_argument("--integrator", default="rk3", choices=["rk3", "dts"],
                     help="sphale side: rk3 (N-RK3, the default) or dts (time.cfl = 1)")
+    ap.add_argument("--set", nargs="+", metavar="KEY=VALUE", default=[],
+                    help='sphale side: case keys as for `sphale run --set` (after --integrator), '
+                         'e.g. time.cfl=2 dual_time.physical="bdf2"')
     ap.add_argument("--peer-python", default=str(ROOT / "build" / "peer-venv" / "bin" / "python"))
     ap.add_argument("--json", default=None,
                     help="result file (default benchmarks/results/<date>_peer_pysph.json)")
