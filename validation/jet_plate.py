@@ -98,6 +98,27 @@ def table(names):
     return "\n".join(rows)
 
 
+def cp_figure(plt, jet_plate, jet_theory, names, file, title=None):
+    """Time-mean plate Cp of the runs ``names`` (those present) against the theory."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    xs = np.linspace(-3, 3, 601)
+    ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
+    for n in names:
+        if (RUNS / n / "plate_cp.csv").exists():
+            xb, mean, _, _ = jet_plate.read_profile(RUNS / n)
+            ax.plot(xb, mean, label=RUNSET[n][0])
+    ax.set_xlim(-3, 3)
+    ax.set_xlabel("x / B")
+    ax.set_ylabel("time-mean Cp")
+    if title:
+        ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(FIG / file, dpi=120)
+    plt.close(fig)
+
+
 def figures():
     import matplotlib
 
@@ -108,21 +129,7 @@ def figures():
     from sphale.cases import jet_plate, jet_theory
 
     FIG.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    xs = np.linspace(-3, 3, 601)
-    ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
-    for n in ("b10", "b20", "b30", "b60", "b20_acoustic"):
-        if (RUNS / n / "plate_cp.csv").exists():
-            xb, mean, std, _ = jet_plate.read_profile(RUNS / n)
-            ax.plot(xb, mean, label=RUNSET[n][0])
-    ax.set_xlim(-3, 3)
-    ax.set_xlabel("x / B")
-    ax.set_ylabel("time-mean Cp")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(FIG / "jet_cp_convergence.png", dpi=120)
-    plt.close(fig)
+    cp_figure(plt, jet_plate, jet_theory, ("b10", "b20", "b30", "b60", "b20_acoustic"), "jet_cp_convergence.png")
     dts_figures(plt, jet_plate, jet_theory)
     for n in ("b30",):
         if (RUNS / n / "cp.png").exists():
@@ -133,22 +140,7 @@ def dts_figures(plt, jet_plate, jet_theory):
     """Issue 5: mean Cp of each integrator against theory; pressure snapshots N-RK3 | N-DTS."""
     import glob
 
-    fig, ax = plt.subplots(figsize=(7, 4))
-    xs = np.linspace(-3, 3, 601)
-    ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
-    for n in DTS_RUNS:
-        if (RUNS / n / "plate_cp.csv").exists():
-            xb, mean, _, _ = jet_plate.read_profile(RUNS / n)
-            ax.plot(xb, mean, label=RUNSET[n][0])
-    ax.set_xlim(-3, 3)
-    ax.set_xlabel("x / B")
-    ax.set_ylabel("time-mean Cp")
-    ax.set_title("jet on a plate, dx = B/30")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(FIG / "jet_cp_dts.png", dpi=120)
-    plt.close(fig)
+    cp_figure(plt, jet_plate, jet_theory, DTS_RUNS, "jet_cp_dts.png", "jet on a plate, dx = B/30")
     pair = [n for n in ("b30_rk3", "b30_dts1") if glob.glob(str(RUNS / n / "snapshots" / "*.vtu"))]
     if len(pair) < 2:
         return
