@@ -64,10 +64,12 @@ import math
 import numpy as np
 
 from .._numba import njit, pnjit, prange
-from ..physics.eos import _pow_ratio, tait_p, tait_rho
+from ..physics.eos import _pow_ratio, tait_c, tait_p, tait_rho
 from ..reconstruction.gradients import block_totals, kernel_pair
 from ..reconstruction.limiters import LimiterId, limited_slope
-from ..riemann import acoustic_solve, low_dissipation_solve, riemann_solve
+from ..riemann import riemann_solve
+from ..riemann.acoustic import acoustic_star
+from ..riemann.low_dissipation import low_dissipation_star
 from ..riemann.ids import RiemannId
 
 FLUID = 0
@@ -79,17 +81,29 @@ _LOW_DISSIPATION = int(RiemannId.LOW_DISSIPATION)
 
 
 @njit(inline="always")
-def _riemann(rs_id, rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0, eta):
-    """``riemann_solve`` with the two acoustic solvers inlined into the pair loop (same results).
+def _riemann(rs_id, rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, rho0, c0, gamma, p0, eta):
+    """``riemann_solve`` with the two acoustic solvers inlined into the pair loop, from the
+    states' sound speeds (computed with their pressures).
 
     The dispatcher is an out-of-line call that spills the pair's live state: measured 14 %
     (N = 1e4) to 30 % (N = 1e5) of the flux loop.
     """
     if rs_id == _LOW_DISSIPATION:
-        return low_dissipation_solve(rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, eta)
+        return low_dissipation_star(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, eta)
     if rs_id == _ACOUSTIC:
-        return acoustic_solve(rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma)
+        return acoustic_star(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r)
     return riemann_solve(rs_id, rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0, eta)
+
+
+@njit(inline="always")
+def _tait_pc(rho, k_p, rho0, c0, gamma, p0):
+    """Pressure and sound speed of a reconstructed state, bit for bit ``tait_p`` and ``tait_c``;
+    gamma = 7 shares the ratio and its square (one division instead of two)."""
+    if gamma == 7.0:
+        q = rho / rho0
+        q2 = q * q
+        return k_p * (q2 * q2 * q2 * q - 1.0) + p0, c0 * (q2 * q)
+    return tait_p(rho, rho0, c0, gamma, p0), tait_c(rho, rho0, c0, gamma)
 
 
 @njit(inline="always")
@@ -185,6 +199,7 @@ def _interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, 
     nc = buf.shape[1]
     o_w = 1 + dim
     o_in = 2 + dim
+    k_p = rho0 * c0 * c0 / gamma  # as in tait_p
     for c in prange(bstart.shape[0] - 1):
         s0 = bstart[c]
         base = boff[c] - s0  # buffer row of particle j: base + j
@@ -255,14 +270,14 @@ def _interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, 
                     vl1, vr1 = _muscl_pair(lim_id, grad_v, 1, i, j, v[1, i], v[1, j], e0, e1, e2, dim)
                 if dim > 2:
                     vl2, vr2 = _muscl_pair(lim_id, grad_v, 2, i, j, v[2, i], v[2, j], e0, e1, e2, dim)
-                p_l = tait_p(rho_l, rho0, c0, gamma, p0)
-                p_r = tait_p(rho_r, rho0, c0, gamma, p0)
+                p_l, c_l = _tait_pc(rho_l, k_p, rho0, c0, gamma, p0)
+                p_r, c_r = _tait_pc(rho_r, k_p, rho0, c0, gamma, p0)
                 u_l = vl0 * n0 + vl1 * n1 + vl2 * n2
                 u_r = vr0 * n0 + vr1 * n1 + vr2 * n2
                 # a wall pair is the wall's partial Riemann problem, p* = p + rho c (u - u_w): always the
                 # full acoustic solver (a low-dissipation p* would let particles through the wall)
                 rs_pair = 0 if kj == GHOST_WALL else rs_id
-                p_s, u_s = _riemann(rs_pair, rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0, eta)
+                p_s, u_s = _riemann(rs_pair, rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, rho0, c0, gamma, p0, eta)
                 rho_e = _tait_rho_near(p_s, 0.5 * (rho_l + rho_r), rho0, c0, gamma, p0)
                 # interface moves with the pair midpoint
                 v0n = 0.5 * (v0[0, i] + v0[0, j]) * n0

@@ -50,9 +50,20 @@ def acoustic_solve(rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma):
     p_star, u_star : float
         :math:`p^*` and :math:`u^*` of the module docstring.
     """
-    z_l = rho_l * tait_c(rho_l, rho0, c0, gamma)
-    z_r = rho_r * tait_c(rho_r, rho0, c0, gamma)
-    z_sum = z_l + z_r
-    u_star = 0.5 * (u_l + u_r) + 0.5 * (z_l - z_r) / z_sum * (u_l - u_r) + (p_l - p_r) / z_sum
-    p_star = 0.5 * (p_l + p_r) + 0.5 * (z_r - z_l) / z_sum * (p_l - p_r) + z_l * z_r / z_sum * (u_l - u_r)
+    return acoustic_star(rho_l, u_l, p_l, tait_c(rho_l, rho0, c0, gamma), rho_r, u_r, p_r,
+                         tait_c(rho_r, rho0, c0, gamma))
+
+
+@njit(inline="always")
+def acoustic_star(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r):
+    """:func:`acoustic_solve` from states with their sound speeds (the flux loop has them).
+
+    One reciprocal of Z_L + Z_R; the mean-plus-jump form keeps the bitwise antisymmetry
+    (a sign flip is exact, Z_L + Z_R is the same sum both ways).
+    """
+    z_l = rho_l * c_l
+    z_r = rho_r * c_r
+    inv_z = 1.0 / (z_l + z_r)
+    u_star = 0.5 * (u_l + u_r) + 0.5 * (z_l - z_r) * inv_z * (u_l - u_r) + (p_l - p_r) * inv_z
+    p_star = 0.5 * (p_l + p_r) + 0.5 * (z_r - z_l) * inv_z * (p_l - p_r) + z_l * z_r * inv_z * (u_l - u_r)
     return p_star, u_star

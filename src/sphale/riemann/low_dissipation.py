@@ -45,15 +45,20 @@ def low_dissipation_solve(rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, eta
     p_star, u_star : float
         :math:`p^*` and :math:`u^*` of the module docstring.
     """
-    c_l = tait_c(rho_l, rho0, c0, gamma)
-    c_r = tait_c(rho_r, rho0, c0, gamma)
+    return low_dissipation_star(rho_l, u_l, p_l, tait_c(rho_l, rho0, c0, gamma), rho_r, u_r, p_r,
+                                tait_c(rho_r, rho0, c0, gamma), eta)
+
+
+@njit(inline="always")
+def low_dissipation_star(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, eta):
+    """:func:`low_dissipation_solve` from states with their sound speeds (the flux loop has them)."""
     z_l = rho_l * c_l
     z_r = rho_r * c_r
-    z_sum = z_l + z_r
+    inv_z = 1.0 / (z_l + z_r)
     du = u_l - u_r  # > 0: compression
     beta = eta * max(du, 0.0) / (0.5 * (c_l + c_r))
     if beta > 1.0:
         beta = 1.0
-    u_star = 0.5 * (u_l + u_r) + 0.5 * (z_l - z_r) / z_sum * du + (p_l - p_r) / z_sum
-    p_star = 0.5 * (p_l + p_r) + 0.5 * (z_r - z_l) / z_sum * (p_l - p_r) + beta * (z_l * z_r / z_sum * du)
+    u_star = 0.5 * (u_l + u_r) + 0.5 * (z_l - z_r) * inv_z * du + (p_l - p_r) * inv_z
+    p_star = 0.5 * (p_l + p_r) + 0.5 * (z_r - z_l) * inv_z * (p_l - p_r) + beta * (z_l * z_r * inv_z * du)
     return p_star, u_star
