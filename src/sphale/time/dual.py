@@ -17,9 +17,14 @@ BDF2 (``dual_time.physical = "bdf2"``, constant dt) replaces the physical term b
 :math:`(3\Psi - 4\Psi^n + \Psi^{n-1})/(2\Delta t)`; the first step uses BDF1.
 The iterations stop when the residual norm has dropped by ``tol`` relative to its
 first value, or is below ``atol``, after at least ``min_iter`` and at most
-``max_iter`` iterations; ``fixed_iterations`` reproduces the thesis' fixed M*.
-Positions and volumes are iterated with the state; the inlet buffer is explicit
-(its particles move at their imposed velocity, frozen during the iterations).
+``max_iter`` iterations, or when they stall below ``FINAL_TOL`` of the first value
+(``stall``); ``fixed_iterations`` reproduces the thesis' fixed M*. A step whose
+residual fell below ``FINAL_TOL`` ends with the conservative update
+:math:`\Psi = \Psi^n + \Delta t R(\Psi^{(M)})` (BDF2: its analogue), one that did not
+with a last pseudo-step. Psi^{n-1} of BDF2 is matched by particle id across rebuilds,
+inlets and outlets. Positions and volumes are iterated with the state; the inlet buffer
+is explicit (its particles move at their imposed velocity, frozen during the iterations);
+the motion correction is frozen over the step by default (``dual_time.motion``).
 
 References: Jameson (1991), AIAA paper 91-1596, doi:10.2514/6.1991-1596.
 """
