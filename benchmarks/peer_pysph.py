@@ -179,10 +179,9 @@ def run_sphale(args) -> dict:
         over.update({"time.integrator": "dts", "time.cfl": 1.0})
     if args.max_steps:
         over["time.max_steps"] = args.max_steps
-    cfg = sph.load_case(str(CASE), over)
-    if args.set:
-        cfg = sph.load_case(str(CASE), [f"{k}={json.dumps(v)}" for k, v in over.items()] + list(args.set))
-        over = {**over, **dict(a.split("=", 1) for a in args.set)}
+    # --set strings after the script's own keys (later ones win), in the CLI's KEY=TOML form
+    cfg = sph.load_case(str(CASE), [f"{k}={json.dumps(v)}" for k, v in over.items()] + list(args.set))
+    over = {**over, **dict(a.split("=", 1) for a in args.set)}
     dx = float(cfg.discretisation.dx)
     rec = {"t": [], "wall": [], "xmax": [], "bed": [], "n_ghost": []}
 

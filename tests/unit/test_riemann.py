@@ -291,3 +291,14 @@ def test_self_similar_vacuum_is_finite():
     assert np.all(np.isfinite(rho)) and np.all(np.isfinite(u)) and np.all(np.isfinite(p))
     assert rho[1000] == 0.0 and rho.min() >= 0.0
     assert np.all(np.diff(rho[:1001]) <= 0.0)  # left fan empties monotonically
+
+
+@pytest.mark.parametrize("gamma", [7.0, 7.15])
+def test_tait_pc_is_tait_p_and_tait_c_bit_for_bit(gamma):
+    """The flux loop's shared-power state equation (gamma = 7 fast path, and the general one)."""
+    from sphale.physics.eos import tait_c, tait_p, tait_pc
+
+    for rho in np.linspace(950.0, 1050.0, 41):
+        p, c = tait_pc(rho, 1000.0, 100.0, gamma, 3.0)
+        assert p == tait_p(rho, 1000.0, 100.0, gamma, 3.0)
+        assert c == tait_c(rho, 1000.0, 100.0, gamma)

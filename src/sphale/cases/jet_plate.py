@@ -97,27 +97,29 @@ def make_particles(cfg):
     b, u, height, half, tangent, normal, dx, _, _ = _geometry(cfg)
     inlet = _inlet(cfg)
     xb = inlet.rows(dx)
+    soft = inlet.ramp_time > 0.0
     if cfg.jet.start == "theory":
         xc = lattice([-half, 0.0], [half, height], dx)
         xc = xc[:, jet_theory.inside(xc[0], xc[1], b) & (xc[1] < height)]
         vx, vy, cp = jet_theory.flow_field(xc[0], xc[1], b, u)
-        x = np.concatenate([xc, xb], axis=1)
-        v = np.concatenate([np.stack([vx, vy]), np.tile([[0.0], [-u]], xb.shape[1])], axis=1)
-        p = cfg.fluid.p0 + 0.5 * cfg.fluid.rho0 * u * u * np.concatenate([cp, np.zeros(xb.shape[1])])
-        pa = particles_from_pressure(cfg, x, v, p, capacity=8 * x.shape[1])
-        pa.kind[xc.shape[1] : pa.n_real] = INLET
-        return pa
-    soft = inlet.ramp_time > 0.0
-    # oblique plate: fill down to the plate line (half a spacing above it)
-    xc = lattice([-0.5 * b, 0.0 if soft else PREFILL_GAP * b], [0.5 * b, height], dx)
-    keep = xc[1] < height
-    if soft:
-        keep &= normal @ xc >= 0.5 * dx * 0.999
-    xc = xc[:, keep]
+        vc = np.stack([vx, vy])
+        pc = cfg.fluid.p0 + 0.5 * cfg.fluid.rho0 * u * u * cp
+    else:
+        # oblique plate: fill down to the plate line (half a spacing above it)
+        xc = lattice([-0.5 * b, 0.0 if soft else PREFILL_GAP * b], [0.5 * b, height], dx)
+        keep = xc[1] < height
+        if soft:
+            keep &= normal @ xc >= 0.5 * dx * 0.999
+        xc = xc[:, keep]
+        vc = np.zeros_like(xc)
+        vc[1] = 0.0 if soft else -u
+        pc = np.full(xc.shape[1], cfg.fluid.p0)
+    vb = np.zeros_like(xb)
+    vb[1] = 0.0 if soft else -u  # the buffer starts at rest only when ramped
     x = np.concatenate([xc, xb], axis=1)
-    v = np.zeros_like(x)
-    v[1] = 0.0 if soft else -u
-    pa = particles_from_pressure(cfg, x, v, np.full(x.shape[1], cfg.fluid.p0), capacity=8 * x.shape[1])
+    v = np.concatenate([vc, vb], axis=1)
+    p = np.concatenate([pc, np.full(xb.shape[1], cfg.fluid.p0)])
+    pa = particles_from_pressure(cfg, x, v, p, capacity=8 * x.shape[1])
     pa.kind[xc.shape[1] : pa.n_real] = INLET
     return pa
 

@@ -64,8 +64,8 @@ import math
 import numpy as np
 
 from .._numba import njit, pnjit, prange
-from ..physics.eos import _pow_ratio, tait_c, tait_p, tait_rho
-from ..reconstruction.gradients import block_totals, kernel_pair
+from ..physics.eos import _pow_ratio, tait_pc, tait_rho
+from ..reconstruction.gradients import block_totals, kernel_pair, zero_rows
 from ..reconstruction.limiters import LimiterId, limited_slope
 from ..riemann import riemann_solve
 from ..riemann.acoustic import acoustic_star
@@ -93,17 +93,6 @@ def _riemann(rs_id, rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, rho0, c0, gamma,
     if rs_id == _ACOUSTIC:
         return acoustic_star(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r)
     return riemann_solve(rs_id, rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, p0, eta)
-
-
-@njit(inline="always")
-def _tait_pc(rho, k_p, rho0, c0, gamma, p0):
-    """Pressure and sound speed of a reconstructed state, bit for bit ``tait_p`` and ``tait_c``;
-    gamma = 7 shares the ratio and its square (one division instead of two)."""
-    if gamma == 7.0:
-        q = rho / rho0
-        q2 = q * q
-        return k_p * (q2 * q2 * q2 * q - 1.0) + p0, c0 * (q2 * q)
-    return tait_p(rho, rho0, c0, gamma, p0), tait_c(rho, rho0, c0, gamma)
 
 
 @njit(inline="always")
@@ -196,16 +185,12 @@ def _interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, 
     ``b`` and ``shepard_nb`` (S') are read only with ``grad_corr``.
     """
     dim = x.shape[0]
-    nc = buf.shape[1]
     o_w = 1 + dim
     o_in = 2 + dim
-    k_p = rho0 * c0 * c0 / gamma  # as in tait_p
     for c in prange(bstart.shape[0] - 1):
         s0 = bstart[c]
         base = boff[c] - s0  # buffer row of particle j: base + j
-        for rr in range(boff[c], boff[c + 1]):
-            for a in range(nc):
-                buf[rr, a] = 0.0
+        zero_rows(buf, boff[c], boff[c + 1])
         for i in range(s0, bstart[c + 1]):
             fluid_i = kind[i] == FLUID
             inlet_i = kind[i] == INLET
@@ -270,8 +255,8 @@ def _interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, 
                     vl1, vr1 = _muscl_pair(lim_id, grad_v, 1, i, j, v[1, i], v[1, j], e0, e1, e2, dim)
                 if dim > 2:
                     vl2, vr2 = _muscl_pair(lim_id, grad_v, 2, i, j, v[2, i], v[2, j], e0, e1, e2, dim)
-                p_l, c_l = _tait_pc(rho_l, k_p, rho0, c0, gamma, p0)
-                p_r, c_r = _tait_pc(rho_r, k_p, rho0, c0, gamma, p0)
+                p_l, c_l = tait_pc(rho_l, rho0, c0, gamma, p0)
+                p_r, c_r = tait_pc(rho_r, rho0, c0, gamma, p0)
                 u_l = vl0 * n0 + vl1 * n1 + vl2 * n2
                 u_r = vr0 * n0 + vr1 * n1 + vr2 * n2
                 # a wall pair is the wall's partial Riemann problem, p* = p + rho c (u - u_w): always the

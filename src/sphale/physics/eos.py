@@ -38,6 +38,18 @@ def tait_c(rho, rho0, c0, gamma):
     return c0 * _pow_ratio(rho / rho0, 0.5 * (gamma - 1.0))
 
 
+@njit(inline="always")
+def tait_pc(rho, rho0, c0, gamma, p0):
+    """(p(rho), c(rho)), bit for bit :func:`tait_p` and :func:`tait_c`; for gamma = 7 they
+    share the ratio rho/rho0 and its square (one division instead of two: the flux loop
+    calls it twice per pair)."""
+    if gamma == 7.0:
+        q = rho / rho0
+        q2 = q * q
+        return rho0 * c0 * c0 / gamma * (q2 * q2 * q2 * q - 1.0) + p0, c0 * (q2 * q)
+    return tait_p(rho, rho0, c0, gamma, p0), tait_c(rho, rho0, c0, gamma)
+
+
 @njit
 def tait_rho(p, rho0, c0, gamma, p0):
     """Density rho(p), the inverse of :func:`tait_p`.

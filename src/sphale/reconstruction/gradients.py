@@ -85,6 +85,14 @@ def gradient_columns(dim):
     return 1 + 2 * dim + dim * dim + dim * (dim + 1) // 2
 
 
+@njit(inline="always")
+def zero_rows(buf, lo, hi):
+    """Clear the block-buffer rows [lo, hi) before a block's pair sums (both pair passes)."""
+    for r in range(lo, hi):
+        for a in range(buf.shape[1]):
+            buf[r, a] = 0.0
+
+
 @pnjit
 def _interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bstart, boff, buf):
     """Pair-symmetric raw sums into the block buffers (module docstring).
@@ -94,7 +102,6 @@ def _interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bst
     triangle (00, 01, 11, 02, 12, 22).
     """
     dim = x.shape[0]
-    nc = buf.shape[1]
     o_b = 1
     o_r = 1 + dim
     o_v = 1 + 2 * dim
@@ -102,9 +109,7 @@ def _interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bst
     for c in prange(bstart.shape[0] - 1):
         s0 = bstart[c]
         base = boff[c] - s0  # buffer row of particle j: base + j
-        for r in range(boff[c], boff[c + 1]):
-            for a in range(nc):
-                buf[r, a] = 0.0
+        zero_rows(buf, boff[c], boff[c + 1])
         for i in range(s0, bstart[c + 1]):
             xi0 = x[0, i]
             xi1 = x[1, i] if dim > 1 else 0.0

@@ -156,6 +156,8 @@ class DualTime:
                      and state.counters.get("dts_prev_dt", 0.0) == dt and "_dts_prev_gid" in cs)
         for name, arr in fields.items():
             wk.y0[name][:, :n] = arr[:, :n]
+        fl = pa.kind[:n] == FLUID
+        n_fluid = max(int(fl.sum()), 1)
         y_nm1 = wk.y_prev
         if have_prev:
             prev_gid = cs["_dts_prev_gid"]
@@ -165,7 +167,6 @@ class DualTime:
             found = prev_gid[src] == pa.gid[:n] if prev_gid.size else np.zeros(n, bool)
             for name in fields:
                 y_nm1[name][:, :n] = np.where(found, cs["_dts_prev_" + name][:, src], wk.y0[name][:, :n])
-            fl = pa.kind[:n] == FLUID
             # (4 m^n - m^{n-1})/3 = m^n + (m^n - m^{n-1})/3: the history part of the mass update
             self._hist_dm = float((wk.y0["m"][0, :n][fl] - y_nm1["m"][0, :n][fl]).sum())
         else:
@@ -175,7 +176,6 @@ class DualTime:
         r0 = None
         r = 0.0
         m_iter = 0
-        n_fluid = max(int((pa.kind[:n] == FLUID).sum()), 1)
 
         def sweep(mode):
             k = wk.k
