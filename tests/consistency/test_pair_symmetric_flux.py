@@ -350,12 +350,13 @@ def test_corrected_gradient_conservation_drift_is_bounded():
     ======  =====  ==========  ==============
     n       steps  mass drift  momentum drift
     ======  =====  ==========  ==============
-    20      200    +6.8e-3     8.3e-6
-    30      300    +5.0e-3     3.1e-7
+    20      200    +6.8e-3     7.9e-6
+    30      300    +5.0e-3     3.5e-7
     ======  =====  ==========  ==============
 
-    (gradient correction alone, n = 20: 5.3e-3 and 1.1e-5). The bounds are twice the n = 20
-    values; the plain gradient conserves both to round-off (test above).
+    (gradient correction alone, n = 20: 2.5e-3 and 1.6e-6, since the correction is limited to
+    particles with a full support; before that, 5.3e-3 and 1.1e-5). The bounds are about twice
+    the n = 20 values; the plain gradient conserves both to round-off (test above).
     """
     solver, state = make("taylor-green", {"taylor_green.n": 20, "scheme.corrections": ["motion", "gradient"]},
                          steps=200)
