@@ -27,8 +27,10 @@ to 3 B/U. ``--smoke`` (seconds, for the tests): 2D at N = 2500, 3D at N = 1000, 
 the jet at dx = B/6 for 5 steps. The plot (cost per particle-step against N, log-log) goes
 next to the JSON file, or into ``--out``.
 
-The threading layer is ``workqueue`` (``sphale._numba``): on a loaded 2-core machine the
-OpenMP layer collapsed with 2 threads; a worker inherits ``NUMBA_THREADING_LAYER`` when set.
+The threading layer is OpenMP with ``OMP_WAIT_POLICY=PASSIVE``, workqueue where libgomp
+is missing (``sphale._numba``: OpenMP's default spinning wait collapsed on a loaded 2-core
+machine, workqueue's per-loop wake-up costs a third of a small step); a worker inherits
+``NUMBA_THREADING_LAYER`` and ``OMP_WAIT_POLICY`` when set.
 """
 from __future__ import annotations
 

@@ -15,7 +15,8 @@ import numpy as np
 from .boundaries.ghosts import (Boundaries, _limit_wall_approach, _update_ghost_gradients, _update_ghosts,
                                make_ghosts, wall_arrays)
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
-from .fluxes.sph_ale import _interact_sph_ale_pairs, _restrict_correction, _update_sph_ale_rates, flux_columns
+from .fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, _restrict_correction,
+                             _update_sph_ale_rates, batched_supported, flux_columns)
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import build_neighbours, cell_order, plan_blocks
 from .particles.arrays import FLUID, ParticleArrays
@@ -108,6 +109,7 @@ class Solver:
         self.lim_id = int(LIMITER_NAMES[sc.limiter])
         self.motion_id = int(MOTION_NAMES[sc.motion])
         self.eta = float(sc.eta)
+        self.low_dissipation = self.rs_id == int(RIEMANN_NAMES["low_dissipation"])
         self.motion_corr = "motion" in sc.corrections
         self.alpha = float(sc.alpha)
         self.dv0_max = 0.1 * self.c0 if self.motion_corr else 0.0  # cap of the correction velocity
@@ -168,12 +170,22 @@ class Solver:
         self.pairs = self.nl
         self.blocks = plan_blocks(self.nl)
         self.grad_corr = "gradient" in self.cfg.scheme.corrections  # kernel-gradient correction of the flux
+        # the vectorised flux loop where it covers the numerics (same sums; 1.4x on the jet)
+        self.batched = batched_supported(self.kid, self.rs_id, self.lim_id, self.gamma, self.grad_corr)
         if self.work is None or self.work.shepard.size < pa.capacity:
             self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
         self.work.buffer(self.blocks.n_rows, max(gradient_columns(self.dim), flux_columns(self.dim)))
 
-    def open_boundaries(self, state: State) -> bool:
-        """Inlets, outlets, wall safety net, between steps. True when the particle set changed."""
+    def open_boundaries(self, state: State, rebuild_due: bool = True) -> bool:
+        """Inlets, wall safety net and outlets, between steps. True when the particle set changed.
+
+        Outlets remove particles only when the neighbour list is rebuilt anyway (``rebuild_due``,
+        or an inlet or wall change): a removal would otherwise force a rebuild by itself, which
+        on the developed jet happened on three steps out of four (a rebuild costs a third of a
+        step). A particle past an outlet is removed at the latest when some particle has moved
+        half the skin, so it travels at most about half a skin beyond the outlet; until then it
+        is integrated as before and its mass stays in the fluid, so the mass balance is exact.
+        """
         pa = state.particles
         c = state.counters
         changed = False
@@ -182,10 +194,10 @@ class Solver:
             c["inlet_t"] = state.t
             rho_in = tait_rho(self.p0, self.rho0, self.c0, self.gamma, self.p0)
             changed |= apply_inlets(pa, self.bnd.inlets, c, self.dx, self.h0, rho_in, self.p0, moved, state.t)
-        if self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None:
-            changed |= apply_outlets(pa, self.bnd, c)
         if self.bnd.walls:
             changed |= enforce_walls(pa, self.bnd.walls, c) > 0
+        if (self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None) and (changed or rebuild_due):
+            changed |= apply_outlets(pa, self.bnd, c)
         return changed
 
     def select_pairs(self, pa: ParticleArrays, dt: float) -> None:
@@ -249,10 +261,15 @@ class Solver:
         k = wk.k
         bl = self.blocks
         buf = wk.buffer(bl.n_rows, flux_columns(self.dim))
-        _interact_sph_ale_pairs(pa.n_real, self.kid, self.rs_id, self.lim_id, self.grad_corr, KAPPA, pa.x, pa.h,
-                                pa.w, pa.rho, pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b, wk.shepard_nb,
-                                self.pairs.ptr, self.pairs.idx, bl.start, bl.off, self.rho0, self.c0, self.gamma,
-                                self.p0, self.eta, buf)
+        if self.batched:
+            _interact_sph_ale_batched(pa.n_real, self.kid, self.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho,
+                                      pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, self.pairs.ptr, self.pairs.idx,
+                                      bl.start, bl.off, self.rho0, self.c0, self.p0, self.eta, buf)
+        else:
+            _interact_sph_ale_pairs(pa.n_real, self.kid, self.rs_id, self.lim_id, self.grad_corr, KAPPA, pa.x, pa.h,
+                                    pa.w, pa.rho, pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b, wk.shepard_nb,
+                                    self.pairs.ptr, self.pairs.idx, bl.start, bl.off, self.rho0, self.c0, self.gamma,
+                                    self.p0, self.eta, buf)
         _update_sph_ale_rates(pa.n_real, pa.kind, pa.w, pa.rho, pa.v0, self.gravity, bl.start, bl.off, bl.first,
                               buf, k["w"][s, 0], k["m"][s, 0], k["mv"][s], wk.m_in[s], k["x"][s])
 
@@ -289,7 +306,8 @@ class Solver:
     def step_dual(self, state: State, dt: float) -> StepStatus:
         """One implicit step by dual time (see :mod:`sphale.time.dual`)."""
         pa = state.particles
-        if self.open_boundaries(state) or self.needs_rebuild(pa):
+        due = self.needs_rebuild(pa)
+        if self.open_boundaries(state, due) or due:
             self.rebuild(state)  # new order or particle set: BDF2 matches Psi^{n-1} by particle id
         if getattr(self.work, "res", None) is None or self.work.res.size < pa.capacity:
             allocate_dual(self.work, self.dim, pa.capacity)
@@ -317,7 +335,8 @@ class Solver:
         3. combine the rates with the weights b; 4. primitives; 5. case sampling.
         """
         pa = state.particles
-        if self.open_boundaries(state) or self.needs_rebuild(pa):
+        due = self.needs_rebuild(pa)
+        if self.open_boundaries(state, due) or due:
             self.rebuild(state)
         n = pa.n_real
         wk = self.work

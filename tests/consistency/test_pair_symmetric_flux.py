@@ -363,3 +363,43 @@ def test_corrected_gradient_conservation_drift_is_bounded():
     c = solver.conservation(state)
     assert 1e-4 < abs(c["mass_drift"]) < 1.4e-2
     assert c["momentum_drift"] < 1.7e-5
+
+
+# ---------------------------------------------------------------------------
+# The vectorised flux loop against the scalar one
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("name,overrides", [
+    ("taylor-green", {"taylor_green.n": 24}),
+    ("taylor-green", {"taylor_green.n": 24, "scheme.riemann": "acoustic", "discretisation.kernel": "cubic_spline"}),
+    ("taylor-green-3d", {"taylor_green.n": 8}),  # rows longer than one batch of 64 pairs
+    ("jet-plate", {"discretisation.dx": 0.006, "jet.plate_half_length": 0.06}),  # inlet, wall ghosts
+])
+@pytest.mark.parametrize("spread", [0.0, 0.04])
+def test_batched_flux_loop_equals_the_scalar_loop(name, overrides, spread):
+    """Given a state (with ``spread``: densities perturbed by up to 4 %, so that some pairs fail
+    the two-step Halley test and take the exact rule), when the batched and the scalar flux
+    loops sum the same pairs, then the block buffers agree to round-off."""
+    from sphale.fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, batched_supported,
+                                       flux_columns)
+    solver, state = make(name, overrides, steps=2)
+    pa = state.particles
+    n = pa.n_real
+    if spread:
+        rng = np.random.default_rng(3)
+        pa.rho[:n] *= 1.0 + spread * rng.uniform(-1.0, 1.0, n)
+        pa.p[:n] = tait_p(pa.rho[:n], solver.rho0, solver.c0, solver.gamma, solver.p0)
+    solver._sync_ghosts(pa)
+    solver.gradients(pa)
+    assert batched_supported(solver.kid, solver.rs_id, solver.lim_id, solver.gamma, solver.grad_corr)
+    wk, bl = solver.work, solver.blocks
+    bufs = [np.zeros((bl.n_rows, flux_columns(pa.dim))) for _ in range(2)]
+    _interact_sph_ale_pairs(n, solver.kid, solver.rs_id, solver.lim_id, False, KAPPA, pa.x, pa.h, pa.w, pa.rho,
+                            pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b, wk.shepard_nb, solver.pairs.ptr,
+                            solver.pairs.idx, bl.start, bl.off, solver.rho0, solver.c0, solver.gamma, solver.p0,
+                            solver.eta, bufs[0])
+    _interact_sph_ale_batched(n, solver.kid, solver.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.v0,
+                              pa.kind, wk.grad_rho, wk.grad_v, solver.pairs.ptr, solver.pairs.idx, bl.start, bl.off,
+                              solver.rho0, solver.c0, solver.p0, solver.eta, bufs[1])
+    scale = np.abs(bufs[0]).max(axis=0)
+    scale[scale == 0.0] = 1.0
+    assert (np.abs(bufs[1] - bufs[0]).max(axis=0) / scale).max() < 1e-13

@@ -113,3 +113,27 @@ def test_outlet_removes_and_counts():
     assert apply_outlets(pa, bnd, counters)
     assert pa.n_real == 1 and pa.x[0, 0] == 0.5
     assert counters["mass_out"] == pytest.approx(2 * 0.01 * 1000.0)
+
+
+def test_outlets_wait_for_the_next_rebuild():
+    """Given a jet whose sheet has reached the outlets, when the neighbour list needs no
+    rebuild, then open_boundaries removes nobody and reports no change; when a rebuild is
+    due, it removes the particles past the outlets and counts their mass."""
+    import sphale.api as sph
+    from sphale.cases import get_case_module
+    from sphale.solver import Solver
+
+    cfg = sph.load_case("jet-plate", {"discretisation.dx": 0.006, "jet.plate_half_length": 0.06})
+    solver = Solver(cfg, get_case_module("jet-plate"))
+    state = solver.initial_state()
+    pa = state.particles
+    # move one fluid particle past the outlet side of the plate
+    i = int(np.flatnonzero(pa.kind[:pa.n_real] == FLUID)[0])
+    point, normal = solver.bnd.half_spaces[0]
+    pa.x[:, i] = point + 0.5 * solver.dx * normal
+    n0, m0 = pa.n_real, state.counters.get("mass_out", 0.0)
+    assert not solver.open_boundaries(state, rebuild_due=False)
+    assert pa.n_real == n0
+    assert solver.open_boundaries(state, rebuild_due=True)
+    assert pa.n_real == n0 - 1
+    assert state.counters["mass_out"] > m0

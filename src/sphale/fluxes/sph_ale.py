@@ -65,6 +65,7 @@ import numpy as np
 
 from .._numba import njit, pnjit, prange
 from ..physics.eos import _pow_ratio, tait_pc, tait_rho
+from ..kernels.ids import KernelId
 from ..reconstruction.gradients import block_totals, kernel_pair, zero_rows
 from ..reconstruction.limiters import LimiterId, limited_slope
 from ..riemann import riemann_solve
@@ -76,6 +77,8 @@ FLUID = 0
 INLET = 1
 GHOST_WALL = 3
 _MINMOD = int(LimiterId.MINMOD)
+_WENDLAND_C2 = int(KernelId.WENDLAND_C2)
+_CUBIC = int(KernelId.CUBIC_SPLINE)
 _ACOUSTIC = int(RiemannId.ACOUSTIC)
 _LOW_DISSIPATION = int(RiemannId.LOW_DISSIPATION)
 
@@ -99,17 +102,14 @@ def _riemann(rs_id, rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, rho0, c0, gamma,
 def _slope(lim_id, s, delta):
     """``limited_slope`` with a branch-free minmod (the default; equal to it bit for bit).
 
-    minmod(s, d) = (sign s + sign d)/2 min(|s|, |d|): no data-dependent branch, which
-    the pair loop's sign tests otherwise mispredict (measured: 17 % of the flux loop).
+    minmod(s, d): the one of smaller magnitude when both have the same sign, else 0, as
+    two selects (no data-dependent branch, which the pair loop's sign tests otherwise
+    mispredict: measured 17 % of the flux loop). A zero argument gives 0 either way.
     """
     if lim_id != _MINMOD:
         return limited_slope(lim_id, s, delta)
-    a = abs(s)
-    b = abs(delta)
-    m = a if a < b else b
-    sg = (1.0 if s > 0.0 else 0.0) - (1.0 if s < 0.0 else 0.0)
-    sd = (1.0 if delta > 0.0 else 0.0) - (1.0 if delta < 0.0 else 0.0)
-    return 0.5 * (sg + sd) * m
+    m = s if abs(s) < abs(delta) else delta
+    return m if (s > 0.0) == (delta > 0.0) else 0.0
 
 
 @njit(inline="always")
@@ -398,3 +398,283 @@ def _update_sph_ale_rates(n_real, kind, w, rho, v0, gravity, bstart, boff, bfirs
             dm_in[i] = -2.0 * wi * tot[o_in]
             for a in range(dim):
                 dmv[a, i] = -2.0 * wi * tot[1 + a] + mi * gravity[a]
+
+
+
+#: rows of the per-pair scratch of :func:`_interact_sph_ale_batched`: e (3), h_ij, rho_j,
+#: grad rho_j (3), v_j (3), v0_j (3), grad v_j (9, row-major), wall flag
+_S_E, _S_H, _S_RHO, _S_GR, _S_V, _S_V0, _S_GV, _S_WALL, _S_ROWS = 0, 3, 4, 5, 8, 11, 14, 23, 24
+#: pairs per batch (a compile-time constant: see the scratch in the loop)
+_CHUNK = 64
+
+
+@njit(inline="always")
+def _muscl_values(phi_i, phi_j, s_i, s_j):
+    """Minmod-limited midpoint states from the two projected slopes (as :func:`_muscl_pair`)."""
+    delta = phi_j - phi_i
+    return phi_i + 0.5 * _slope(_MINMOD, s_i, delta), phi_j - 0.5 * _slope(_MINMOD, s_j, delta)
+
+
+@njit(inline="always")
+def _batched_pair(kid, low_dissipation, exact, dim, sc, m, rhoi, gi, vi, v0i, gvi, rho0, c0, p0, eta):
+    """One pair term of :func:`_interact_sph_ale_batched` from the scratch column ``m``:
+    (mass flux, momentum flux (3), volume term, flag). ``gi``, ``vi``, ``v0i``: tuples of 3,
+    ``gvi``: 9 (row-major). ``exact=False``: two Halley steps and a flag when they may not
+    suffice; ``exact=True``: :func:`_tait_rho_near` with its fallback (the flagged pairs)."""
+    e0 = sc[_S_E, m]
+    e1 = sc[_S_E + 1, m]
+    e2 = sc[_S_E + 2, m]
+    hij = sc[_S_H, m]
+    r = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    # kernel: (1/r) dW/dr inside the support (q < 2): kernel_pair's operations, with selects
+    inv_h = 1.0 / hij
+    q = r * inv_h
+    ih2 = inv_h * inv_h
+    if kid == _WENDLAND_C2:
+        t = 1.0 - 0.5 * q
+        if dim == 2:
+            sig = 7.0 / (4.0 * math.pi) * ih2
+        elif dim == 3:
+            sig = 21.0 / (16.0 * math.pi) * ih2 * inv_h
+        else:
+            sig = 5.0 / 8.0 * inv_h
+        if dim == 1:
+            fac = -sig * 3.75 * t * t * ih2
+        else:
+            fac = -sig * 5.0 * (t * t * t) * ih2
+    else:
+        if dim == 2:
+            sig = 10.0 / (7.0 * math.pi) * ih2
+        elif dim == 3:
+            sig = 1.0 / math.pi * ih2 * inv_h
+        else:
+            sig = 2.0 / 3.0 * inv_h
+        t = 2.0 - q
+        inner = sig * (-3.0 + 2.25 * q) * ih2
+        outer = -sig * 0.75 * t * t * ih2 / q
+        fac = inner if q < 1.0 else outer
+    inv_r = 1.0 / r
+    n0 = e0 * inv_r
+    n1 = e1 * inv_r
+    n2 = e2 * inv_r
+    gn = -fac * r
+    # MUSCL: slopes projected on e = x_j - x_i
+    rho_l, rho_r = _muscl_values(rhoi, sc[_S_RHO, m], gi[0] * e0 + gi[1] * e1 + gi[2] * e2,
+                                 sc[_S_GR, m] * e0 + sc[_S_GR + 1, m] * e1 + sc[_S_GR + 2, m] * e2)
+    g = _S_GV
+    vl0, vr0 = _muscl_values(vi[0], sc[_S_V, m], gvi[0] * e0 + gvi[1] * e1 + gvi[2] * e2,
+                             sc[g, m] * e0 + sc[g + 1, m] * e1 + sc[g + 2, m] * e2)
+    vl1 = vr1 = vl2 = vr2 = 0.0
+    if dim > 1:
+        vl1, vr1 = _muscl_values(vi[1], sc[_S_V + 1, m], gvi[3] * e0 + gvi[4] * e1 + gvi[5] * e2,
+                                 sc[g + 3, m] * e0 + sc[g + 4, m] * e1 + sc[g + 5, m] * e2)
+    if dim > 2:
+        vl2, vr2 = _muscl_values(vi[2], sc[_S_V + 2, m], gvi[6] * e0 + gvi[7] * e1 + gvi[8] * e2,
+                                 sc[g + 6, m] * e0 + sc[g + 7, m] * e1 + sc[g + 8, m] * e2)
+    # Tait, gamma = 7: tait_pc's operations (q^7 - 1 cancels: a reciprocal instead of the
+    # division changes p by 1e-14 relative, measured against the reference loop)
+    b_tait = rho0 * c0 * c0 / 7.0
+    ql = rho_l / rho0
+    q2 = ql * ql
+    p_l = b_tait * (q2 * q2 * q2 * ql - 1.0) + p0
+    c_l = c0 * (q2 * ql)
+    qr = rho_r / rho0
+    q2 = qr * qr
+    p_r = b_tait * (q2 * q2 * q2 * qr - 1.0) + p0
+    c_r = c0 * (q2 * qr)
+    u_l = vl0 * n0 + vl1 * n1 + vl2 * n2
+    u_r = vr0 * n0 + vr1 * n1 + vr2 * n2
+    # acoustic star state; low dissipation limits its jump term (a wall pair: the full one)
+    z_l = rho_l * c_l
+    z_r = rho_r * c_r
+    inv_z = 1.0 / (z_l + z_r)
+    du = u_l - u_r
+    wall = sc[_S_WALL, m] != 0.0
+    beta = 1.0
+    if low_dissipation:
+        bl = eta * max(du, 0.0) / (0.5 * (c_l + c_r))
+        bl = bl if bl < 1.0 else 1.0
+        beta = 1.0 if wall else bl
+    u_s = 0.5 * (u_l + u_r) + 0.5 * (z_l - z_r) * inv_z * du + (p_l - p_r) * inv_z
+    p_s = 0.5 * (p_l + p_r) + 0.5 * (z_r - z_l) * inv_z * (p_l - p_r) + beta * (z_l * z_r * inv_z * du)
+    # interface density rho(p*): two Halley steps on y^7 = arg from the mean (_tait_rho_near)
+    bad = False
+    if exact:
+        rho_e = _tait_rho_near(p_s, 0.5 * (rho_l + rho_r), rho0, c0, 7.0, p0)
+    else:
+        arg = 1.0 + 7.0 * (p_s - p0) * (1.0 / (rho0 * c0 * c0))
+        y = 0.5 * (rho_l + rho_r) * (1.0 / rho0)
+        pw = y * y
+        pw = pw * pw * pw * y
+        dy = y * (pw - arg) / (4.0 * pw + 3.0 * arg)
+        # the error after two steps is about 256 e0^9 (e0: the guess's): below 1e-17 for a first
+        # step under 5e-3; larger steps (strong compressions), or near cavitation: the exact rule
+        bad = abs(dy) > 5e-3 * y or arg < 0.5
+        y -= dy
+        pw = y * y
+        pw = pw * pw * pw * y
+        y -= y * (pw - arg) / (4.0 * pw + 3.0 * arg)
+        rho_e = rho0 * y
+    # the interface moves with the pair midpoint; tangential velocity upwinded
+    v0n = 0.5 * (v0i[0] + sc[_S_V0, m]) * n0
+    dv0g = (sc[_S_V0, m] - v0i[0]) * n0
+    if dim > 1:
+        v0n += 0.5 * (v0i[1] + sc[_S_V0 + 1, m]) * n1
+        dv0g += (sc[_S_V0 + 1, m] - v0i[1]) * n1
+    if dim > 2:
+        v0n += 0.5 * (v0i[2] + sc[_S_V0 + 2, m]) * n2
+        dv0g += (sc[_S_V0 + 2, m] - v0i[2]) * n2
+    up = u_s >= v0n
+    t0 = (vl0 - u_l * n0) if up else (vr0 - u_r * n0)
+    t1 = (vl1 - u_l * n1) if up else (vr1 - u_r * n1)
+    t2 = (vl2 - u_l * n2) if up else (vr2 - u_r * n2)
+    mflux = 0.0 if wall else rho_e * (u_s - v0n) * gn
+    return (mflux, (u_s * n0 + t0) * mflux + p_s * gn * n0, (u_s * n1 + t1) * mflux + p_s * gn * n1,
+            (u_s * n2 + t2) * mflux + p_s * gn * n2, dv0g * gn, bad)
+
+
+def batched_supported(kid, rs_id, lim_id, gamma, grad_corr):
+    """Whether :func:`_interact_sph_ale_batched` covers these numerics (else the scalar loop)."""
+    return (not grad_corr and lim_id == _MINMOD and rs_id in (_ACOUSTIC, _LOW_DISSIPATION)
+            and gamma == 7.0 and kid in (_WENDLAND_C2, _CUBIC))
+
+
+@pnjit(error_model="numpy")
+def _interact_sph_ale_batched(n_real, kid, low_dissipation, kappa, x, h, w, rho, v, v0, kind,
+                              grad_rho, grad_v, ptr, idx, bstart, boff,
+                              rho0, c0, p0, eta, buf):
+    """:func:`_interact_sph_ale_pairs` for its common numerics, in batches the compiler vectorises.
+
+    Same sums into the same buffers in the same order, for minmod, the acoustic or
+    low-dissipation solver, gamma = 7 and no kernel-gradient correction
+    (:func:`batched_supported`). Per particle i, three passes over its row:
+
+    1. the pairs inside the support, compacted: the geometry and the partner's fields are
+       copied into a contiguous scratch (the compiler does not vectorise gathers);
+    2. the pair terms (:func:`_batched_pair`) over the scratch, without a data-dependent
+       branch: the wall's full acoustic solver, the upwind tangential velocity and the
+       limiter are selects, and the interface density takes two Halley steps from the mean
+       density (the scalar loop's early exit and fallback stop the vectorisation). A pair
+       whose first step exceeds 5e-3 (two steps would not reach round-off), or near
+       cavitation, is flagged and recomputed with :func:`_tait_rho_near`;
+    3. the sums of i in row order and the terms of j into the block buffer (the scalar
+       loop's order, so the conservation and thread-count independence are the same).
+
+    ``error_model="numpy"``: a division by zero gives inf/NaN instead of raising; Numba's
+    zero test before every division would stop the vectorisation (the divisors are r > 0,
+    h_ij > 0, Z_L + Z_R > 0 and c > 0 here).
+    """
+    dim = x.shape[0]
+    o_w = 1 + dim
+    o_in = 2 + dim
+    o = _S_ROWS  # first output row of the scratch
+    for c in prange(bstart.shape[0] - 1):
+        s0 = bstart[c]
+        base = boff[c] - s0
+        zero_rows(buf, boff[c], boff[c + 1])
+        jj = np.empty(_CHUNK, dtype=np.int64)
+        # one scratch of constant shape for the inputs and outputs of pass 2: the compiler
+        # then proves its rows independent (separate arrays need run-time overlap checks, too
+        # many of them here, and it gives up vectorising); the rows of absent dimensions stay 0
+        sc = np.zeros((_S_ROWS + 6, _CHUNK))
+        for i in range(s0, bstart[c + 1]):
+            fluid_i = kind[i] == FLUID
+            inlet_i = kind[i] == INLET
+            hi = h[i]
+            wi = w[i]
+            rhoi = rho[i]
+            gi = (grad_rho[0, i], grad_rho[1, i] if dim > 1 else 0.0, grad_rho[2, i] if dim > 2 else 0.0)
+            vi = (v[0, i], v[1, i] if dim > 1 else 0.0, v[2, i] if dim > 2 else 0.0)
+            v0i = (v0[0, i], v0[1, i] if dim > 1 else 0.0, v0[2, i] if dim > 2 else 0.0)
+            g1 = dim > 1
+            g2 = dim > 2
+            gvi = (grad_v[0, 0, i], grad_v[0, 1, i] if g1 else 0.0, grad_v[0, 2, i] if g2 else 0.0,
+                   grad_v[1, 0, i] if g1 else 0.0, grad_v[1, 1, i] if g1 else 0.0,
+                   grad_v[1, 2, i] if g2 else 0.0, grad_v[2, 0, i] if g2 else 0.0,
+                   grad_v[2, 1, i] if g2 else 0.0, grad_v[2, 2, i] if g2 else 0.0)
+            acc_w = 0.0
+            acc_m = 0.0
+            acc_m_in = 0.0
+            acc_q0 = 0.0
+            acc_q1 = 0.0
+            acc_q2 = 0.0
+            k = ptr[i]
+            k_end = ptr[i + 1]
+            while k < k_end:
+                # 1. compaction and copy, up to _CHUNK pairs
+                cnt = 0
+                while k < k_end and cnt < _CHUNK:
+                    j = idx[k]
+                    k += 1
+                    if not (fluid_i or (j < n_real and kind[j] == FLUID)):
+                        continue
+                    r2 = 0.0
+                    for a in range(dim):
+                        d = x[a, j] - x[a, i]
+                        r2 += d * d
+                    hij = 0.5 * (hi + h[j])
+                    rc = kappa * hij
+                    if r2 >= rc * rc or r2 == 0.0:
+                        continue
+                    jj[cnt] = j
+                    for a in range(dim):
+                        sc[_S_E + a, cnt] = x[a, j] - x[a, i]
+                        sc[_S_GR + a, cnt] = grad_rho[a, j]
+                        sc[_S_V + a, cnt] = v[a, j]
+                        sc[_S_V0 + a, cnt] = v0[a, j]
+                        for b in range(dim):
+                            sc[_S_GV + 3 * a + b, cnt] = grad_v[a, b, j]
+                    sc[_S_H, cnt] = hij
+                    sc[_S_RHO, cnt] = rho[j]
+                    sc[_S_WALL, cnt] = 1.0 if kind[j] == GHOST_WALL else 0.0
+                    cnt += 1
+                # 2. pair terms (vectorised), up to a multiple of 8: the columns past cnt hold
+                # finite values of earlier pairs or zeros (inf/NaN there is harmless and unused),
+                # and the 8-wide vector loop then has no scalar remainder (measured: 16 and 32 slower)
+                for m in range(min((cnt + 7) & ~7, _CHUNK)):
+                    mf, f0, f1, f2, dwg, bad = _batched_pair(kid, low_dissipation, False, dim, sc, m, rhoi, gi,
+                                                             vi, v0i, gvi, rho0, c0, p0, eta)
+                    sc[o, m] = mf
+                    sc[o + 1, m] = f0
+                    sc[o + 2, m] = f1
+                    sc[o + 3, m] = f2
+                    sc[o + 4, m] = dwg
+                    sc[o + 5, m] = 1.0 if bad else 0.0
+                # 3. sums of i (row order), terms of j
+                for m in range(cnt):
+                    j = jj[m]
+                    if sc[o + 5, m] != 0.0:  # rare: the exact interface density
+                        sc[o, m], sc[o + 1, m], sc[o + 2, m], sc[o + 3, m], sc[o + 4, m], _ = _batched_pair(
+                            kid, low_dissipation, True, dim, sc, m, rhoi, gi, vi, v0i, gvi, rho0, c0, p0, eta)
+                    kj = kind[j]
+                    mflux = sc[o, m]
+                    wj = w[j]
+                    if fluid_i:
+                        acc_m += wj * mflux
+                        if kj == INLET and j < n_real:
+                            acc_m_in += wj * mflux
+                        acc_q0 += wj * sc[o + 1, m]
+                        acc_q1 += wj * sc[o + 2, m]
+                        acc_q2 += wj * sc[o + 3, m]
+                        acc_w += wj * sc[o + 4, m]
+                    if j < n_real and kj == FLUID:
+                        row = base + j
+                        buf[row, 0] -= wi * mflux
+                        buf[row, 1] -= wi * sc[o + 1, m]
+                        if dim > 1:
+                            buf[row, 2] -= wi * sc[o + 2, m]
+                        if dim > 2:
+                            buf[row, 3] -= wi * sc[o + 3, m]
+                        buf[row, o_w] += wi * sc[o + 4, m]
+                        if inlet_i:
+                            buf[row, o_in] -= wi * mflux
+            if fluid_i:
+                row = base + i
+                buf[row, 0] += acc_m
+                buf[row, 1] += acc_q0
+                if dim > 1:
+                    buf[row, 2] += acc_q1
+                if dim > 2:
+                    buf[row, 3] += acc_q2
+                buf[row, o_w] += acc_w
+                buf[row, o_in] += acc_m_in

@@ -203,7 +203,11 @@ def cell_order(x, h, n, kappa, skin) -> np.ndarray:
         return np.zeros(0, np.int64)
     xs = np.ascontiguousarray(x[:, :n])
     lo, cell, ncell = _grid(xs, h, n, kappa, skin)
-    _, order, _ = _bin(xs, n, lo, cell, ncell)
+    # the axis with the most cells varies slowest: a pair (i, j > i) then spans at most two
+    # slabs across the narrow extent, which keeps the windows of the pair blocks short
+    axes = np.argsort(ncell, kind="stable")
+    xs = np.ascontiguousarray(xs[axes])
+    _, order, _ = _bin(xs, n, lo[axes], cell, ncell[axes])
     return order
 
 
