@@ -137,3 +137,30 @@ def test_outlets_wait_for_the_next_rebuild():
     assert solver.open_boundaries(state, rebuild_due=True)
     assert pa.n_real == n0 - 1
     assert state.counters["mass_out"] > m0
+
+
+def test_probe_sampling_equals_brute_force_shepard():
+    """Given random particles and probes on a line, when shepard_at interpolates (scanning only
+    the candidates within reach along the probes' axis), then it equals the full Shepard sum."""
+    from sphale.boundaries.sampling import shepard_at
+    from sphale.kernels import kernel_w
+
+    rng = np.random.default_rng(5)
+    n = 400
+    x = np.stack([rng.uniform(-1.0, 1.0, n), rng.uniform(0.0, 0.2, n)])
+    h = rng.uniform(0.04, 0.06, n)
+    w = rng.uniform(0.5, 1.5, n) * 1e-3
+    phi = rng.normal(size=n)
+    probes = np.stack([np.linspace(-1.2, 1.2, 61), np.zeros(61)])
+    cand = np.flatnonzero(x[1] < 0.15)
+    got, wsum = shepard_at(probes, x, w, phi, h, cand, 0)
+    for k in range(probes.shape[1]):
+        r = np.hypot(*(probes[:, k : k + 1] - x[:, cand]))
+        wk = np.array([kernel_w(0, ri, hi, 2) for ri, hi in zip(r, h[cand])])
+        den = (w[cand] * wk).sum()
+        if den == 0.0:
+            assert np.isnan(got[k])
+            continue
+        assert wsum[k] == pytest.approx(den, rel=1e-12)
+        assert got[k] == pytest.approx((w[cand] * wk * phi[cand]).sum() / den, rel=1e-12, abs=1e-14)
+    assert np.isnan(got).any() and np.isfinite(got).any()  # probes past the ends see nobody

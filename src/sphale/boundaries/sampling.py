@@ -10,16 +10,17 @@ only (the mirror ghosts would enter numerator and denominator alike). With
 import numpy as np
 
 from .._numba import pnjit, prange
-from ..kernels import kernel_w
+from ..kernels import KAPPA, kernel_w
 
 
 @pnjit
-def _interact_probes(probes, x, w, phi, h, cand, kid, grad, use_grad, out, wsum):
+def _interact_probes(probes, x, w, phi, h, cand, lo, hi, kid, grad, use_grad, out, wsum):
+    """Probe k sums the candidates ``cand[lo[k]:hi[k]]`` (those within reach along one axis)."""
     dim = probes.shape[0]
     for k in prange(probes.shape[1]):
         num = 0.0
         den = 0.0
-        for c in range(cand.shape[0]):
+        for c in range(lo[k], hi[k]):
             j = cand[c]
             r2 = 0.0
             for a in range(dim):
@@ -48,6 +49,17 @@ def shepard_at(probes, x, w, phi, h, cand, kid, grad=None):
     out = np.empty(n_probe)
     wsum = np.empty(n_probe)
     g = grad if grad is not None else np.zeros((probes.shape[0], 1))
-    _interact_probes(np.ascontiguousarray(probes), x, w, phi, h, np.ascontiguousarray(cand, dtype=np.int64),
-                     int(kid), g, grad is not None, out, wsum)
+    probes = np.ascontiguousarray(probes, dtype=np.float64)
+    cand = np.asarray(cand, dtype=np.int64)
+    # candidates sorted along the probes' longest extent: each probe scans only those within
+    # one support radius along that axis (the jet's 241 plate probes: 60x fewer kernel calls)
+    ax = int(np.argmax(np.ptp(probes, axis=1))) if n_probe > 1 else 0
+    key = x[ax, cand]
+    order = np.argsort(key, kind="stable")
+    cand = np.ascontiguousarray(cand[order])
+    key = key[order]
+    reach = KAPPA * float(h[cand].max()) if cand.size else 0.0
+    lo = np.searchsorted(key, probes[ax] - reach, side="left").astype(np.int64)
+    hi = np.searchsorted(key, probes[ax] + reach, side="right").astype(np.int64)
+    _interact_probes(probes, x, w, phi, h, cand, lo, hi, int(kid), g, grad is not None, out, wsum)
     return out, wsum

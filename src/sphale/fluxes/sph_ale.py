@@ -401,9 +401,9 @@ def _update_sph_ale_rates(n_real, kind, w, rho, v0, gravity, bstart, boff, bfirs
 
 
 
-#: rows of the per-pair scratch of :func:`_interact_sph_ale_batched`: e (3), h_ij, rho_j,
-#: grad rho_j (3), v_j (3), v0_j (3), grad v_j (9, row-major), wall flag
-_S_E, _S_H, _S_RHO, _S_GR, _S_V, _S_V0, _S_GV, _S_WALL, _S_ROWS = 0, 3, 4, 5, 8, 11, 14, 23, 24
+#: rows of the per-pair scratch of :func:`_interact_sph_ale_batched`: e (3), h_ij, rho_j, the
+#: slope grad rho_j . e, v_j (3), the slopes grad v_j . e (3), v0_j (3), wall flag
+_S_E, _S_H, _S_RHO, _S_SR, _S_V, _S_SV, _S_V0, _S_WALL, _S_ROWS = 0, 3, 4, 5, 6, 9, 12, 15, 16
 #: pairs per batch (a compile-time constant: see the scratch in the loop)
 _CHUNK = 64
 
@@ -458,19 +458,16 @@ def _batched_pair(kid, low_dissipation, exact, dim, sc, m, rhoi, gi, vi, v0i, gv
     n1 = e1 * inv_r
     n2 = e2 * inv_r
     gn = -fac * r
-    # MUSCL: slopes projected on e = x_j - x_i
-    rho_l, rho_r = _muscl_values(rhoi, sc[_S_RHO, m], gi[0] * e0 + gi[1] * e1 + gi[2] * e2,
-                                 sc[_S_GR, m] * e0 + sc[_S_GR + 1, m] * e1 + sc[_S_GR + 2, m] * e2)
-    g = _S_GV
-    vl0, vr0 = _muscl_values(vi[0], sc[_S_V, m], gvi[0] * e0 + gvi[1] * e1 + gvi[2] * e2,
-                             sc[g, m] * e0 + sc[g + 1, m] * e1 + sc[g + 2, m] * e2)
+    # MUSCL: slopes projected on e = x_j - x_i (those of j projected in the compaction pass)
+    rho_l, rho_r = _muscl_values(rhoi, sc[_S_RHO, m], gi[0] * e0 + gi[1] * e1 + gi[2] * e2, sc[_S_SR, m])
+    vl0, vr0 = _muscl_values(vi[0], sc[_S_V, m], gvi[0] * e0 + gvi[1] * e1 + gvi[2] * e2, sc[_S_SV, m])
     vl1 = vr1 = vl2 = vr2 = 0.0
     if dim > 1:
         vl1, vr1 = _muscl_values(vi[1], sc[_S_V + 1, m], gvi[3] * e0 + gvi[4] * e1 + gvi[5] * e2,
-                                 sc[g + 3, m] * e0 + sc[g + 4, m] * e1 + sc[g + 5, m] * e2)
+                                 sc[_S_SV + 1, m])
     if dim > 2:
         vl2, vr2 = _muscl_values(vi[2], sc[_S_V + 2, m], gvi[6] * e0 + gvi[7] * e1 + gvi[8] * e2,
-                                 sc[g + 6, m] * e0 + sc[g + 7, m] * e1 + sc[g + 8, m] * e2)
+                                 sc[_S_SV + 2, m])
     # Tait, gamma = 7: tait_pc's operations (q^7 - 1 cancels: a reciprocal instead of the
     # division changes p by 1e-14 relative, measured against the reference loop)
     b_tait = rho0 * c0 * c0 / 7.0
@@ -549,8 +546,9 @@ def _interact_sph_ale_batched(n_real, kid, low_dissipation, kappa, x, h, w, rho,
     low-dissipation solver, gamma = 7 and no kernel-gradient correction
     (:func:`batched_supported`). Per particle i, three passes over its row:
 
-    1. the pairs inside the support, compacted: the geometry and the partner's fields are
-       copied into a contiguous scratch (the compiler does not vectorise gathers);
+    1. the pairs inside the support, compacted: the geometry, the partner's fields and its
+       slopes projected on e are copied into a contiguous scratch (the compiler does not
+       vectorise gathers);
     2. the pair terms (:func:`_batched_pair`) over the scratch, without a data-dependent
        branch: the wall's full acoustic solver, the upwind tangential velocity and the
        limiter are selects, and the interface density takes two Halley steps from the mean
@@ -617,13 +615,19 @@ def _interact_sph_ale_batched(n_real, kid, low_dissipation, kappa, x, h, w, rho,
                     if r2 >= rc * rc or r2 == 0.0:
                         continue
                     jj[cnt] = j
+                    s_r = 0.0
                     for a in range(dim):
-                        sc[_S_E + a, cnt] = x[a, j] - x[a, i]
-                        sc[_S_GR + a, cnt] = grad_rho[a, j]
+                        e_a = x[a, j] - x[a, i]
+                        sc[_S_E + a, cnt] = e_a
+                        s_r += grad_rho[a, j] * e_a
                         sc[_S_V + a, cnt] = v[a, j]
                         sc[_S_V0 + a, cnt] = v0[a, j]
+                    sc[_S_SR, cnt] = s_r
+                    for a in range(dim):
+                        s_v = 0.0
                         for b in range(dim):
-                            sc[_S_GV + 3 * a + b, cnt] = grad_v[a, b, j]
+                            s_v += grad_v[a, b, j] * sc[_S_E + b, cnt]
+                        sc[_S_SV + a, cnt] = s_v
                     sc[_S_H, cnt] = hij
                     sc[_S_RHO, cnt] = rho[j]
                     sc[_S_WALL, cnt] = 1.0 if kind[j] == GHOST_WALL else 0.0
