@@ -186,7 +186,7 @@ class Inlet(Section):
 
 
 class Outlet(Section):
-    shape: Literal["box"] = F("box", "", "outlet shape: particles inside are removed")
+    shape: Literal["box"] = F("box", "", "outlet shape: particles inside are removed (at the next neighbour rebuild)")
     min: Vec = F(..., "m", "lower corner")
     max: Vec = F(..., "m", "upper corner")
 
