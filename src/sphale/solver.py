@@ -19,6 +19,7 @@ from .fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs,
                              _update_sph_ale_rates, batched_supported, flux_columns)
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import build_neighbours, cell_order, plan_blocks
+from .neighbours.cell_list import max_displacement
 from .particles.arrays import FLUID, ParticleArrays
 from .physics.eos import tait_rho
 from .physics.motion import _add_motion_correction, _update_motion_correction
@@ -210,9 +211,7 @@ class Solver:
         self.pairs = self.nl
 
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
-        n = pa.n_real
-        disp2 = ((pa.x[:, :n] - pa.x_ref[:, :n]) ** 2).sum(axis=0)
-        return bool(disp2.max(initial=0.0) > (0.5 * self.skin) ** 2)
+        return max_displacement(pa.x, pa.x_ref, pa.n_real) > 0.5 * self.skin
 
     # ------------------------------------------------------------------ residual
     def _update_primitives(self, pa):

@@ -51,3 +51,15 @@ def test_cell_order_is_a_stable_permutation():
     # sorting an already sorted set is the identity (needed for a bit-for-bit restart)
     xs = x[:, order]
     assert np.array_equal(cell_order(xs, h, 500, 2.0, 0.0), np.arange(500))
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 3000])
+def test_max_displacement_equals_numpy(n):
+    from sphale.neighbours.cell_list import max_displacement
+
+    rng = np.random.default_rng(n)
+    x = rng.normal(size=(3, n + 5))
+    x_ref = x + 1e-3 * rng.normal(size=x.shape)
+    x_ref[:, n:] += 10.0  # rows past n are ignored
+    want = float(np.sqrt(((x[:, :n] - x_ref[:, :n]) ** 2).sum(axis=0).max(initial=0.0)))
+    assert max_displacement(x, x_ref, n) == want

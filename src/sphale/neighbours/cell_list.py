@@ -15,6 +15,7 @@ particle order (same input, same list), which is what a bit-for-bit restart need
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -365,3 +366,35 @@ def count_interactions(nl: NeighbourList, x, h, kappa) -> int:
     counts = np.zeros(nl.n_query, dtype=np.int64)
     _count_in_support(x, h, nl.n_query, nl.ptr, nl.idx, kappa, 0.0, nl.half, counts)
     return int(counts.sum())
+
+
+@pnjit
+def _max_displacement2(x, x_ref, n, parts):
+    """max_i |x_i - x_ref,i|^2 over the first n particles (``parts``: one partial max per chunk)."""
+    dim = x.shape[0]
+    n_parts = parts.shape[0]
+    for c in prange(n_parts):
+        lo = c * n // n_parts
+        hi = (c + 1) * n // n_parts
+        m = 0.0
+        for i in range(lo, hi):
+            d2 = 0.0
+            for a in range(dim):
+                d = x[a, i] - x_ref[a, i]
+                d2 += d * d
+            if d2 > m:
+                m = d2
+        parts[c] = m
+    m = 0.0
+    for c in range(n_parts):
+        if parts[c] > m:
+            m = parts[c]
+    return m
+
+
+def max_displacement(x, x_ref, n) -> float:
+    """Largest distance moved since the last build (the Verlet list holds while it is under skin/2)."""
+    if n == 0:
+        return 0.0
+    parts = np.zeros(min(64, max(1, n // 1024)))
+    return math.sqrt(_max_displacement2(x, x_ref, n, parts))
