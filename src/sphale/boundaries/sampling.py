@@ -52,7 +52,7 @@ def shepard_at(probes, x, w, phi, h, cand, kid, grad=None):
     probes = np.ascontiguousarray(probes, dtype=np.float64)
     cand = np.asarray(cand, dtype=np.int64)
     # candidates sorted along the probes' longest extent: each probe scans only those within
-    # one support radius along that axis (the jet's 241 plate probes: 60x fewer kernel calls)
+    # one support radius along that axis (the jet at B/30: 32 of 960 candidates per probe)
     ax = int(np.argmax(np.ptp(probes, axis=1))) if n_probe > 1 else 0
     key = x[ax, cand]
     order = np.argsort(key, kind="stable")
