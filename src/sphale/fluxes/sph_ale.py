@@ -18,7 +18,7 @@ The pair term is computed so that it is *bitwise* antisymmetric (i <-> j gives
 the exact negative): with a pair-symmetric h_ij, total mass and momentum are
 conserved to round-off.
 
-Two loops compute the same rates:
+Three loops compute the same rates:
 
 * ``_interact_sph_ale_reference`` in ``tests/reference.py``, a gather over full
   neighbour rows that solves each pair's Riemann problem twice (the test reference);
@@ -36,7 +36,10 @@ Two loops compute the same rates:
   (rho_E, v_E, p_E) per half pair costs >= 4 doubles x 25 half pairs = 800 B per particle
   in 2D (plus a full list and an entry -> pair map), against the 1 kB per particle budget;
   the block buffers cost one row per particle plus short windows, and keep one parallel
-  launch per pass.
+  launch per pass;
+* :func:`_interact_sph_ale_batched`, the same pair sums in batches that the compiler
+  vectorises, for the usual numerics (:func:`batched_supported`; 1.55x the scalar loop at
+  N = 1e5, benchmarks/README.md), which the solver uses where it applies.
 
 Kernel-gradient correction (METHOD.md section 6, ``grad_corr``):
 
