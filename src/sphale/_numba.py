@@ -26,16 +26,14 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "default"
 
 FASTMATH = os.environ.get("SPHALE_FASTMATH", "0") == "1"
-ERROR_MODEL = os.environ.get("SPHALE_ERROR_MODEL", "python")
 
 
 def njit(*args, **kwargs):
     """``numba.njit`` with cache=True and the project's fastmath flag."""
     kwargs.setdefault("cache", True)
     kwargs.setdefault("fastmath", FASTMATH)
-    kwargs.setdefault("error_model", ERROR_MODEL)
     if args and callable(args[0]) and len(args) == 1 and not kwargs.get("_called"):
-        return _njit(cache=kwargs["cache"], fastmath=kwargs["fastmath"], error_model=kwargs["error_model"])(args[0])
+        return _njit(cache=kwargs["cache"], fastmath=kwargs["fastmath"])(args[0])
     return _njit(*args, **kwargs)
 
 

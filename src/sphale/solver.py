@@ -112,6 +112,9 @@ class Solver:
         self.eta = float(sc.eta)
         self.low_dissipation = self.rs_id == int(RIEMANN_NAMES["low_dissipation"])
         self.motion_corr = "motion" in sc.corrections
+        self.grad_corr = "gradient" in sc.corrections  # kernel-gradient correction of the flux
+        # the vectorised flux loop where it covers the numerics (same sums; 1.4x on the jet)
+        self.batched = batched_supported(self.kid, self.rs_id, self.lim_id, self.gamma, self.grad_corr)
         self.alpha = float(sc.alpha)
         self.dv0_max = 0.1 * self.c0 if self.motion_corr else 0.0  # cap of the correction velocity
         self.freeze_motion = False  # set by dual time between its first and last iterate
@@ -170,9 +173,6 @@ class Solver:
         self.nl = build_neighbours(pa.x_ref, pa.h, pa.n_real, pa.n_total, KAPPA, self.skin, half=True)
         self.pairs = self.nl
         self.blocks = plan_blocks(self.nl)
-        self.grad_corr = "gradient" in self.cfg.scheme.corrections  # kernel-gradient correction of the flux
-        # the vectorised flux loop where it covers the numerics (same sums; 1.4x on the jet)
-        self.batched = batched_supported(self.kid, self.rs_id, self.lim_id, self.gamma, self.grad_corr)
         if self.work is None or self.work.shepard.size < pa.capacity:
             self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
         self.work.buffer(self.blocks.n_rows, max(gradient_columns(self.dim), flux_columns(self.dim)))

@@ -162,6 +162,19 @@ def _tait_rho_near(p, rho_guess, rho0, c0, gamma, p0):
     return tait_rho(p, rho0, c0, gamma, p0)
 
 
+@njit(inline="always")
+def _add_flux_row(buf, row, dim, o_w, mass, q0, q1, q2, vol):
+    """buf[row] += (mass, momentum (dim components), volume): the common columns of a flux
+    buffer row (the inlet column apart: each caller adds it under its own condition)."""
+    buf[row, 0] += mass
+    buf[row, 1] += q0
+    if dim > 1:
+        buf[row, 2] += q1
+    if dim > 2:
+        buf[row, 3] += q2
+    buf[row, o_w] += vol
+
+
 @pnjit
 def _restrict_correction(n_real, shepard, shepard_nb, full_support):
     """No kernel-gradient correction (S' = 0 reads as none) for particles without a full support."""
@@ -305,13 +318,8 @@ def _interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, 
                         acc_w += wj * dv0g * gn
                     if fluid_j:
                         row = base + j
-                        buf[row, 0] -= wi * mflux
-                        buf[row, 1] -= wi * f0
-                        if dim > 1:
-                            buf[row, 2] -= wi * f1
-                        if dim > 2:
-                            buf[row, 3] -= wi * f2
-                        buf[row, o_w] += wi * dv0g * gn
+                        _add_flux_row(buf, row, dim, o_w, -(wi * mflux), -(wi * f0), -(wi * f1), -(wi * f2),
+                                      wi * dv0g * gn)
                         if inlet_i:
                             buf[row, o_in] -= wi * mflux
                     continue
@@ -348,24 +356,14 @@ def _interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, 
                     gj2 = -gn * n2 - beta * bj2
                     mf = rho_e * (-(u_s - v0n) * gn - beta * (vr_0 * bj0 + vr_1 * bj1 + vr_2 * bj2))
                     row = base + j
-                    buf[row, 0] += wi * mf
-                    buf[row, 1] += wi * (ve0 * mf + p_s * gj0)
-                    if dim > 1:
-                        buf[row, 2] += wi * (ve1 * mf + p_s * gj1)
-                    if dim > 2:
-                        buf[row, 3] += wi * (ve2 * mf + p_s * gj2)
-                    buf[row, o_w] += wi * (dv0g * gn + beta * (dw0 * bj0 + dw1 * bj1 + dw2 * bj2))
+                    _add_flux_row(buf, row, dim, o_w, wi * mf, wi * (ve0 * mf + p_s * gj0),
+                                  wi * (ve1 * mf + p_s * gj1), wi * (ve2 * mf + p_s * gj2),
+                                  wi * (dv0g * gn + beta * (dw0 * bj0 + dw1 * bj1 + dw2 * bj2)))
                     if inlet_i:
                         buf[row, o_in] += wi * mf
             if fluid_i:
                 row = base + i
-                buf[row, 0] += acc_m
-                buf[row, 1] += acc_q0
-                if dim > 1:
-                    buf[row, 2] += acc_q1
-                if dim > 2:
-                    buf[row, 3] += acc_q2
-                buf[row, o_w] += acc_w
+                _add_flux_row(buf, row, dim, o_w, acc_m, acc_q0, acc_q1, acc_q2, acc_w)
                 buf[row, o_in] += acc_m_in
 
 
@@ -429,33 +427,7 @@ def _batched_pair(kid, low_dissipation, exact, dim, sc, m, rhoi, gi, vi, v0i, gv
     e2 = sc[_S_E + 2, m]
     hij = sc[_S_H, m]
     r = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-    # kernel: (1/r) dW/dr inside the support (q < 2): kernel_pair's operations, with selects
-    inv_h = 1.0 / hij
-    q = r * inv_h
-    ih2 = inv_h * inv_h
-    if kid == _WENDLAND_C2:
-        t = 1.0 - 0.5 * q
-        if dim == 2:
-            sig = 7.0 / (4.0 * math.pi) * ih2
-        elif dim == 3:
-            sig = 21.0 / (16.0 * math.pi) * ih2 * inv_h
-        else:
-            sig = 5.0 / 8.0 * inv_h
-        if dim == 1:
-            fac = -sig * 3.75 * t * t * ih2
-        else:
-            fac = -sig * 5.0 * (t * t * t) * ih2
-    else:
-        if dim == 2:
-            sig = 10.0 / (7.0 * math.pi) * ih2
-        elif dim == 3:
-            sig = 1.0 / math.pi * ih2 * inv_h
-        else:
-            sig = 2.0 / 3.0 * inv_h
-        t = 2.0 - q
-        inner = sig * (-3.0 + 2.25 * q) * ih2
-        outer = -sig * 0.75 * t * t * ih2 / q
-        fac = inner if q < 1.0 else outer
+    _, fac = kernel_pair(kid, r, hij, dim)  # (1/r) dW/dr
     inv_r = 1.0 / r
     n0 = e0 * inv_r
     n1 = e1 * inv_r
@@ -666,22 +638,11 @@ def _interact_sph_ale_batched(n_real, kid, low_dissipation, kappa, x, h, w, rho,
                         acc_w += wj * sc[o + 4, m]
                     if j < n_real and kj == FLUID:
                         row = base + j
-                        buf[row, 0] -= wi * mflux
-                        buf[row, 1] -= wi * sc[o + 1, m]
-                        if dim > 1:
-                            buf[row, 2] -= wi * sc[o + 2, m]
-                        if dim > 2:
-                            buf[row, 3] -= wi * sc[o + 3, m]
-                        buf[row, o_w] += wi * sc[o + 4, m]
+                        _add_flux_row(buf, row, dim, o_w, -(wi * mflux), -(wi * sc[o + 1, m]), -(wi * sc[o + 2, m]),
+                                      -(wi * sc[o + 3, m]), wi * sc[o + 4, m])
                         if inlet_i:
                             buf[row, o_in] -= wi * mflux
             if fluid_i:
                 row = base + i
-                buf[row, 0] += acc_m
-                buf[row, 1] += acc_q0
-                if dim > 1:
-                    buf[row, 2] += acc_q1
-                if dim > 2:
-                    buf[row, 3] += acc_q2
-                buf[row, o_w] += acc_w
+                _add_flux_row(buf, row, dim, o_w, acc_m, acc_q0, acc_q1, acc_q2, acc_w)
                 buf[row, o_in] += acc_m_in
