@@ -1,0 +1,402 @@
+r"""Interpolating fields from donor particles at target points (HAPR refinement).
+
+Two steps, both deterministic (same input, same output bit for bit, whatever the number
+of threads: rows sorted by particle index, every sum taken along its row in that order).
+
+1. :func:`cross_neighbours`: for each target k (particle ``targets[k]``) the donors j
+   (from ``donors``) with :math:`|x_t - x_j| < R`, as a CSR list, by a cell list over the
+   donors only. Pass :math:`R = \kappa \max_j h_j` (max over the donors) so that every
+   donor whose kernel reaches the target is in its row.
+
+2. :func:`interpolate`: with the donor weights
+
+   .. math:: a_j = \omega_j W(|x_t - x_j|, h_j)
+
+   (each donor's own smoothing length, so a coarse donor reaches as far as its own
+   support), either
+
+   * Shepard (method 0): :math:`\phi_t = \sum_j a_j \phi_j / \sum_j a_j` (exact for a
+     constant field), or
+   * first-order moving least squares, MLS-1 (method 1): the weighted least-squares fit
+     :math:`\phi(x) \approx c_0 + c \cdot (x - x_t)`, whose value at the target is
+     :math:`\phi_t = c_0`. With the scaled basis :math:`p_j = [1, (x_j - x_t)/h_s]`,
+
+     .. math:: M = \sum_j a_j p_j p_j^T, \qquad r = \sum_j a_j p_j \phi_j, \qquad
+        \phi_t = (M^{-1} r)_0
+
+     exact for a linear field whatever the donor layout (one-sided donors at a
+     refinement interface included), as long as M is invertible.
+
+   The scale :math:`h_s = \max_j h_j` over the row is one number per target: a basis
+   scaled by each donor's own :math:`h_j` would not be linear in x when the donors'
+   smoothing lengths differ, and the linear field would no longer be reproduced. Any
+   per-target constant leaves :math:`\phi_t` unchanged in exact arithmetic; this one keeps
+   the entries of :math:`(x_j - x_t)/h_s` within [-2, 2] for every donor with
+   :math:`a_j > 0`, so the moment matrix is well scaled.
+
+Conditioning measure (MLS falls back to Shepard below ``cond_min``): with
+:math:`\bar M = M / M_{00}` (:math:`M_{00} = \sum_j a_j`),
+
+.. math:: \gamma = \det(M) / M_{00}^{d+1} = \det \bar M = \det C, \qquad
+   C = \frac{\sum_j a_j (q_j - \bar q)(q_j - \bar q)^T}{\sum_j a_j}, \quad q_j = (x_j - x_t)/h_s
+
+(Schur complement of :math:`\bar M_{00} = 1`): the determinant of the weighted covariance
+of the scaled donor offsets. It does not depend on the kernel's normalisation, on the
+donor volumes' scale or on the length unit; it is zero when the donors are collinear (2D)
+or coplanar (3D). Since :math:`|q_j| < 2`, every eigenvalue of C is below 4, so
+:math:`\gamma \ge` ``cond_min`` bounds the smallest one from below by
+``cond_min`` / 4^(d-1): the fitted gradient cannot blow up.
+
+:data:`DEFAULT_COND_MIN` = 1e-3, set from two measurements (2D and 3D, Wendland C2 and
+cubic spline, equal donor h):
+
+* noise amplification: writing :math:`\phi_t = \sum_j L_j \phi_j`, the Lebesgue
+  constant :math:`\sum_j |L_j|` (1 for Shepard) over 20,000 random donor layouts (3 to
+  40 donors, squashed along one axis by up to 1000, half of them one-sided) stays below
+  11 in 2D and 6.3 in 3D where :math:`\gamma \ge 10^{-3}` (99th percentile 5.7 and 4.0);
+  at :math:`10^{-4}` the maxima are 43 and 23;
+* jittered lattices (jitter 0.25 dx, target anywhere in a cell), h/dx in [1.2, 3]:
+  donors all around give :math:`\gamma` = 5e-2 to 0.15 (2D), 1e-2 to 4e-2 (3D): always
+  MLS; donors on one side of a plane through the target (a guard at a refinement
+  interface) 1.4e-3 to 0.1 (2D), 1.2e-3 to 1.5e-2 (3D): MLS, with little margin at
+  h/dx = 1.2 (from h/dx = 1.5 on, at least 1.1e-2 in 2D and 3.3e-3 in 3D); donors in a
+  quadrant (two planes, a corner of a refined box) 1.4e-7 to 1.6e-2: Shepard at times
+  below h/dx = 1.5 in 2D and below h/dx = 2 in 3D (minima 1.1e-4 at h/dx = 1.2, 3.9e-4
+  at 1.5, 1.1e-3 at 2);
+* collinear (2D) or coplanar (3D) donors: 0 to round-off (below 1e-15).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._numba import njit, pnjit, prange
+from ..kernels import kernel_w
+
+#: method names (configuration strings) to the ids :func:`interpolate` takes
+METHOD_NAMES = {"shepard": 0, "mls": 1}
+
+#: default lower bound of det(M)/M00^(d+1) below which MLS falls back to Shepard
+DEFAULT_COND_MIN = 1e-3
+
+#: status codes written by :func:`interpolate`
+STATUS_MLS = 0
+STATUS_SHEPARD = 1
+STATUS_NO_DONOR = 2
+
+
+# --------------------------------------------------------------------------------------
+# cross neighbour search: targets against donors
+# --------------------------------------------------------------------------------------
+
+
+@njit
+def _bin_donors(x, donors, lo, cell, ncell):
+    """Counting sort of the donors into cells: (donor ids in cell order, cell starts).
+
+    Stable: donors keep their order in ``donors`` inside a cell.
+    """
+    dim = x.shape[0]
+    n = donors.shape[0]
+    n_cells = 1
+    for a in range(dim):
+        n_cells *= ncell[a]
+    flat = np.empty(n, dtype=np.int64)
+    start = np.zeros(n_cells + 1, dtype=np.int64)
+    for s in range(n):
+        j = donors[s]
+        f = 0
+        stride = 1
+        for a in range(dim):
+            c = int((x[a, j] - lo[a]) / cell)
+            if c < 0:
+                c = 0
+            elif c >= ncell[a]:
+                c = ncell[a] - 1
+            f += c * stride
+            stride *= ncell[a]
+        flat[s] = f
+        start[f + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for s in range(n):
+        order[fill[flat[s]]] = donors[s]
+        fill[flat[s]] += 1
+    return order, start
+
+
+@pnjit
+def _cross_search(x, targets, order, start, lo, cell, ncell, rows, r2max, counts, ptr, idx, fill):
+    """Count (fill=False) or write (fill=True) the donors within reach of each target.
+
+    The candidates are read as contiguous runs of the cell order: the (up to) three cells
+    along the first axis of each row of neighbour cells (``rows``: offsets along the other
+    axes), as in :mod:`sphale.neighbours.cell_list`.
+    """
+    dim = x.shape[0]
+    n_rows = rows.shape[0]
+    for k in prange(targets.shape[0]):
+        t = targets[k]
+        cc = np.empty(dim, dtype=np.int64)
+        for a in range(dim):
+            c = int((x[a, t] - lo[a]) / cell)
+            if c < 0:
+                c = 0
+            elif c >= ncell[a]:
+                c = ncell[a] - 1
+            cc[a] = c
+        cnt = 0
+        pos = ptr[k] if fill else 0
+        a0 = cc[0] - 1 if cc[0] > 0 else 0
+        b0 = cc[0] + 1 if cc[0] + 1 < ncell[0] else ncell[0] - 1
+        for o in range(n_rows):
+            f = 0
+            stride = ncell[0]
+            inside = True
+            for a in range(1, dim):
+                c = cc[a] + rows[o, a - 1]
+                if c < 0 or c >= ncell[a]:
+                    inside = False
+                    break
+                f += c * stride
+                stride *= ncell[a]
+            if not inside:
+                continue
+            for s in range(start[f + a0], start[f + b0 + 1]):
+                j = order[s]
+                if j == t:
+                    continue
+                r2 = 0.0
+                for a in range(dim):
+                    d = x[a, t] - x[a, j]
+                    r2 += d * d
+                if r2 < r2max:
+                    if fill:
+                        idx[pos + cnt] = j
+                    cnt += 1
+        if not fill:
+            counts[k] = cnt
+
+
+@pnjit
+def _sort_rows(ptr, idx):
+    # increasing particle index: a canonical order, independent of the cell layout
+    for k in prange(ptr.shape[0] - 1):
+        row = idx[ptr[k] : ptr[k + 1]]
+        row.sort()
+
+
+def _row_offsets(dim):
+    """Offsets of the rows of neighbour cells along the axes after the first: (3^(dim-1), dim-1)."""
+    if dim == 1:
+        return np.zeros((1, 0), dtype=np.int64)
+    grids = np.meshgrid(*([np.array([-1, 0, 1])] * (dim - 1)), indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1).astype(np.int64)
+
+
+def cross_neighbours(x, targets, donors, radius):
+    """Donors within ``radius`` of each target, as a CSR list.
+
+    Parameters
+    ----------
+    x : (dim, cap) float64 positions of all particles
+    targets : (n_targets,) int64 particle indices of the target points
+    donors : (n_donors,) int64 particle indices of the candidate donors (no repeats)
+    radius : float, the reach: donor j is in row k when |x[:, targets[k]] - x[:, j]| < radius.
+        For :func:`interpolate` pass ``KAPPA * h[donors].max()``.
+
+    Returns
+    -------
+    ptr : (n_targets + 1,) int64, idx : (ptr[-1],) int64 particle indices. The donors of
+    target k are ``idx[ptr[k]:ptr[k+1]]``, sorted increasingly; the target itself is
+    never in its own row, even when it is one of the donors.
+
+    Cost O(n_targets + n_donors): a grid of cells of size ``radius`` over the bounding box
+    of targets and donors holds the donors only (counting sort); each target scans the
+    3^dim cells around its own, once to count and once to fill.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    targets = np.ascontiguousarray(targets, dtype=np.int64)
+    donors = np.ascontiguousarray(donors, dtype=np.int64)
+    radius = float(radius)
+    if not math.isfinite(radius):
+        raise ValueError(f"cross_neighbours: radius must be finite, got {radius}")
+    n_t = targets.shape[0]
+    n_d = donors.shape[0]
+    ptr = np.zeros(n_t + 1, dtype=np.int64)
+    if n_t == 0 or n_d == 0 or radius <= 0.0:
+        return ptr, np.zeros(0, dtype=np.int64)
+    dim = x.shape[0]
+    xt = x[:, targets]
+    xd = x[:, donors]
+    lo = np.minimum(xt.min(axis=1), xd.min(axis=1))
+    hi = np.maximum(xt.max(axis=1), xd.max(axis=1))
+    # a hair over the radius: a pair just inside the radius can never be two cells apart
+    # after the rounding of (x - lo)/cell
+    cell = radius * (1.0 + 1e-9)
+    ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
+    # a sparse spread (a few points far apart) would make too many empty cells: cap the count
+    while np.prod(ncell.astype(np.float64)) > 8 * (n_t + n_d) + 64:
+        cell *= 1.5
+        ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
+    order, start = _bin_donors(x, donors, lo, cell, ncell)
+    rows = _row_offsets(dim)
+    counts = np.zeros(n_t, dtype=np.int64)
+    dummy = np.zeros(1, dtype=np.int64)
+    r2max = radius * radius
+    _cross_search(x, targets, order, start, lo, cell, ncell, rows, r2max, counts, ptr, dummy, False)
+    np.cumsum(counts, out=ptr[1:])
+    idx = np.empty(int(ptr[-1]), dtype=np.int64)
+    _cross_search(x, targets, order, start, lo, cell, ncell, rows, r2max, counts, ptr, idx, True)
+    _sort_rows(ptr, idx)
+    return ptr, idx
+
+
+# --------------------------------------------------------------------------------------
+# interpolation
+# --------------------------------------------------------------------------------------
+
+
+@njit
+def _solve_first(m, b, n, nrhs, out):
+    """Gaussian elimination with partial pivoting on the n x n system m X = b (in place).
+
+    Writes the first row of X, ``out[c] = X[0, c]`` for each of the ``nrhs`` right-hand
+    sides, and returns det(m) (0.0, out untouched, when a pivot is exactly zero).
+    """
+    det = 1.0
+    for col in range(n):
+        p = col
+        big = abs(m[col, col])
+        for i in range(col + 1, n):
+            if abs(m[i, col]) > big:  # strict: the first largest wins, a fixed choice
+                big = abs(m[i, col])
+                p = i
+        if big == 0.0:
+            return 0.0
+        if p != col:
+            det = -det
+            for c in range(n):
+                tmp = m[col, c]
+                m[col, c] = m[p, c]
+                m[p, c] = tmp
+            for c in range(nrhs):
+                tmp = b[col, c]
+                b[col, c] = b[p, c]
+                b[p, c] = tmp
+        piv = m[col, col]
+        det *= piv
+        for i in range(col + 1, n):
+            f = m[i, col] / piv
+            if f == 0.0:
+                continue
+            for c in range(col, n):
+                m[i, c] -= f * m[col, c]
+            for c in range(nrhs):
+                b[i, c] -= f * b[col, c]
+    for c in range(nrhs):  # back substitution down to row 0
+        for i in range(n - 1, -1, -1):
+            s = b[i, c]
+            for jj in range(i + 1, n):
+                s -= m[i, jj] * b[jj, c]
+            b[i, c] = s / m[i, i]
+        out[c] = b[0, c]
+    return det
+
+
+@pnjit
+def interpolate(method, kid, targets, ptr, idx, x, w, rho, v, h, cond_min, out_rho, out_v, status):
+    r"""Shepard (method 0) or MLS-1 (method 1) values of rho and v at the targets.
+
+    Target k sits at ``x[:, targets[k]]``; its donors are ``idx[ptr[k]:ptr[k+1]]``
+    (particle indices, from :func:`cross_neighbours`), weighted by
+    :math:`a_j = w_j W(|x_t - x_j|, h_j)` with kernel ``kid``. Writes ``out_rho[k]``,
+    ``out_v[:, k]`` (indexed by the target's position k in ``targets``) and ``status[k]``:
+
+    * 0: MLS-1 value (module docstring);
+    * 1: Shepard value, requested (method 0) or MLS fallback where
+      :math:`\det(M)/M_{00}^{d+1} <` ``cond_min`` (see :data:`DEFAULT_COND_MIN`);
+    * 2: no donor within reach (:math:`\sum_j a_j = 0`): the values are NaN.
+
+    The sums run along each row in its (sorted) order: the result does not depend on the
+    number of threads.
+    """
+    dim = x.shape[0]
+    n = dim + 1
+    nrhs = dim + 1  # rho, then the velocity components
+    nb = n if method == 1 else 1  # Shepard needs row 0 only (the sums of a_j and a_j phi_j)
+    for k in prange(targets.shape[0]):
+        t = targets[k]
+        m = np.zeros((n, n))
+        b = np.zeros((n, nrhs))
+        q = np.empty(n)
+        phi = np.empty(nrhs)
+        shep = np.empty(nrhs)
+        sol = np.empty(nrhs)
+        lo = ptr[k]
+        hi = ptr[k + 1]
+        hs = 0.0  # one basis scale per target (module docstring): the largest donor h
+        for s in range(lo, hi):
+            if h[idx[s]] > hs:
+                hs = h[idx[s]]
+        for s in range(lo, hi):
+            j = idx[s]
+            r2 = 0.0
+            for a in range(dim):
+                d = x[a, j] - x[a, t]
+                r2 += d * d
+            aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], dim)
+            if aj == 0.0:
+                continue
+            phi[0] = rho[j]
+            for a in range(dim):
+                phi[a + 1] = v[a, j]
+            q[0] = 1.0
+            for a in range(dim):
+                q[a + 1] = (x[a, j] - x[a, t]) / hs
+            # m[0, 0] = sum a_j; row 0 of b holds the Shepard numerators sum a_j phi_j
+            for r in range(nb):
+                aq = aj * q[r]
+                for c in range(r, n):  # upper triangle, mirrored below
+                    m[r, c] += aq * q[c]
+                for c in range(nrhs):
+                    b[r, c] += aq * phi[c]
+        s0 = m[0, 0]
+        if not s0 > 0.0:
+            status[k] = STATUS_NO_DONOR
+            out_rho[k] = np.nan
+            for a in range(dim):
+                out_v[a, k] = np.nan
+            continue
+        for c in range(nrhs):
+            shep[c] = b[0, c] / s0
+        use_mls = False
+        if method == 1:
+            # normalise by M00 = s0: the determinant of the scaled matrix is the measure
+            # det(M)/M00^(d+1) (module docstring); the solution is unchanged
+            inv = 1.0 / s0
+            for r in range(n):
+                for c in range(r, n):
+                    m[r, c] *= inv
+                    m[c, r] = m[r, c]
+                for c in range(nrhs):
+                    b[r, c] *= inv
+            det = _solve_first(m, b, n, nrhs, sol)
+            # det == 0.0: a zero pivot, sol not written (matters with cond_min <= 0 only)
+            use_mls = det != 0.0 and det >= cond_min
+            for c in range(nrhs):
+                if use_mls and not math.isfinite(sol[c]):
+                    use_mls = False
+        if use_mls:
+            status[k] = STATUS_MLS
+            out_rho[k] = sol[0]
+            for a in range(dim):
+                out_v[a, k] = sol[a + 1]
+        else:
+            status[k] = STATUS_SHEPARD
+            out_rho[k] = shep[0]
+            for a in range(dim):
+                out_v[a, k] = shep[a + 1]
