@@ -74,6 +74,7 @@ class Progress:
     eta_s: float  # estimated wall seconds left (nan before there is a rate)
     metric: tuple[str, float] | None = None
     n_inner: int = 0  # pseudo-iterations of the last step (dual time), 0 for explicit steps
+    by_level: list | None = None  # HAPR: material particles per level (coarse first)
 
 
 @dataclass
@@ -275,7 +276,7 @@ class Simulation:
         out.update({
             "t": float(state.t),
             "steps": int(state.step),
-            "n_particles": int(state.particles.n_real),
+            "n_particles": int(out.get("n_particles", state.particles.n_real)),
             "wall_seconds": wall,
             "particle_steps_per_s": psteps / wall if wall > 0 else float("nan"),
             "threads": int(numba.get_num_threads()),
@@ -353,6 +354,7 @@ class Simulation:
         window: collections.deque = collections.deque(maxlen=64)
         window.append((time.monotonic(), state.t, state.step))
         metric = None
+        by_level = None
         metric_wall = -1.0
         stop = "t_end"
         try:
@@ -392,9 +394,12 @@ class Simulation:
                 if self.progress_cb is not None or bar is not None:
                     if now - metric_wall > 0.5:
                         metric = solver.live_metric(state)
+                        counts = getattr(solver, "level_counts", None)
+                        by_level = counts(state) if counts is not None else None
                         metric_wall = now
                     p = _progress(window, state, t_end, dt, metric, self._leg_wall())
                     p.n_inner = int(getattr(status, "n_inner", 0) or 0)
+                    p.by_level = by_level
                     if bar is not None:
                         bar.update(p)
                     if self.progress_cb is not None:
@@ -606,7 +611,11 @@ class _Bar:
         self._last = now
         eta = "-" if not math.isfinite(p.eta_s) else time.strftime("%H:%M:%S", time.gmtime(p.eta_s))
         sps = "-" if not math.isfinite(p.steps_per_s) else f"{p.steps_per_s:.3g}"
-        info = f"t {p.t:.4g}/{p.t_end:.4g} s  ETA {eta}  {sps} steps/s  {p.n_particles} particles"
+        if p.by_level and len(p.by_level) > 1:
+            parts = "+".join(str(c) for c in p.by_level)
+            info = f"t {p.t:.4g}/{p.t_end:.4g} s  ETA {eta}  {sps} steps/s  {parts} particles (levels)"
+        else:
+            info = f"t {p.t:.4g}/{p.t_end:.4g} s  ETA {eta}  {sps} steps/s  {p.n_particles} particles"
         if p.n_inner:
             info += f"  {p.n_inner} it/step"
         if p.metric:

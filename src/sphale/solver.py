@@ -18,14 +18,15 @@ from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, _restrict_correction,
                              _update_sph_ale_rates, batched_supported, flux_columns)
 from .kernels import KAPPA, KERNEL_NAMES
-from .neighbours import build_neighbours, cell_order, plan_blocks
-from .neighbours.cell_list import max_displacement
-from .particles.arrays import FLUID, ParticleArrays
+from .neighbours import (build_level_neighbours, build_neighbours, cell_order, level_cell_order, level_ranges,
+                         max_displacement, plan_blocks)
+from .particles.arrays import DORMANT, FLUID, INLET, SPH, ParticleArrays
 from .physics.eos import tait_rho
 from .physics.motion import _add_motion_correction, _update_motion_correction
 from .physics.variables import MOTION_NAMES, _update_primitives
 from .reconstruction.gradients import _interact_gradients_pairs, _update_gradients, gradient_columns
 from .reconstruction.limiters import LIMITER_NAMES
+from .refinement.hapr import Hapr, material_mask
 from .riemann.ids import RIEMANN_NAMES
 from .time.dual import DualTime, allocate_dual
 from .time.explicit import SCHEMES, _combine
@@ -129,8 +130,15 @@ class Solver:
         self.h0 = float(cfg.discretisation.h_over_dx) * self.dx
         self.skin = float(cfg.neighbours.skin) * KAPPA * self.h0
         self.det_min = 0.25 if self.dim == 2 else 0.125
+        # HAPR: levels of their own spacing, smoothing length and skin (refinement/hapr.py)
+        self.hapr = None
+        if cfg.refinement is not None:
+            self.hapr = Hapr(cfg.refinement, self.dim, self.dx, self.h0, self.skin, self.kid, self.motion_id == 0,
+                             (self.rho0, self.c0, self.gamma, self.p0))
+        self.interp_misses = 0
         self.nl = None
         self.work = None
+        self.ranges = None
 
     # ------------------------------------------------------------------ set-up
     def initial_state(self) -> State:
@@ -138,13 +146,17 @@ class Solver:
         state = State(particles=pa, counters={"mass_out": 0.0, "mass_in": 0.0, "n_removed": 0.0,
                                               "wall_crossings": 0.0, "rebuilds": 0.0})
         self._update_primitives(pa)
+        if self.hapr is not None:
+            state.counters.update({"refinements": 0.0, "derefinements": 0.0})
+            self.hapr.adapt(pa, state.counters, initial=True)
         self.rebuild(state)
         init = getattr(self.case, "init_case_state", None)
         if init is not None:
             state.case_state.update(init(state, self))
-        state.counters["mass0"] = float(pa.real("m").sum())
-        state.counters["momentum0"] = [float(v) for v in pa.real("mv").sum(axis=1)]
-        state.counters["speed0"] = float(np.sqrt((pa.real("v") ** 2).sum(axis=0)).max(initial=0.0))
+        mat = self.material(pa)
+        state.counters["mass0"] = float(pa.real("m")[mat].sum())
+        state.counters["momentum0"] = [float(v) for v in pa.real("mv")[:, mat].sum(axis=1)]
+        state.counters["speed0"] = float(np.sqrt((pa.real("v")[:, mat] ** 2).sum(axis=0)).max(initial=0.0))
         return state
 
     def prepare(self, state: State) -> None:
@@ -159,23 +171,42 @@ class Solver:
         if self.bnd.periodic is not None:
             self.bnd.periodic.wrap(pa.x[:, :n])
         pa.x_ref[:, :n] = pa.x[:, :n]
-        pa.permute(cell_order(pa.x_ref, pa.h, n, KAPPA, self.skin))
+        if self.hapr is None:
+            pa.permute(cell_order(pa.x_ref, pa.h, n, KAPPA, self.skin))
+        else:
+            self.hapr.assign_roles(pa)
+            pa.permute(level_cell_order(pa.x_ref, pa.h, n, pa.level, pa.kind[:n] != DORMANT, KAPPA, self.hapr.skin))
         self._build(pa)
         state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
 
     def _build(self, pa: ParticleArrays) -> None:
         self.nl = self.pairs = None  # the old list goes first (peak memory: ~140 B per particle in 2D)
-        r_g = KAPPA * float(pa.real("h").max()) + self.skin
+        if self.hapr is None:
+            r_g = KAPPA * float(pa.real("h").max()) + self.skin
+        else:
+            # each level its band: support radius plus skin of the level
+            n = pa.n_real
+            self.ranges = level_ranges(pa.level, pa.kind[:n] != DORMANT, n)
+            r_lv = np.zeros(max(l for l, *_ in self.ranges) + 1 if self.ranges else 1)
+            for l, a, d, b in self.ranges:
+                r_lv[l] = KAPPA * float(pa.h[a:b].max()) + self.hapr.skin[l]
+            r_g = r_lv[pa.level[:n]]
         make_ghosts(pa, self.bnd, r_g)
         self._sync_ghosts(pa)
         # half Verlet list: each real-real pair once (j > i), every real-ghost pair; the
         # pair-symmetric loops skip the skin pairs with a distance test
-        self.nl = build_neighbours(pa.x_ref, pa.h, pa.n_real, pa.n_total, KAPPA, self.skin, half=True)
+        if self.hapr is None:
+            self.nl = build_neighbours(pa.x_ref, pa.h, pa.n_real, pa.n_total, KAPPA, self.skin, half=True)
+        else:  # same-level pairs only: each level a complete single-resolution computation
+            self.nl = build_level_neighbours(pa.x_ref, pa.h, pa.level, pa.n_real, pa.n_total, self.ranges, KAPPA,
+                                             self.hapr.skin, half=True)
         self.pairs = self.nl
         self.blocks = plan_blocks(self.nl)
         if self.work is None or self.work.shepard.size < pa.capacity:
             self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
         self.work.buffer(self.blocks.n_rows, max(gradient_columns(self.dim), flux_columns(self.dim)))
+        if self.hapr is not None:
+            self.hapr.prepare(pa)
 
     def open_boundaries(self, state: State, rebuild_due: bool = True) -> bool:
         """Inlets, wall safety net and outlets, between steps. True when the particle set changed.
@@ -199,6 +230,8 @@ class Solver:
             changed |= enforce_walls(pa, self.bnd.walls, c) > 0
         if (self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None) and (changed or rebuild_due):
             changed |= apply_outlets(pa, self.bnd, c)
+        if self.hapr is not None and (changed or rebuild_due):
+            changed |= self.hapr.adapt(pa, c)  # (de-)refinement where the outlets act: before a rebuild
         return changed
 
     def select_pairs(self, pa: ParticleArrays, dt: float) -> None:
@@ -211,7 +244,11 @@ class Solver:
         self.pairs = self.nl
 
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
-        return max_displacement(pa.x, pa.x_ref, pa.n_real) > 0.5 * self.skin
+        """A particle moved more than half its level's skin since the last build."""
+        if self.hapr is None:
+            return max_displacement(pa.x, pa.x_ref, pa.n_real) > 0.5 * self.skin
+        return any(max_displacement(pa.x[:, a:b], pa.x_ref[:, a:b], b - a) > 0.5 * self.hapr.skin[l]
+                   for l, a, d, b in self.ranges)
 
     # ------------------------------------------------------------------ residual
     def _update_primitives(self, pa):
@@ -242,6 +279,8 @@ class Solver:
         3. Riemann fluxes (MUSCL pass 2).
         """
         wk = self.work
+        if self.hapr is not None:  # guards and hybrids follow the other level at every evaluation
+            self.interp_misses += self.hapr.refresh(pa)
         self._sync_ghosts(pa)
         self.gradients(pa)
         if self.motion_corr:
@@ -378,24 +417,38 @@ class Solver:
                     f"(weak compressibility lost) at gid {int(pa.gid[i])}, x = {pa.x[:, i].tolist()}")
         return None
 
+    @staticmethod
+    def material(pa) -> np.ndarray:
+        """Mask of the material particles: all real ones but HAPR's guards, hybrids and dormant."""
+        n = pa.n_real
+        return material_mask(pa) | (pa.kind[:n] == INLET)
+
     def conservation(self, state: State) -> dict:
+        """Mass and momentum of the material particles against their initial values."""
         pa = state.particles
-        m = float(pa.real("m").sum())
-        mv = pa.real("mv").sum(axis=1)
+        mat = self.material(pa)
+        m = float(pa.real("m")[mat].sum())
+        mv = pa.real("mv")[:, mat].sum(axis=1)
         m0 = state.counters.get("mass0", m) or 1.0
         # momentum drift relative to M U with U the initial peak speed (not the current one,
         # which goes to zero as a flow dies out)
-        u_ref = state.counters.get("speed0") or float(np.abs(pa.real("v")).max(initial=0.0))
+        u_ref = state.counters.get("speed0") or float(np.abs(pa.real("v")[:, mat]).max(initial=0.0))
         u_ref = max(u_ref, 1e-300)
         mom0 = np.asarray(state.counters.get("momentum0", mv))
         return {"mass": m, "mass_drift": (m - m0) / m0,
                 "momentum_drift": float(np.abs(mv - mom0).max() / (m0 * u_ref))}
 
     def summary(self, state: State) -> dict:
-        out = {"n_particles": int(state.particles.n_real), "n_ghosts": int(state.particles.n_ghost),
+        pa = state.particles
+        out = {"n_particles": int(self.material(pa).sum()), "n_ghosts": int(pa.n_ghost),
                "steps": int(state.step), "t": float(state.t)}
         cons = self.conservation(state)
         c = state.counters
+        if self.hapr is not None:
+            out.update(self.hapr.census(pa))
+            out["refinements"] = int(c.get("refinements", 0.0))
+            out["derefinements"] = int(c.get("derefinements", 0.0))
+            out["interpolation_misses"] = int(self.interp_misses)
         if self.dual is not None and state.step:
             out["pseudo_iterations_per_step"] = c.get("pseudo_iterations", 0.0) / state.step
             out["dts_steps_not_converged"] = int(c.get("dts_not_converged", 0.0))
@@ -407,10 +460,18 @@ class Solver:
             out["mass_drift"] = cons["mass_drift"]
             if not self.bnd.walls and not self.gravity.any():
                 out["momentum_drift"] = cons["momentum_drift"]
+        elif self.hapr is not None:
+            out["material_mass"] = cons["mass"]
         fn = getattr(self.case, "summary", None)
         if fn is not None:
             out.update(fn(state, self))
         return out
+
+    def level_counts(self, state: State):
+        """Material particles per level (the progress bar), None without refinement."""
+        if self.hapr is None:
+            return None
+        return self.hapr.census(state.particles)["n_particles_by_level"]
 
     def write_case_outputs(self, state: State, out_dir) -> None:
         fn = getattr(self.case, "write_outputs", None)

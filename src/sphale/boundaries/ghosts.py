@@ -22,7 +22,7 @@ import numpy as np
 
 from .._numba import pnjit, prange
 from ..config.schema import ConfigError
-from ..particles.arrays import GHOST_PERIODIC, GHOST_WALL
+from ..particles.arrays import DORMANT, FLUID, GHOST_PERIODIC, GHOST_WALL
 from ..physics.eos import tait_c, tait_rho
 
 
@@ -111,19 +111,25 @@ class Boundaries:
     domain: tuple | None = None  # (lo, hi): particles outside are removed
 
 
-def make_ghosts(pa, bnd: Boundaries, r_g: float) -> None:
+def make_ghosts(pa, bnd: Boundaries, r_g) -> None:
     """(Re)build the ghost block ``[n_real, n_real + n_ghost)`` of ``pa``.
 
     Selection uses ``x_ref``; the ghost ``x_ref`` is the image of the source ``x_ref``.
+    ``r_g``: the ghost band (support radius plus skin), one value or one per real particle
+    (refined levels have narrower bands). Dormant particles get no ghost.
     """
     dim = pa.dim
     n = pa.n_real
-    src = np.arange(n)
-    pos = pa.x_ref[:, :n].copy()
+    rad = np.broadcast_to(np.asarray(r_g, float), (n,))
+    r_max = float(rad.max(initial=0.0))
+    src = np.flatnonzero(pa.kind[:n] != DORMANT) if (pa.kind[:n] == DORMANT).any() else np.arange(n)
+    n = src.size  # entries before this index are the reals themselves
+    pos = pa.x_ref[:, src].copy()
     a_mat = np.broadcast_to(np.eye(dim)[:, :, None], (dim, dim, n)).copy()
     b_vec = np.zeros((dim, n))
     is_wall = np.zeros(n, dtype=bool)
-    n_first = n  # entries before this index are the reals themselves
+    n_first = n
+    n = pa.n_real
 
     def append(sel, a_new, b_new, pos_new, wall):
         nonlocal src, pos, a_mat, b_vec, is_wall
@@ -138,12 +144,13 @@ def make_ghosts(pa, bnd: Boundaries, r_g: float) -> None:
         for k, per in enumerate(bnd.periodic.axes):
             if not per:
                 continue
-            if length[k] < r_g:
+            if length[k] < r_max:
                 # one image per side would leave kernel supports truncated
                 raise ConfigError(f"periodic box too short along axis {k}: length {length[k]:.4g} m is below "
-                                  f"the ghost band {r_g:.4g} m (support radius plus skin); make the box "
+                                  f"the ghost band {r_max:.4g} m (support radius plus skin); make the box "
                                   "longer, dx smaller or discretisation.h_over_dx smaller", "periodic")
-            for side, shift in ((pos[k] < lo[k] + r_g, length[k]), (pos[k] > hi[k] - r_g, -length[k])):
+            r_e = rad[src]
+            for side, shift in ((pos[k] < lo[k] + r_e, length[k]), (pos[k] > hi[k] - r_e, -length[k])):
                 sel = np.flatnonzero(side)
                 shift_vec = np.zeros((dim, 1))
                 shift_vec[k] = shift
@@ -151,7 +158,8 @@ def make_ghosts(pa, bnd: Boundaries, r_g: float) -> None:
 
     for wall in bnd.walls:
         d = wall.signed_distance(pos)
-        sel = np.flatnonzero((d >= 0.0) & (d < r_g) & wall.covers(pos, r_g))
+        r_e = rad[src]
+        sel = np.flatnonzero((d >= 0.0) & (d < r_e) & wall.covers(pos, r_e))
         nrm = wall.normal
         refl = np.eye(dim) - 2.0 * np.outer(nrm, nrm)
         off = 2.0 * np.dot(wall.point, nrm) * nrm
@@ -211,22 +219,10 @@ def _update_ghosts(n_real, n_ghost, src, ga, gb, kind, x, v, v0, w, rho, p, h, g
 
 @pnjit
 def _update_ghost_gradients(n_real, n_ghost, src, ga, kind, rho, gravity, rho0, c0, gamma, grad_rho, grad_v):
-    r"""Ghost gradients: :math:`A
-abla
-ho_s`, :math:`A
-abla v_s A^T`.
+    r"""Ghost gradients: :math:`A\nabla\rho_s`, :math:`A\nabla v_s A^T`.
 
-    Under gravity a wall mirror keeps the hydrostatic part :math:`
-abla
-ho_h = 
-ho g / c^2`
-    unreflected, :math:`
-abla
-ho_g = A
-abla
-ho_s + (I - A)
-abla
-ho_h`, so that a still
+    Under gravity a wall mirror keeps the hydrostatic part :math:`\nabla\rho_h = \rho g / c^2`
+    unreflected, :math:`\nabla\rho_g = A\nabla\rho_s + (I - A)\nabla\rho_h`, so that a still
     fluid reconstructs the same density on both sides of the wall.
     """
     dim = ga.shape[0]
@@ -284,7 +280,7 @@ def _limit_wall_approach(n_real, kind, x, v0, point, normal, tangent, length, d_
     dim = x.shape[0]
     m = point.shape[0]
     for i in prange(n_real):
-        if kind[i] != 0:
+        if kind[i] != FLUID:
             continue
         for k in range(m):
             d = 0.0

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..particles.arrays import FLUID, INLET
+from ..particles.arrays import FLUID, GUARD, INLET, SPH
 
 
 def ramp(t, t_ramp):
@@ -143,11 +143,13 @@ def apply_outlets(pa, bnd, counters) -> bool:
     if bnd.domain is not None:
         lo, hi = bnd.domain
         gone |= ~np.all((x >= lo[:, None]) & (x <= hi[:, None]), axis=0)
-    gone &= pa.kind[:n] == FLUID
+    gone &= pa.kind[:n] != INLET  # fluid, and the guards and dormant mothers of HAPR
     if not gone.any():
         return False
-    counters["mass_out"] = counters.get("mass_out", 0.0) + float(pa.m[:n][gone].sum())
-    counters["n_removed"] = counters.get("n_removed", 0.0) + float(gone.sum())
+    # the mass balance counts material particles only (HAPR guards carry no mass of the flow)
+    out = gone & (pa.kind[:n] == FLUID) & (pa.role[:n] == SPH)
+    counters["mass_out"] = counters.get("mass_out", 0.0) + float(pa.m[:n][out].sum())
+    counters["n_removed"] = counters.get("n_removed", 0.0) + float(out.sum())
     pa.keep(~gone)
     return True
 
@@ -165,7 +167,8 @@ def enforce_walls(pa, walls, counters) -> int:
         x = pa.x[:, :n]
         d = wall.signed_distance(x)
         # only the part of the plane the wall covers, and only just behind it (not the far side of a thin plate)
-        behind = (d < 0.0) & (d > -0.5 * float(pa.h[:n].max())) & wall.covers(x, 0.0) & (pa.kind[:n] == FLUID)
+        movable = (pa.kind[:n] == FLUID) | (pa.kind[:n] == GUARD)
+        behind = (d < 0.0) & (d > -0.5 * float(pa.h[:n].max())) & wall.covers(x, 0.0) & movable
         if not behind.any():
             continue
         idx = np.flatnonzero(behind)

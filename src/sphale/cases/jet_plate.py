@@ -22,7 +22,8 @@ from ..boundaries.inlet_outlet import InletBox
 from ..boundaries.sampling import shepard_at
 from ..config.schema import ConfigError
 from ..kernels import KAPPA
-from ..particles.arrays import FLUID, INLET
+from ..particles.arrays import INLET
+from ..refinement.hapr import material_mask
 from . import jet_theory
 from .lattice import lattice, particles_from_pressure
 
@@ -31,6 +32,9 @@ DESCRIPTION = "2D jet impinging on a flat plate vs free-streamline theory (the t
 
 #: impulsive start (ramp_time = 0): the pre-filled free jet stops this far above the plate (in B)
 PREFILL_GAP = 1.0
+#: a probe takes a coarser level only where the finer ones have less than this Shepard sum
+#: (a wall-truncated full support has about 0.5)
+SUPPORT_SHARE = 0.25
 
 
 def resolve(cfg):
@@ -60,7 +64,28 @@ def resolve(cfg):
         raise ConfigError("bad value for jet.ramp_time = 0 with jet.start = 'soft': must be > 0", "jet.ramp_time")
     if j.ramp_time is None or start != "soft":
         upd["jet.ramp_time"] = 3.0 * b / u if start == "soft" else 0.0
+    if j.refine_below is not None:
+        zone = _refine_zone(cfg)
+        ref = cfg.refinement.model_dump() if cfg.refinement is not None else {}
+        zones = [dict(z) for z in ref.get("zones", ())]
+        if not any(_same_zone(z, zone) for z in zones):  # resolving a resolved config adds nothing
+            upd["refinement.zones"] = zones + [zone]
+            if cfg.refinement is None:
+                upd["refinement.levels"] = 1
     return cfg.with_updates(upd) if upd else cfg
+
+
+def _refine_zone(cfg):
+    """The thesis' refined zone: within ``jet.refine_below`` (H_a) of the plate, level 1."""
+    theta = math.radians(cfg.jet.angle)
+    normal = (-math.sin(theta), math.cos(theta))
+    ha = float(cfg.jet.refine_below)
+    return {"shape": "half_space", "level": 1, "point": (ha * normal[0], ha * normal[1]),
+            "normal": (-normal[0], -normal[1])}
+
+
+def _same_zone(z, ref):
+    return all(np.allclose(z.get(k), v) if isinstance(v, tuple) else z.get(k) == v for k, v in ref.items())
 
 
 def _geometry(cfg):
@@ -153,8 +178,8 @@ def init_case_state(state, solver):
 
 
 def _fluid_mass(pa):
-    n = pa.n_real
-    return float(pa.m[:n][pa.kind[:n] == FLUID].sum())
+    """Mass of the material fluid (HAPR: role SPH, all levels; guards and hybrids carry none)."""
+    return float(pa.m[: pa.n_real][material_mask(pa)].sum())
 
 
 def sample_cp(state, solver):
@@ -165,8 +190,15 @@ def sample_cp(state, solver):
     _, probes = _probes(cfg)
     _, _, _, _, _, normal, _, h, _ = _geometry(cfg)
     d = normal @ pa.x[:, :n]
-    cand = np.flatnonzero((pa.kind[:n] == FLUID) & (d < KAPPA * h * 1.01))
-    p, _ = shepard_at(probes, pa.x, pa.w, pa.p, pa.h, cand, solver.kid)
+    near = material_mask(pa) & (d < KAPPA * h * 1.01)
+    levels = np.unique(pa.level[:n][near])
+    p = np.full(probes.shape[1], np.nan)
+    # each probe from the finest material level present there (refined zones), coarser elsewhere
+    for lv in levels[::-1]:
+        cand = np.flatnonzero(near & (pa.level[:n] == lv))
+        p_l, wsum = shepard_at(probes, pa.x, pa.w, pa.p, pa.h, cand, solver.kid)
+        take = np.isnan(p) & (wsum > (SUPPORT_SHARE if lv > levels[0] else 0.0))
+        p[take] = p_l[take]
     q = 0.5 * cfg.fluid.rho0 * cfg.jet.speed**2
     return np.nan_to_num((p - cfg.fluid.p0) / q, nan=0.0)
 
@@ -190,7 +222,7 @@ def on_step(state, solver):
     # disorder: h |b_i| over fluid particles with a full support (Shepard sum close to 1)
     n = pa.n_real
     wk = solver.work
-    full = (pa.kind[:n] == FLUID) & (wk.shepard[:n] > 0.98)
+    full = material_mask(pa) & (wk.shepard[:n] > 0.98)
     if full.any():
         hb = pa.h[:n][full] * np.sqrt((wk.b[:, :n][:, full] ** 2).sum(axis=0))
         cs["disorder"] += (float(hb.mean()), 1.0)

@@ -280,6 +280,9 @@ def describe_config(loaded: Loaded) -> str:
         if len(parts) == 3:  # array of tables: walls.0.start
             header = f"[[{parts[0]}]]"
             section = ".".join(parts[:2])
+        elif len(parts) == 4:  # array of tables inside a section: refinement.zones.0.shape
+            header = f"[[{parts[0]}.{parts[1]}]]"
+            section = ".".join(parts[:3])
         else:
             header = f"[{parts[0]}]"
             section = parts[0]

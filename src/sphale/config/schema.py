@@ -203,6 +203,42 @@ class PeriodicSection(Section):
 
 
 # ---------------------------------------------------------------------------
+# Refinement (HAPR)
+# ---------------------------------------------------------------------------
+ZONE_FIELDS = {"half_space": ("point", "normal"), "box": ("min", "max"), "sphere": ("center", "radius")}
+
+
+class RefinementZone(Section):
+    shape: Literal["half_space", "box", "sphere"] = F(
+        "box", "", "zone shape: 'half_space' (point, normal: the side the normal points to is "
+                   "refined), 'box' (min, max) or 'sphere' (center, radius; a disc in 2D)")
+    level: int = F(1, "", "refinement level inside the zone (spacing dx/2^level)", ge=1, le=4)
+    point: Optional[Vec] = F(None, "m", "half_space: a point of the interface")
+    normal: Optional[Vec] = F(None, "", "half_space: normal pointing into the refined side")
+    min: Optional[Vec] = F(None, "m", "box: lower corner")
+    max: Optional[Vec] = F(None, "m", "box: upper corner")
+    center: Optional[Vec] = F(None, "m", "sphere: centre")
+    radius: Optional[float] = F(None, "m", "sphere: radius", gt=0)
+
+
+class RefinementSection(Section):
+    levels: int = F(1, "", "refined levels above the coarse one: level l has spacing dx/2^l and "
+                    "smoothing length h/2^l", ge=1, le=4)
+    guard_width: float = F(1.0, "", "guard band width, in support radii of the level whose "
+                           "supports it completes", ge=1.0)
+    hybrid_width: float = F(1.0, "", "width of the band just inside a zone where daughters are "
+                            "hybrids, in support radii of the fine level (0: plain APR, guards "
+                            "only)", ge=0)
+    interpolation: Literal["mls", "shepard"] = F(
+        "mls", "", "guard fields from the other level: first-order moving least squares (Shepard "
+                   "where its moment matrix is ill-conditioned) or Shepard")
+    time_stepping: Literal["global"] = F(
+        "global", "", "one time step for every level, from the finest (global)")
+    zones: tuple[RefinementZone, ...] = F(
+        (), "", "[[refinement.zones]]: the refined zones (nested zones for several levels)")
+
+
+# ---------------------------------------------------------------------------
 # Template sections (read by the case modules)
 # ---------------------------------------------------------------------------
 class JetSection(Section):
@@ -220,6 +256,9 @@ class JetSection(Section):
                                    "3 width/speed; 0 with start unset: impulsive start)", ge=0)
     average_from: Optional[float] = F(None, "s", "time averaging starts here "
                                       "(unset: 10 width/speed)", ge=0)
+    refine_below: Optional[float] = F(None, "m", "HAPR: refine the zone within this height above "
+                                      "the plate (the thesis interface H_a) to level 1; unset: no "
+                                      "zone from the jet", gt=0)
 
 
 class TaylorGreenSection(Section):
@@ -276,6 +315,8 @@ class Config(Section):
     outlets: tuple[Outlet, ...] = F((), "", "[[outlets]]: boxes removing particles")
     domain: Optional[DomainSection] = F(None, "", "[domain]: particles leaving it are removed")
     periodic: Optional[PeriodicSection] = F(None, "", "[periodic]: periodic box")
+    refinement: Optional[RefinementSection] = F(None, "", "[refinement]: HAPR adaptive particle "
+                                                "refinement (absent: one resolution)")
     jet: Optional[JetSection] = None
     taylor_green: Optional[TaylorGreenSection] = None
     gresho: Optional[GreshoSection] = None
@@ -362,7 +403,42 @@ class Config(Section):
             if len(self.periodic.axes) != dim:
                 raise ConfigError(f"bad value for periodic.axes = {list(self.periodic.axes)!r}: "
                                   f"needs {dim} booleans (case.dim = {dim})", "periodic.axes")
+        if self.refinement is not None:
+            self._check_zones(vec, box)
         return self
+
+    def _check_zones(self, vec, box):
+        ref = self.refinement
+        for i, z in enumerate(ref.zones):
+            key = f"refinement.zones.{i}"
+            need = ZONE_FIELDS[z.shape]
+            for name in need:
+                if getattr(z, name) is None:
+                    raise ConfigError(f"missing key '{key}.{name}': a '{z.shape}' zone needs "
+                                      f"{' and '.join(need)}", f"{key}.{name}")
+            extra = [n for names in ZONE_FIELDS.values() for n in names
+                     if n not in need and getattr(z, n) is not None]
+            if extra:
+                raise ConfigError(f"unexpected key '{key}.{extra[0]}' for a '{z.shape}' zone "
+                                  f"(it takes {' and '.join(need)})", f"{key}.{extra[0]}")
+            if z.shape == "half_space":
+                vec(f"{key}.point", z.point)
+                vec(f"{key}.normal", z.normal)
+                if not any(z.normal):
+                    raise ConfigError(f"bad value for {key}.normal: must be non-zero", f"{key}.normal")
+            elif z.shape == "box":
+                box(key, z.min, z.max)
+            else:
+                vec(f"{key}.center", z.center)
+            if z.level > ref.levels:
+                raise ConfigError(f"bad value for {key}.level = {z.level}: above refinement.levels "
+                                  f"= {ref.levels}", f"{key}.level")
+        present = {z.level for z in ref.zones}
+        missing = [lv for lv in range(1, ref.levels + 1) if lv not in present]
+        if ref.zones and missing:
+            raise ConfigError(f"bad value for refinement.levels = {ref.levels}: no zone of level "
+                              f"{missing[0]} (each level needs a zone, nested in the zones of the "
+                              "level below)", "refinement.levels")
 
     # -- API ---------------------------------------------------------------
     def with_updates(self, updates: dict) -> "Config":
@@ -711,10 +787,18 @@ def dump_toml(data: dict) -> str:
     for name, value in data.items():
         if isinstance(value, dict):
             lines += ["", f"[{name}]"]
+            nested = []  # arrays of tables inside the section ([[refinement.zones]]) come last
             for k, v in value.items():
                 if isinstance(v, dict):
                     raise TypeError(f"nested table {name}.{k} not supported")
+                if isinstance(v, (list, tuple)) and v and all(isinstance(x, dict) for x in v):
+                    nested.append((k, v))
+                    continue
                 lines.append(f"{k} = {_toml_value(v)}")
+            for k, items in nested:
+                for item in items:
+                    lines += ["", f"[[{name}.{k}]]"]
+                    lines += [f"{kk} = {_toml_value(vv)}" for kk, vv in item.items()]
         elif isinstance(value, (list, tuple)) and value and all(isinstance(v, dict) for v in value):
             for item in value:
                 lines += ["", f"[[{name}]]"]
@@ -748,6 +832,7 @@ SECTION_DOCS = {
     "riemann_problem": "Template riemann-tube: a 1D Riemann problem in a tube.",
     "hydrostatic": "Template hydrostatic: water at rest in a tank.",
     "dam_break": "Template dam-break: a water column collapsing in a tank.",
+    "refinement": "HAPR adaptive particle refinement: refined zones and their guard and hybrid bands.",
 }
 
 # sections present in defaults.toml as live tables (the rest are commented examples)
@@ -785,6 +870,7 @@ _EXAMPLE = {
     "outlets": {"min": (3.0, 0.0), "max": (3.2, 1.0)},
     "domain": {"min": (-1.0, -1.0), "max": (4.0, 2.0)},
     "periodic": {"min": (0.0, 0.0), "max": (1.0, 1.0), "axes": (True, True)},
+    "refinement.zones": {"shape": "half_space", "level": 1, "point": (0.0, 0.05), "normal": (0.0, -1.0)},
 }
 
 
@@ -812,6 +898,16 @@ def defaults_toml() -> str:
                 if vi:
                     out.append(f"# [[walls]]")
             for fname, finfo in model.model_fields.items():
+                sub = _section_type(finfo.annotation)
+                if sub is not None and typing.get_origin(finfo.annotation) is tuple:
+                    # an array of tables inside the section: a commented example table
+                    out.append(f"# {fname}: {finfo.description}")
+                    out.append(f"# [[{name}.{fname}]]")
+                    for k, v in _EXAMPLE.get(f"{name}.{fname}", {}).items():
+                        out.append(f"# {k} = {_toml_value(v)}")
+                    for k, fi in sub.model_fields.items():
+                        out.append(f"#   {k}: {_field_comment(fi)}")
+                    continue
                 out.append(f"# {fname}: {_field_comment(finfo)}")
                 if finfo.is_required():
                     example = _EXAMPLE.get(name, {}).get(fname)
@@ -829,6 +925,17 @@ def defaults_toml() -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
+def _leaf_fields(model, prefix):
+    """(dotted name, FieldInfo) of a section's fields, arrays of tables inside it expanded
+    (``refinement.zones[].shape``)."""
+    for fname, finfo in model.model_fields.items():
+        sub = _section_type(finfo.annotation)
+        if sub is not None and typing.get_origin(finfo.annotation) is tuple:
+            yield from _leaf_fields(sub, f"{prefix}{fname}[].")
+        else:
+            yield f"{prefix}{fname}", finfo
+
+
 def docs_table() -> str:
     """A Markdown table of every key: key, default, unit, meaning."""
     rows = ["| key | default | unit | meaning |", "|---|---|---|---|"]
@@ -836,7 +943,7 @@ def docs_table() -> str:
         is_array = typing.get_origin(info.annotation) is tuple
         for model in _variants(info.annotation):
             prefix = f"{name}[]." if is_array else f"{name}."
-            for fname, finfo in model.model_fields.items():
+            for fname, finfo in _leaf_fields(model, prefix):
                 if finfo.is_required():
                     d = "required"
                 elif finfo.default is None:
@@ -848,6 +955,6 @@ def docs_table() -> str:
                 rule = allowed(finfo)
                 meaning = (finfo.description or "") + ("" if rule.startswith("expected")
                                                       else f" ({rule})")
-                rows.append(f"| `{prefix}{fname}` | {d} | {unit_of(finfo)} | "
+                rows.append(f"| `{fname}` | {d} | {unit_of(finfo)} | "
                             f"{meaning.replace('|', '/')} |")
     return "\n".join(rows) + "\n"

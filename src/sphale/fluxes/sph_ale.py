@@ -67,6 +67,7 @@ import math
 import numpy as np
 
 from .._numba import njit, pnjit, prange
+from ..particles.arrays import FLUID, GHOST_WALL, INLET
 from ..physics.eos import _pow_ratio, tait_pc, tait_rho
 from ..kernels.ids import KernelId
 from ..reconstruction.gradients import block_totals, kernel_pair, zero_rows
@@ -76,9 +77,6 @@ from ..riemann.acoustic import acoustic_star
 from ..riemann.low_dissipation import low_dissipation_star
 from ..riemann.ids import RiemannId
 
-FLUID = 0
-INLET = 1
-GHOST_WALL = 3
 _MINMOD = int(LimiterId.MINMOD)
 _WENDLAND_C2 = int(KernelId.WENDLAND_C2)
 _CUBIC = int(KernelId.CUBIC_SPLINE)

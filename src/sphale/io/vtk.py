@@ -1,8 +1,10 @@
 """VTK export: one ``.vtu`` of vertex cells per snapshot (meshio) and a ``.pvd`` time series.
 
 Open ``snapshots.pvd`` in ParaView; colour by ``pressure``; use a Threshold filter on
-``kind`` (0 fluid, 1 inlet buffer) to separate the particle kinds. Only real particles
-are written (no ghosts).
+``kind`` (0 fluid, 1 inlet buffer, 4 HAPR guard, 5 dormant mother) to separate the particle
+kinds, on ``level`` (0 coarse) and ``role`` (0 material SPH, 1 guard, 2 hybrid, 3 dormant) for
+the refinement; ``parent`` is the gid of a daughter's mother. Only real particles are
+written (no ghosts).
 """
 from __future__ import annotations
 
@@ -20,6 +22,8 @@ POINT_DATA = {
     "volume": "w",
     "kind": "kind",
     "level": "level",
+    "role": "role",
+    "parent": "parent",
     "gid": "gid",
 }
 

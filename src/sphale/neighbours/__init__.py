@@ -1,3 +1,5 @@
-from .cell_list import NeighbourList, PairBlocks, build_neighbours, cell_order, full_list, plan_blocks
+from .cell_list import (NeighbourList, PairBlocks, build_level_neighbours, build_neighbours, cell_order, full_list,
+                        level_cell_order, level_ranges, max_displacement, plan_blocks)
 
-__all__ = ["NeighbourList", "PairBlocks", "build_neighbours", "cell_order", "full_list", "plan_blocks"]
+__all__ = ["NeighbourList", "PairBlocks", "build_level_neighbours", "build_neighbours", "cell_order", "full_list",
+           "level_cell_order", "level_ranges", "max_displacement", "plan_blocks"]

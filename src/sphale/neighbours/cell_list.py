@@ -212,6 +212,76 @@ def cell_order(x, h, n, kappa, skin) -> np.ndarray:
     return order
 
 
+def level_ranges(level, active, n):
+    """[(l, a, d, b)] for particles ordered by level, each level's active ones first.
+
+    Level l holds the particles [a, b), of which [a, d) are active (in the pair loops) and
+    [d, b) not (HAPR's dormant mothers). Raises if the order is not of that form.
+    """
+    lv = np.asarray(level[:n])
+    out = []
+    a = 0
+    for l in np.unique(lv):
+        b = a + int((lv == l).sum())
+        d = a + int(active[a:b].sum())
+        if not (np.all(lv[a:b] == l) and np.all(active[a:d]) and not np.any(active[d:b])):
+            raise ValueError("particles are not ordered by level, active first (rebuild order)")
+        out.append((int(l), a, d, b))
+        a = b
+    return out
+
+
+def level_cell_order(x, h, n, level, active, kappa, skins) -> np.ndarray:
+    """Permutation of the first n particles by level, then active first, then cell of the level's grid.
+
+    ``skins[l]``: the skin of level l (a grid per level: a fine particle never scans the
+    coarse grid's 2^dim-times larger cells). One level, all active: :func:`cell_order`.
+    """
+    lv = np.asarray(level[:n])
+    act = np.asarray(active[:n], dtype=bool)
+    parts = []
+    for l in np.unique(lv):
+        on = np.flatnonzero((lv == l) & act)
+        if on.size:
+            xs = np.ascontiguousarray(x[:, on])
+            hs = np.ascontiguousarray(h[on])
+            parts.append(on[cell_order(xs, hs, on.size, kappa, skins[int(l)])])
+        parts.append(np.flatnonzero((lv == l) & ~act))
+    return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
+
+
+def build_level_neighbours(x, h, level, n_real, n_total, ranges, kappa, skins, half=True) -> NeighbourList:
+    """Same-level neighbour lists (a grid and a skin per level), joined into one CSR list.
+
+    ``ranges`` from :func:`level_ranges`: the rows of level l's active particles [a, d) hold
+    their level-l neighbours among [a, d) and the ghosts of level l; inactive rows are empty.
+    The pair loops then run per level unchanged, and no pair joins two levels. With a single
+    level this is :func:`build_neighbours` itself (the same list, entry for entry).
+    """
+    counts = np.zeros(n_real, dtype=np.int64)
+    pieces = []
+    glevel = np.asarray(level[n_real:n_total])
+    for l, a, d, _ in ranges:
+        if d == a:
+            continue
+        gidx = n_real + np.flatnonzero(glevel == l)
+        if a == 0 and d == n_real and gidx.size == n_total - n_real:
+            nl = build_neighbours(x, h, n_real, n_total, kappa, skins[l], half)
+            counts[:] = np.diff(nl.ptr)
+            pieces.append(nl.idx)
+            continue
+        sub = np.concatenate([np.arange(a, d), gidx])
+        xs = np.ascontiguousarray(x[:, sub])
+        hs = np.ascontiguousarray(h[sub])
+        nl = build_neighbours(xs, hs, d - a, sub.size, kappa, skins[l], half)
+        counts[a:d] = np.diff(nl.ptr)
+        pieces.append(sub[nl.idx].astype(np.int32))
+    ptr = np.zeros(n_real + 1, dtype=np.int64)
+    np.cumsum(counts, out=ptr[1:])
+    idx = np.concatenate(pieces) if pieces else np.zeros(0, np.int32)
+    return NeighbourList(ptr, idx, n_real, n_total, float(max(skins)), half)
+
+
 @njit
 def _count_ghost_entries(ptr, idx, n_query):
     c = 0

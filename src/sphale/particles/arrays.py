@@ -17,12 +17,27 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# particle kinds (stored as int8 in ``kind``; written to VTU so ParaView can filter)
+# Particle kinds: how the compiled loops treat a particle (int8 ``kind``, written to VTU so
+# ParaView can filter). Every loop reads it: FLUID particles are integrated by the SPH-ALE
+# equations; INLET and GUARD particles are neighbours of their level's fluid but get no rates
+# of their own (their fields are imposed or interpolated) and move with their v0; DORMANT ones
+# take part in no pair loop at all. This is the one definition: import it from here.
 FLUID = 0
 INLET = 1  # buffer particle: moves at the imposed velocity, fields imposed
 GHOST_PERIODIC = 2
 GHOST_WALL = 3
-KIND_NAMES = {FLUID: "fluid", INLET: "inlet", GHOST_PERIODIC: "ghost_periodic", GHOST_WALL: "ghost_wall"}
+GUARD = 4  # HAPR guard: non-material, fields interpolated from another level
+DORMANT = 5  # HAPR dormant mother: carried by the interpolated fine velocity, in no loop
+
+# HAPR roles (int8 ``role``; checkpoints and VTU). A FLUID particle is either material (SPH)
+# or a hybrid daughter (non-material: its fields blend its own SPH update and interpolated
+# ones); kind GUARD is role GUARD, kind DORMANT role DORMANT; inlet buffers are SPH.
+SPH = 0
+ROLE_GUARD = 1
+HYBRID = 2
+ROLE_DORMANT = 3
+ROLE_NAMES = {SPH: "sph", ROLE_GUARD: "guard", HYBRID: "hybrid", ROLE_DORMANT: "dormant"}
+NO_PARENT = -1
 
 # name -> (components: 0 scalar, 1 vector (dim), 2 matrix (dim*dim)), dtype, stored in checkpoints?)
 FIELDS = {
@@ -38,6 +53,8 @@ FIELDS = {
     "h": (0, np.float64, True),  # smoothing length
     "kind": (0, np.int8, True),
     "level": (0, np.int8, True),  # refinement level (0: coarse)
+    "role": (0, np.int8, True),  # HAPR role (SPH, ROLE_GUARD, HYBRID, ROLE_DORMANT)
+    "parent": (0, np.int64, True),  # HAPR: gid of the mother (NO_PARENT for level 0)
     "gid": (0, np.int64, True),  # persistent id, survives compaction and sorting
     "src": (0, np.int64, False),  # ghosts: index of the source real particle
     "ga": (2, np.float64, False),  # ghosts: orthogonal matrix A
@@ -62,6 +79,7 @@ class ParticleArrays:
         for name, (nc, dt, _) in FIELDS.items():
             pa.data[name] = np.zeros(pa._shape(nc, pa.capacity), dtype=dt)
         pa.data["ga"][:] = np.eye(dim)[:, :, None]
+        pa.data["parent"][:] = NO_PARENT
         return pa
 
     def _shape(self, nc, cap):
@@ -89,10 +107,12 @@ class ParticleArrays:
             new[..., : self.capacity] = old
             if name == "ga":
                 new[..., self.capacity :] = np.eye(self.dim)[:, :, None]
+            elif name == "parent":
+                new[self.capacity :] = NO_PARENT
             self.data[name] = new
         self.capacity = new_cap
 
-    def add(self, x, v, w, rho, p, h, kind=FLUID, level=0) -> np.ndarray:
+    def add(self, x, v, w, rho, p, h, kind=FLUID, level=0, role=SPH, parent=NO_PARENT) -> np.ndarray:
         """Append real particles (drops the ghosts; rebuilt at the next neighbour update).
 
         Returns the indices of the new particles.
@@ -116,6 +136,8 @@ class ParticleArrays:
         d["mv"][:, sl] = d["m"][sl] * d["v"][:, sl]
         d["kind"][sl] = kind
         d["level"][sl] = level
+        d["role"][sl] = role
+        d["parent"][sl] = parent
         d["gid"][sl] = np.arange(self.next_gid, self.next_gid + n_new)
         self.next_gid += n_new
         self.n_real += n_new
@@ -159,7 +181,7 @@ class ParticleArrays:
         dim, n_real, next_gid = (int(v) for v in d["_meta"])
         pa = cls.empty(dim, int(n_real * 1.25) + 16)
         for name, (_, _, stored) in FIELDS.items():
-            if stored:
+            if stored and name in d:  # a checkpoint from before HAPR has no role / parent
                 pa.data[name][..., :n_real] = d[name]
         pa.n_real = n_real
         pa.next_gid = next_gid

@@ -11,8 +11,8 @@ surface; its normal component must go, so particles without a full support
 (Shepard sum below ``full_support``) are not shifted.
 """
 from .._numba import pnjit, prange
+from ..particles.arrays import FLUID
 
-FLUID = 0
 
 
 @pnjit

@@ -1,8 +1,8 @@
 """Conserved <-> primitive variables of the SPH-ALE state Psi = (x, w, w rho, w rho v)."""
 from .._numba import njit, pnjit, prange
+from ..particles.arrays import FLUID
 from .eos import tait_p
 
-FLUID = 0
 MOTION_NAMES = {"lagrangian": 0, "eulerian": 1}
 
 

@@ -35,9 +35,9 @@ import math
 import numpy as np
 
 from .._numba import njit, pnjit, prange
+from ..particles.arrays import FLUID
 from ..physics.variables import primitives_of
 
-FLUID = 0
 #: largest stable pseudo-step, in units of h / (c0 + |v|), of the explicit pseudo-time update
 DTAU_MAX = 0.5
 #: the stall test compares the residual with its value this many iterations earlier

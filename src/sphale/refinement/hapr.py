@@ -1,0 +1,331 @@
+r"""HAPR: hybrid adaptive particle refinement (the slides' section 2; docs/method.md).
+
+Every level l (spacing dx/2^l, smoothing length h/2^l) is a complete single-resolution
+SPH-ALE computation: the neighbour lists hold same-level pairs only (``neighbours``), so no
+flux ever joins the material particles of two levels. What joins them are the non-material
+particles this module manages:
+
+* **guards** (kind ``GUARD``): daughters outside the refined zone Z_l and mothers just inside
+  it, whose fields are interpolated from the other level; they complete the supports of their
+  level's particles and get no rates of their own;
+* **hybrids** (kind ``FLUID``, role ``HYBRID``): daughters in a band just inside Z_l, integrated
+  by their level's SPH like material particles, then blended with the interpolated coarse
+  fields, :math:`\phi = \chi\,\phi_{SPH} + (1 - \chi)\,\phi_{interp}`, with :math:`\chi` rising
+  from 0 at the interface to 1 across the band (a continuous transition of the daughters'
+  fields: refining and de-refining without instabilities);
+* **dormant** mothers (kind ``DORMANT``) deep inside Z_l: carried by the interpolated fine
+  velocity, in no pair loop; they are there again when the flow leaves the zone.
+
+Roles are a function of position (``zones``: bands around the interface), assigned at each
+neighbour rebuild. The process at a rebuild (where the outlets act, so a resumed run stays
+bit for bit):
+
+1. **de-refining** a daughter: its mother (by gid) is gone or outside the creation zone C_l,
+   and the daughter itself is outside Z_l (a guard, never a material particle): remove it;
+2. **refining** a mother of level l-1 that entered C_l and has no daughter: (new in HAPR)
+   remove the guard daughters of other mothers inside its cell, then create 2^d daughters on
+   the fixed Cartesian pattern :math:`x_m + (\Delta x_{l-1}/4)(\pm 1, \pm 1[, \pm 1])` with
+   :math:`\omega_d = \omega_m / 2^d`, :math:`h_d = h_m / 2`, their fields interpolated from
+   level l-1 (not copied from the mother), ``parent`` = the mother's gid;
+3. roles, then (after the sort and the lists) the cross-level gathers of the guards,
+   hybrids and dormant mothers (``interpolation.cross_neighbours``);
+
+and at every residual evaluation (:meth:`Hapr.refresh`) the interpolation of their fields
+(first-order moving least squares by default, ``interpolation.interpolate``), so guards
+follow the other level inside every Runge-Kutta stage and every pseudo-iteration.
+
+Refinement is not conservative: the material mass (role SPH) changes where particles change
+role. The solver reports its balance (``mass_balance``, ``refinement_mass_drift``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._numba import pnjit, prange
+from ..kernels import KAPPA
+from ..particles.arrays import DORMANT, FLUID, GUARD, HYBRID, INLET, NO_PARENT, ROLE_DORMANT, ROLE_GUARD, SPH
+from ..physics.eos import tait_p
+from .interpolation import DEFAULT_COND_MIN, METHOD_NAMES, cross_neighbours, interpolate
+from .zones import Zone, level_distance
+
+
+@pnjit
+def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, p, lagrangian,
+                        rho0, c0, gamma, p0, misses):
+    """Write the interpolated fields into the targets: guards and dormant mothers take them,
+    hybrids blend them with their own state (weight chi on their own); m, mv, p and v0 follow.
+
+    A target with no donor in reach (status 2) keeps its fields; misses[k] = 1 marks it.
+    """
+    dim = v.shape[0]
+    for k in prange(targets.shape[0]):
+        i = targets[k]
+        if status[k] == 2:
+            misses[k] = 1
+            continue
+        misses[k] = 0
+        c = chi[k]
+        rho[i] = c * rho[i] + (1.0 - c) * rho_i[k]
+        for a in range(dim):
+            v[a, i] = c * v[a, i] + (1.0 - c) * v_i[a, k]
+        p[i] = tait_p(rho[i], rho0, c0, gamma, p0)
+        m[i] = w[i] * rho[i]
+        for a in range(dim):
+            mv[a, i] = m[i] * v[a, i]
+            v0[a, i] = v[a, i] if lagrangian else 0.0
+
+
+class Group:
+    """Targets of one level interpolated from one donor level, with their gather list."""
+
+    def __init__(self, targets, chi, ptr, idx):
+        self.targets = targets
+        self.chi = chi
+        self.ptr = ptr
+        self.idx = idx
+        n = targets.size
+        self.rho = np.empty(n)
+        self.v = None
+        self.status = np.zeros(n, dtype=np.int8)
+        self.misses = np.zeros(n, dtype=np.int8)
+
+
+class Hapr:
+    """The refinement of one run (module docstring).
+
+    Parameters: the resolved ``[refinement]`` section, the space dimension, the level-0
+    spacing, smoothing length and skin, the kernel id, whether particles are Lagrangian, and
+    the fluid constants (rho0, c0, gamma, p0).
+    """
+
+    def __init__(self, ref, dim, dx, h0, skin, kid, lagrangian, fluid):
+        self.dim = dim
+        self.zones = [Zone.from_section(z) for z in ref.zones]
+        self.top = max((z.level for z in self.zones), default=0)  # finest level with a zone
+        n_lv = self.top + 1
+        self.dx = [dx / 2**l for l in range(n_lv)]
+        self.h = [h0 / 2**l for l in range(n_lv)]
+        self.skin = [skin / 2**l for l in range(n_lv)]
+        self.reach = [KAPPA * self.h[l] + self.skin[l] for l in range(n_lv)]  # R_l
+        self.gw = float(ref.guard_width)
+        self.hw = float(ref.hybrid_width)
+        self.method = int(METHOD_NAMES[ref.interpolation])
+        self.cond_min = DEFAULT_COND_MIN
+        self.kid = kid
+        self.lagrangian = lagrangian
+        self.rho0, self.c0, self.gamma, self.p0 = fluid
+        self.groups: list[Group] = []
+        self.skin_max = skin
+
+    # ------------------------------------------------------------------ geometry
+    def distance(self, level, x):
+        """d_l(x), the signed distance to the refined zone of level ``level``."""
+        return level_distance(self.zones, level, x)
+
+    def creation_width(self, level):
+        """C_l = {d_l < this}: the fine guard band, plus half a coarse spacing (module doc)."""
+        return self.gw * self.reach[level] + 0.5 * self.dx[level - 1]
+
+    # ------------------------------------------------------------------ roles
+    def assign_roles(self, pa) -> None:
+        """Role and kind of every fluid, guard and dormant particle from its position (x_ref)."""
+        n = pa.n_real
+        x = pa.x_ref[:, :n]
+        lv = pa.level[:n]
+        movable = pa.kind[:n] != INLET
+        role = np.zeros(n, dtype=np.int8)  # SPH
+        for l in range(self.top + 1):
+            sel = np.flatnonzero(movable & (lv == l))
+            if sel.size == 0:
+                continue
+            r = np.zeros(sel.size, dtype=np.int8)
+            xs = x[:, sel]
+            if l >= 1:
+                d = self.distance(l, xs)
+                r[d > 0.0] = ROLE_GUARD
+                if self.hw > 0.0:
+                    r[(d <= 0.0) & (d > -self.hw * self.reach[l])] = HYBRID
+            if l < self.top:
+                d_up = self.distance(l + 1, xs)
+                inside = (d_up < 0.0) & (r == SPH)
+                r[inside & (d_up > -self.gw * self.reach[l])] = ROLE_GUARD
+                r[inside & (d_up <= -self.gw * self.reach[l])] = ROLE_DORMANT
+            role[sel] = r
+        pa.role[:n] = role
+        kind = pa.kind[:n]
+        kind[movable] = FLUID
+        kind[movable & (role == ROLE_GUARD)] = GUARD
+        kind[movable & (role == ROLE_DORMANT)] = DORMANT
+
+    # ------------------------------------------------------------------ (de-)refinement
+    def adapt(self, pa, counters, initial=False) -> bool:
+        """De-refine, then refine, every level (module docstring). True when particles changed.
+
+        ``initial``: the first refinement at t = 0, where a mother's daughters may land inside
+        the zone and start as material particles (their fields interpolated from its level).
+        """
+        changed = False
+        for l in range(1, self.top + 1):
+            changed |= self._derefine(pa, l, counters)
+            changed |= self._refine(pa, l, counters, initial)
+        return changed
+
+    def _derefine(self, pa, l, counters) -> bool:
+        n = pa.n_real
+        dau = np.flatnonzero(pa.level[:n] == l)
+        if dau.size == 0:
+            return False
+        moth = np.flatnonzero(pa.level[:n] == l - 1)
+        outside_c = np.ones(dau.size, dtype=bool)  # a daughter whose mother is gone counts as outside
+        if moth.size:
+            mgid = pa.gid[moth]
+            order = np.argsort(mgid)
+            pos = np.searchsorted(mgid[order], pa.parent[dau]).clip(0, moth.size - 1)
+            found = mgid[order][pos] == pa.parent[dau]
+            m_idx = moth[order][pos]
+            outside_c[found] = self.distance(l, pa.x[:, m_idx[found]]) >= self.creation_width(l)
+        # only guards go: a daughter inside Z_l is material (or a hybrid) and keeps its mass
+        gone_d = outside_c & (self.distance(l, pa.x[:, dau]) > 0.0)
+        if not gone_d.any():
+            return False
+        keep = np.ones(n, dtype=bool)
+        keep[dau[gone_d]] = False
+        counters["derefinements"] = counters.get("derefinements", 0.0) + float(gone_d.sum())
+        pa.keep(keep)
+        return True
+
+    def _refine(self, pa, l, counters, initial) -> bool:
+        n = pa.n_real
+        lv = pa.level[:n]
+        moth = np.flatnonzero((lv == l - 1) & (pa.kind[:n] != INLET))
+        if moth.size == 0:
+            return False
+        d = self.distance(l, pa.x[:, moth])
+        # during the run only mothers arriving from outside: inside Z_l the fine level is there
+        # already (a mother there without daughter would duplicate it)
+        arriving = (d < self.creation_width(l)) & (initial | (d >= 0.0))
+        has = np.isin(pa.gid[moth], pa.parent[:n][lv == l])
+        new = moth[arriving & ~has]
+        if new.size == 0:
+            return False
+        dim = self.dim
+        dxm = self.dx[l - 1]
+        # (1) guard daughters of other mothers inside the cells of the new mothers
+        dau = np.flatnonzero((lv == l) & (pa.role[:n] == ROLE_GUARD)).astype(np.int64)
+        if dau.size:
+            ptr, idx = cross_neighbours(pa.x, dau, new.astype(np.int64), 0.5 * dxm * math.sqrt(dim))
+            rows = np.repeat(np.arange(dau.size), np.diff(ptr))
+            in_cell = np.abs(pa.x[:, idx] - pa.x[:, dau[rows]]).max(axis=0) < 0.5 * dxm
+            near = np.bincount(rows[in_cell], minlength=dau.size) > 0
+            if near.any():
+                keep = np.ones(n, dtype=bool)
+                keep[dau[near]] = False
+                gid_new = pa.gid[new].copy()
+                pa.keep(keep)
+                n = pa.n_real
+                new = np.flatnonzero(np.isin(pa.gid[:n], gid_new))
+        # (2) 2^d daughters on the fixed Cartesian pattern
+        pattern = np.stack(np.meshgrid(*([np.array([-1.0, 1.0])] * dim), indexing="ij")).reshape(dim, -1)
+        nd = pattern.shape[1]
+        xd = (pa.x[:, new][:, :, None] + 0.25 * dxm * pattern[:, None, :]).reshape(dim, -1)
+        wd = np.repeat(pa.w[new] / nd, nd)
+        hd = np.repeat(pa.h[new] * 0.5, nd)
+        parent = np.repeat(pa.gid[new], nd)
+        rho_d, v_d = self._interpolate_at(pa, xd, l - 1)
+        pa.add(xd, v_d, wd, rho_d, tait_p(rho_d, self.rho0, self.c0, self.gamma, self.p0), hd,
+               kind=GUARD, level=l, role=ROLE_GUARD, parent=parent)
+        counters["refinements"] = counters.get("refinements", 0.0) + float(new.size)
+        return True
+
+    def _interpolate_at(self, pa, xq, donor_level):
+        """Fields of level ``donor_level`` (non-dormant, non-inlet particles) at the points xq."""
+        n = pa.n_real
+        donors = np.flatnonzero((pa.level[:n] == donor_level) & (pa.kind[:n] != DORMANT)
+                                & (pa.kind[:n] != INLET)).astype(np.int64)
+        nq = xq.shape[1]
+        # the query points as extra columns after the particles (cross_neighbours takes indices)
+        x_all = np.concatenate([pa.x[:, :n], xq], axis=1)
+        tq = np.arange(n, n + nq, dtype=np.int64)
+        ptr, idx = cross_neighbours(x_all, tq, donors, KAPPA * self.h[donor_level])
+        rho = np.empty(nq)
+        v = np.empty((self.dim, nq))
+        status = np.zeros(nq, dtype=np.int8)
+        w = np.concatenate([pa.w[:n], np.zeros(nq)])
+        rr = np.concatenate([pa.rho[:n], np.zeros(nq)])
+        vv = np.concatenate([pa.v[:, :n], np.zeros((self.dim, nq))], axis=1)
+        hh = np.concatenate([pa.h[:n], np.zeros(nq)])
+        interpolate(self.method, self.kid, tq, ptr, idx, x_all, w, rr, vv, hh, self.cond_min, rho, v, status)
+        miss = status == 2
+        if miss.any():  # no donor in reach: the reference state at rest
+            rho[miss] = self.rho0
+            v[:, miss] = 0.0
+        return rho, v
+
+    # ------------------------------------------------------------------ gathers and refresh
+    def prepare(self, pa) -> None:
+        """After a build: the cross-level gather lists of every target group (fixed order)."""
+        n = pa.n_real
+        lv = pa.level[:n]
+        kind = pa.kind[:n]
+        role = pa.role[:n]
+        self.groups = []
+        for l in range(self.top + 1):
+            on_l = lv == l
+            hybrid = on_l & (kind == FLUID) & (role == HYBRID)
+            guard = on_l & (kind == GUARD)
+            outside = np.zeros(n, dtype=bool)
+            if l >= 1 and guard.any():
+                sel = np.flatnonzero(guard)
+                outside[sel] = self.distance(l, pa.x_ref[:, sel]) > 0.0
+            # daughters outside Z_l and hybrids: from level l-1; mothers inside Z_{l+1}: from l+1
+            for ld, tsel in ((l - 1, hybrid | (guard & outside)), (l + 1, (guard & ~outside) | (on_l & (kind == DORMANT)))):
+                targets = np.flatnonzero(tsel).astype(np.int64)
+                if targets.size == 0 or not 0 <= ld <= self.top:
+                    continue
+                chi = np.zeros(targets.size)
+                hyb = role[targets] == HYBRID
+                if hyb.any():
+                    d = self.distance(l, pa.x_ref[:, targets[hyb]])
+                    chi[hyb] = np.clip(-d / (self.hw * self.reach[l]), 0.0, 1.0)
+                donors = np.flatnonzero((lv == ld) & (kind == FLUID)).astype(np.int64)
+                ptr, idx = cross_neighbours(pa.x, targets, donors, KAPPA * self.h[ld] + self.skin_max)
+                g = Group(targets, chi, ptr, idx)
+                g.v = np.empty((self.dim, targets.size))
+                self.groups.append(g)
+
+    def refresh(self, pa) -> int:
+        """Interpolate the targets' fields at the current positions; returns the misses."""
+        misses = 0
+        for g in self.groups:
+            interpolate(self.method, self.kid, g.targets, g.ptr, g.idx, pa.x, pa.w, pa.rho, pa.v, pa.h,
+                        self.cond_min, g.rho, g.v, g.status)
+            _apply_interpolated(g.targets, g.chi, g.rho, g.v, g.status, pa.w, pa.m, pa.mv, pa.rho,
+                                pa.v, pa.v0, pa.p, self.lagrangian, self.rho0, self.c0, self.gamma, self.p0,
+                                g.misses)
+            misses += int(g.misses.sum())
+        return misses
+
+    # ------------------------------------------------------------------ reports
+    def census(self, pa) -> dict:
+        """Particle counts by level and role (summary.json and the progress bar)."""
+        n = pa.n_real
+        lv = pa.level[:n]
+        kind = pa.kind[:n]
+        material = (kind == FLUID) & (pa.role[:n] == SPH) | (kind == INLET)
+        return {
+            "n_particles_by_level": [int((material & (lv == l)).sum()) for l in range(self.top + 1)],
+            "n_guards": int((kind == GUARD).sum()),
+            "n_hybrids": int(((kind == FLUID) & (pa.role[:n] == HYBRID)).sum()),
+            "n_dormant": int((kind == DORMANT).sum()),
+        }
+
+
+def material_mask(pa) -> np.ndarray:
+    """Material fluid particles (role SPH, kind FLUID) among the real ones."""
+    n = pa.n_real
+    return (pa.kind[:n] == FLUID) & (pa.role[:n] == SPH)
+
+
+__all__ = ["Hapr", "material_mask", "NO_PARENT"]
