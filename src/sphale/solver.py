@@ -15,6 +15,7 @@ import numpy as np
 from .boundaries.ghosts import (Boundaries, _limit_wall_approach, _update_ghost_gradients, _update_ghosts,
                                make_ghosts, wall_arrays)
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
+from .config.schema import ConfigError
 from .fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, _restrict_correction,
                              _update_sph_ale_rates, batched_supported, flux_columns)
 from .kernels import KAPPA, KERNEL_NAMES
@@ -147,6 +148,7 @@ class Solver:
                                               "wall_crossings": 0.0, "rebuilds": 0.0})
         self._update_primitives(pa)
         if self.hapr is not None:
+            self._check_zones(pa)
             state.counters.update({"refinements": 0.0, "derefinements": 0.0})
             self.hapr.adapt(pa, state.counters, initial=True)
         self.rebuild(state)
@@ -158,6 +160,20 @@ class Solver:
         state.counters["momentum0"] = [float(v) for v in pa.real("mv")[:, mat].sum(axis=1)]
         state.counters["speed0"] = float(np.sqrt((pa.real("v")[:, mat] ** 2).sum(axis=0)).max(initial=0.0))
         return state
+
+    def _check_zones(self, pa) -> None:
+        """Refuse a refinement zone that misses the flow: the initial particles and the walls."""
+        pts = [pa.x[:, : pa.n_real]]
+        for wl in self.bnd.walls:
+            pts.append(wl.point[:, None])
+            if wl.tangent is not None and np.isfinite(wl.length):
+                pts.append((wl.point + wl.length * wl.tangent)[:, None])
+        allp = np.concatenate(pts, axis=1)
+        i = self.hapr.zone_outside(allp.min(axis=1), allp.max(axis=1))
+        if i is not None:
+            raise ConfigError(f"bad value for refinement.zones.{i}: the zone lies outside the flow (the "
+                              f"initial particles and the walls span {allp.min(axis=1).tolist()} to "
+                              f"{allp.max(axis=1).tolist()} m)", f"refinement.zones.{i}")
 
     def prepare(self, state: State) -> None:
         """After loading a checkpoint: ghosts and neighbour list from the stored ``x_ref``."""

@@ -252,7 +252,42 @@ def finish(cfg: Config) -> Config:
         raise ConfigError("\n".join(lines), missing[0])
     if cfg.output.snapshot_every is None:
         cfg = cfg.with_updates({"output.snapshot_every": cfg.time.t_end / 20.0})
+    if cfg.refinement is not None:
+        check_refinement(cfg)
     return cfg
+
+
+def check_refinement(cfg: Config) -> None:
+    """Refinement zones against the resolved spacing: each wide enough for its bands, and
+    each level's zones nested in the level below's deeply enough that the bands of the two
+    interfaces do not overlap (refinement/zones.py)."""
+    from ..kernels import KAPPA
+    from ..refinement.zones import Zone, nesting_violation
+
+    ref = cfg.refinement
+    dx = float(cfg.discretisation.dx)
+    h = float(cfg.discretisation.h_over_dx) * dx
+    skin = float(cfg.neighbours.skin) * KAPPA * h
+    reach = [(KAPPA * h + skin) / 2**lv for lv in range(ref.levels + 1)]
+    zones = [Zone.from_section(z) for z in ref.zones]
+    for i, z in enumerate(zones):
+        lv = z.level
+        # the mothers' guards go gw R_{l-1} deep into the zone, the hybrids hw R_l
+        need = ref.guard_width * reach[lv - 1] + ref.hybrid_width * reach[lv]
+        if z.inner_size() <= need:
+            raise ConfigError(f"bad value for refinement.zones.{i}: the zone is {2 * z.inner_size():.4g} m "
+                              f"across at its narrowest, too small for its guard and hybrid bands "
+                              f"({need:.4g} m deep: refinement.guard_width x {reach[lv - 1]:.4g} m + "
+                              f"refinement.hybrid_width x {reach[lv]:.4g} m); make it larger or dx smaller",
+                              f"refinement.zones.{i}")
+    for lv in range(2, ref.levels + 1):
+        margin = (ref.guard_width * reach[lv] + 0.5 * dx / 2 ** (lv - 1)
+                  + ref.hybrid_width * reach[lv - 1])
+        i = nesting_violation(zones, lv, margin)
+        if i is not None:
+            raise ConfigError(f"bad value for refinement.zones.{i}: a level-{lv} zone must lie inside the "
+                              f"level-{lv - 1} zones, at least {margin:.4g} m from their boundary (its "
+                              "creation band plus the hybrid band of the level below)", f"refinement.zones.{i}")
 
 
 def load_case(name_or_path: str | Path, overrides: dict | list[str] | None = None) -> Config:

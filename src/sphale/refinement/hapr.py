@@ -80,8 +80,9 @@ def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, 
 class Group:
     """Targets of one level interpolated from one donor level, with their gather list."""
 
-    def __init__(self, targets, chi, ptr, idx):
+    def __init__(self, targets, chi, ptr, idx, h_kernel):
         self.targets = targets
+        self.h_kernel = h_kernel
         self.chi = chi
         self.ptr = ptr
         self.idx = idx
@@ -117,6 +118,7 @@ class Hapr:
         self.lagrangian = lagrangian
         self.rho0, self.c0, self.gamma, self.p0 = fluid
         self.groups: list[Group] = []
+        self._h_const = None
         self.skin_max = skin
 
     # ------------------------------------------------------------------ geometry
@@ -127,6 +129,21 @@ class Hapr:
     def creation_width(self, level):
         """C_l = {d_l < this}: the fine guard band, plus half a coarse spacing (module doc)."""
         return self.gw * self.reach[level] + 0.5 * self.dx[level - 1]
+
+    def zone_outside(self, lo, hi):
+        """The index of the first zone that misses the box [lo, hi] (the flow's extent), or None."""
+        dim = self.dim
+        corners = np.stack(np.meshgrid(*[[lo[k], hi[k]] for k in range(dim)], indexing="ij")).reshape(dim, -1)
+        for i, z in enumerate(self.zones):
+            if z.shape == "half_space":
+                if z.signed_distance(corners).min() >= 0.0:
+                    return i
+            else:
+                near = np.clip(z.a if z.shape == "sphere" else 0.5 * (z.a + z.b), lo, hi)
+                if z.signed_distance(near[:, None])[0] > 0.0 and (
+                        z.shape == "sphere" or np.any(z.b < lo) or np.any(z.a > hi)):
+                    return i
+        return None
 
     # ------------------------------------------------------------------ roles
     def assign_roles(self, pa) -> None:
@@ -290,16 +307,22 @@ class Hapr:
                     d = self.distance(l, pa.x_ref[:, targets[hyb]])
                     chi[hyb] = np.clip(-d / (self.hw * self.reach[l]), 0.0, 1.0)
                 donors = np.flatnonzero((lv == ld) & (kind == FLUID)).astype(np.int64)
-                ptr, idx = cross_neighbours(pa.x, targets, donors, KAPPA * self.h[ld] + self.skin_max)
-                g = Group(targets, chi, ptr, idx)
+                # the coarser of the two levels' kernels: a coarse guard gathers the fine donors of
+                # a coarse support (4x more than a fine one: a smoother, less noisy interpolation)
+                hc = self.h[min(l, ld)]
+                ptr, idx = cross_neighbours(pa.x, targets, donors, KAPPA * hc + self.skin_max)
+                g = Group(targets, chi, ptr, idx, hc)
                 g.v = np.empty((self.dim, targets.size))
                 self.groups.append(g)
 
     def refresh(self, pa) -> int:
         """Interpolate the targets' fields at the current positions; returns the misses."""
         misses = 0
+        if self._h_const is None or self._h_const[0].size < pa.capacity:
+            self._h_const = [np.full(pa.capacity, hl) for hl in self.h]
         for g in self.groups:
-            interpolate(self.method, self.kid, g.targets, g.ptr, g.idx, pa.x, pa.w, pa.rho, pa.v, pa.h,
+            h_k = self._h_const[self.h.index(g.h_kernel)]  # every donor weighted with the group's kernel
+            interpolate(self.method, self.kid, g.targets, g.ptr, g.idx, pa.x, pa.w, pa.rho, pa.v, h_k,
                         self.cond_min, g.rho, g.v, g.status)
             _apply_interpolated(g.targets, g.chi, g.rho, g.v, g.status, pa.w, pa.m, pa.mv, pa.rho,
                                 pa.v, pa.v0, pa.p, self.lagrangian, self.rho0, self.c0, self.gamma, self.p0,

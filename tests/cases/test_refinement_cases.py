@@ -1,0 +1,103 @@
+"""HAPR on whole runs: the single-resolution path unchanged, still water, resume, conservation."""
+import numpy as np
+import pytest
+
+import sphale.api as sph
+from sphale.io.hdf5 import read_checkpoint
+from sphale.particles.arrays import FLUID, HYBRID, SPH
+
+JET = {"discretisation.dx": 0.003, "time.t_end": 0.004, "jet.average_from": 0.001, "output.vtk": False}
+#: the stagnation region only: the wall jets leave the zone and are de-refined
+JET_BOX = {**JET, "refinement.zones": [{"shape": "box", "min": [-0.06, -0.01], "max": [0.06, 0.045]}]}
+
+
+def _fields(res):
+    return {k: v for k, v in res.fields.items()}
+
+
+@pytest.mark.parametrize("case, over", [
+    ("taylor-green", {"taylor_green.n": 16, "time.t_end": 0.05}),
+    ("jet-plate", {**JET, "time.t_end": 0.002}),
+])
+def test_refinement_without_zone_is_the_single_resolution_run_bit_for_bit(case, over):
+    plain = sph.run(sph.load_case(case, over))
+    ref = sph.run(sph.load_case(case, {**over, "refinement.levels": 1}))
+    assert plain.summary["steps"] == ref.summary["steps"]
+    for k, v in _fields(plain).items():
+        assert np.array_equal(v, ref.fields[k]), k
+    assert plain.state.counters == {k: v for k, v in ref.state.counters.items()
+                                    if k not in ("refinements", "derefinements")}
+    for k in ("e_cp", "cp0", "cp_fluct", "kinetic_energy_ratio", "mass_drift"):
+        if k in plain.summary:
+            assert plain.summary[k] == ref.summary[k], k
+
+
+def test_still_water_stays_still_across_a_refined_box():
+    """Still water (no gravity) in a closed tank with a box zone: every level, guard and hybrid at rest."""
+    over = {"case.template": "generic", "fluid.c0": 20.0, "discretisation.dx": 0.025, "time.t_end": 0.02,
+            "fluid_blocks": [{"min": [0.0, 0.0], "max": [1.0, 1.0]}],
+            "walls": [{"shape": "box", "min": [0.0, 0.0], "max": [1.0, 1.0]}],
+            "refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
+    res = sph.run(sph.load_case("jet-plate", over))
+    s = res.summary
+    assert s["n_particles_by_level"][1] > 0 and s["n_guards"] > 0 and s["n_hybrids"] > 0
+    assert np.abs(res.fields["v"]).max() < 1e-9
+    assert abs(s["mass_drift"]) < 1e-12
+
+
+def test_refined_jet_runs_with_roles_and_reports_them():
+    res = sph.run(sph.load_case("jet-plate", {**JET_BOX, "time.t_end": 0.006}))
+    s = res.summary
+    assert s["status"] == "completed"
+    assert s["refinements"] > 0 and s["derefinements"] > 0
+    assert s["n_particles_by_level"][1] > s["n_particles_by_level"][0] > 0
+    assert s["n_guards"] > 0 and s["n_hybrids"] > 0 and s["n_dormant"] > 0
+    assert s["n_particles"] == sum(s["n_particles_by_level"])
+    assert s["wall_crossings"] == 0 and s["interpolation_misses"] == 0
+    f = res.fields
+    fluid = f["kind"] == FLUID
+    assert f["x"][1][fluid].min() > 0.0  # nobody through the plate
+    assert set(np.unique(f["role"][fluid]).tolist()) <= {SPH, HYBRID}
+
+
+@pytest.mark.parametrize("integrator", ["rk3", "dts"])
+def test_refined_jet_resumed_is_identical(tmp_path, integrator):
+    """Refinement and de-refinement between the checkpoint and the end: resumed bit for bit."""
+    over = {**JET_BOX, "time.integrator": integrator}
+    if integrator == "dts":
+        over.update({"time.cfl": 1.0, "dual_time.physical": "bdf2"})
+    full = sph.run(sph.load_case("jet-plate", over), out_dir=tmp_path / "full")
+    half = full.summary["steps"] // 2
+    sph.run(sph.load_case("jet-plate", {**over, "time.max_steps": half}), out_dir=tmp_path / "part")
+    mid = read_checkpoint(tmp_path / "part" / "checkpoint.h5").counters
+    part = sph.resume(tmp_path / "part")
+    end = full.state.counters
+    assert end["refinements"] > mid["refinements"] and end["derefinements"] > mid["derefinements"]
+    a, b = read_checkpoint(tmp_path / "full" / "checkpoint.h5"), read_checkpoint(tmp_path / "part" / "checkpoint.h5")
+    assert a.step == b.step and a.t == b.t
+    for k in a.particles:
+        assert np.array_equal(a.particles[k], b.particles[k]), k
+    assert a.counters == b.counters
+    for k in a.case_state:
+        assert np.array_equal(a.case_state[k], b.case_state[k]), k
+    for k in ("cp0", "cp_fluct", "force_ratio", "mass_balance", "n_particles_by_level", "refinements"):
+        assert full.summary[k] == part.summary[k], k
+
+
+def test_taylor_green_with_a_static_zone_conserves_closely():
+    """Particles cross the interface both ways: the material mass drift is reported and small."""
+    over = {"taylor_green.n": 20, "time.t_end": 0.1,
+            "refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
+    s = sph.run(sph.load_case("taylor-green", over)).summary
+    assert s["status"] == "completed" and s["refinements"] > 0
+    assert np.isfinite(s["kinetic_energy_ratio"]) and 0.5 < s["kinetic_energy_ratio"] <= 1.0 + 1e-9
+    assert abs(s["mass_drift"]) < 2e-3 and abs(s["momentum_drift"]) < 2e-3
+
+
+def test_three_dimensional_refinement_runs():
+    over = {"taylor_green.n": 12, "time.max_steps": 5, "discretisation.h_over_dx": 1.3,
+            "refinement.hybrid_width": 0.5,
+            "refinement.zones": [{"shape": "box", "min": [0.15, 0.15, 0.15], "max": [0.85, 0.85, 0.85]}]}
+    s = sph.run(sph.load_case("taylor-green-3d", over)).summary
+    assert s["status"] == "max_steps" and s["n_particles_by_level"][1] > 0 and s["n_guards"] > 0
+    assert abs(s["mass_drift"]) < 1e-2

@@ -1,0 +1,218 @@
+"""HAPR building blocks: zones, the configuration, per-level neighbour lists, roles, daughters."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import sphale.api as sph
+from sphale.config.schema import ConfigError
+from sphale.kernels import KAPPA
+from sphale.neighbours import build_level_neighbours, build_neighbours, full_list, level_ranges
+from sphale.particles.arrays import DORMANT, FLUID, GUARD, HYBRID, NO_PARENT, ROLE_DORMANT, ROLE_GUARD, SPH
+from sphale.refinement.zones import Zone, level_distance, nesting_violation
+from sphale.solver import Solver
+from sphale.simulation import Simulation
+
+
+class Z:  # a [[refinement.zones]] entry
+    def __init__(self, **kw):
+        self.shape = kw.pop("shape")
+        self.level = kw.pop("level", 1)
+        for k in ("point", "normal", "min", "max", "center", "radius"):
+            setattr(self, k, kw.pop(k, None))
+
+
+# ---------------------------------------------------------------------- zones
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.floats(-3, 3), st.floats(-3, 3)), min_size=1, max_size=40))
+def test_box_signed_distance_is_exact(pts):
+    """Against the distance to a dense sampling of the boundary (outside: the distance; inside: minus
+    the distance to the nearest face)."""
+    z = Zone.from_section(Z(shape="box", min=[-1.0, -0.5], max=[1.0, 0.5]))
+    x = np.array(pts, float).T
+    d = z.signed_distance(x)
+    s = np.linspace(0, 1, 2001)
+    edge = np.concatenate([np.stack([-1 + 2 * s, -0.5 + 0 * s]), np.stack([-1 + 2 * s, 0.5 + 0 * s]),
+                           np.stack([-1 + 0 * s, -0.5 + s]), np.stack([1 + 0 * s, -0.5 + s])], axis=1)
+    dist = np.sqrt(((x[:, :, None] - edge[:, None, :]) ** 2).sum(axis=0)).min(axis=1)
+    inside = (np.abs(x[0]) < 1) & (np.abs(x[1]) < 0.5)
+    np.testing.assert_allclose(d, np.where(inside, -dist, dist), atol=1.5e-3)
+
+
+def test_half_space_sphere_and_union():
+    hs = Zone.from_section(Z(shape="half_space", point=[0.0, 1.0], normal=[0.0, -2.0]))
+    np.testing.assert_allclose(hs.signed_distance(np.array([[0.3, 5.0], [0.0, 3.0]])), [-1.0, 2.0])
+    sp = Zone.from_section(Z(shape="sphere", center=[1.0, 1.0, 1.0], radius=0.5, level=2))
+    np.testing.assert_allclose(sp.signed_distance(np.array([[1.0, 2.0], [1.0, 1.0], [1.0, 1.0]])), [-0.5, 0.5])
+    zones = [hs, Zone.from_section(Z(shape="box", min=[2.0, 2.0], max=[3.0, 3.0]))]
+    d = level_distance(zones, 1, np.array([[0.0, 2.5], [3.0, 2.5]]))
+    np.testing.assert_allclose(d, [2.0, -0.5])
+    assert np.isinf(level_distance(zones, 2, np.zeros((2, 1))))[0]
+
+
+def test_nesting_of_zones():
+    outer = Zone.from_section(Z(shape="box", min=[0.0, 0.0], max=[1.0, 1.0]))
+    inner = Zone.from_section(Z(shape="box", min=[0.3, 0.3], max=[0.7, 0.7], level=2))
+    assert nesting_violation([outer, inner], 2, 0.2) is None
+    assert nesting_violation([outer, inner], 2, 0.35) == 1
+    h1 = Zone.from_section(Z(shape="half_space", point=[0.0, 1.0], normal=[0.0, -1.0]))
+    h2 = Zone.from_section(Z(shape="half_space", point=[0.0, 0.5], normal=[0.0, -1.0], level=2))
+    assert nesting_violation([h1, h2], 2, 0.4) is None
+    assert nesting_violation([h1, h2], 2, 0.6) == 1
+
+
+# ---------------------------------------------------------------------- configuration
+BOX = {"shape": "box", "min": [-0.06, -0.01], "max": [0.06, 0.045], "level": 1}
+
+
+@pytest.mark.parametrize("over, key", [
+    ({"refinement.zones": [{"shape": "box", "min": [0.0, 0.0, 0.0], "max": [1.0, 1.0, 1.0]}]}, "refinement.zones.0.min"),
+    ({"refinement.levels": 5}, "refinement.levels"),
+    ({"refinement.zones": [{**BOX, "level": 2}]}, "refinement.zones.0.level"),
+    ({"refinement.levels": 2, "refinement.zones": [BOX]}, "refinement.levels"),
+    ({"refinement.zones": [{"shape": "sphere", "center": [0.0, 0.0]}]}, "refinement.zones.0.radius"),
+    ({"refinement.zones": [{"shape": "sphere", "center": [0.0, 0.0], "radius": 0.01, "normal": [0.0, 1.0]}]},
+     "refinement.zones.0.normal"),
+    ({"refinement.zones": [{"shape": "half_space", "point": [0.0, 0.0], "normal": [0.0, 0.0]}]},
+     "refinement.zones.0.normal"),
+    ({"refinement.guard_width": 0.5}, "refinement.guard_width"),
+    ({"refinement.interpolation": "sph"}, "refinement.interpolation"),
+    # narrower than its guard and hybrid bands at B/10
+    ({"refinement.zones": [{"shape": "box", "min": [-0.01, 0.0], "max": [0.01, 0.02]}]}, "refinement.zones.0"),
+    # a level-2 zone reaching the boundary of the level-1 zone
+    ({"refinement.levels": 2, "refinement.zones": [BOX, {**BOX, "level": 2}]}, "refinement.zones.1"),
+])
+def test_bad_refinement_is_refused_with_its_key(over, key):
+    with pytest.raises(ConfigError) as e:
+        sph.load_case("jet-plate", {"discretisation.dx": 0.003, **over})
+    assert e.value.key == key, str(e.value)
+
+
+def test_zone_outside_the_flow_is_refused_before_compute():
+    cfg = sph.load_case("jet-plate", {"discretisation.dx": 0.003, "refinement.zones": [
+        {"shape": "sphere", "center": [3.0, 3.0], "radius": 0.1}]})
+    with pytest.raises(ConfigError) as e:
+        Solver(cfg, __import__("sphale.cases.jet_plate", fromlist=["x"])).initial_state()
+    assert e.value.key == "refinement.zones.0"
+
+
+def test_jet_refine_below_adds_the_zone_once_and_show_prints_it():
+    cfg = sph.load_case("jet-plate", {"discretisation.dx": 0.003, "jet.refine_below": 0.051})
+    z = cfg.refinement.zones
+    assert len(z) == 1 and z[0].shape == "half_space" and z[0].level == 1
+    np.testing.assert_allclose(z[0].point, [0.0, 0.051])
+    np.testing.assert_allclose(z[0].normal, [0.0, -1.0])
+    again = sph.load_case("jet-plate", {**cfg.flat(), "refinement.zones": [dict(zz) for zz in
+                                                                          cfg.model_dump()["refinement"]["zones"]]})
+    assert len(again.refinement.zones) == 1
+    text = sph.show("jet-plate", {"discretisation.dx": 0.003, "jet.refine_below": 0.051})
+    assert "[[refinement.zones]]" in text and 'shape = "half_space"' in text
+    import tomllib
+
+    back = tomllib.loads(text)  # `sphale show` output is a valid case file
+    assert back["refinement"]["zones"][0]["point"] == [0.0, 0.051]
+
+
+# ---------------------------------------------------------------------- neighbours per level
+def test_level_lists_hold_same_level_pairs_only_and_all_of_them():
+    rng = np.random.default_rng(3)
+    n0, n1, ng = 300, 500, 60
+    x = np.concatenate([rng.uniform(0, 1, (2, n0)), rng.uniform(0, 1, (2, n1)), rng.uniform(-0.1, 1.1, (2, ng))],
+                       axis=1)
+    level = np.concatenate([np.zeros(n0), np.ones(n1), rng.integers(0, 2, ng)]).astype(np.int8)
+    h = np.where(level == 0, 0.04, 0.02)
+    active = np.ones(n0 + n1, bool)
+    active[n0 + 450:] = False  # the last 50 of level 1 are dormant
+    ranges = level_ranges(level, active, n0 + n1)
+    assert ranges == [(0, 0, n0, n0), (1, n0, n0 + 450, n0 + n1)]
+    skins = [0.01, 0.005]
+    nl = full_list(build_level_neighbours(x, h, level, n0 + n1, n0 + n1 + ng, ranges, KAPPA, skins))
+    n = n0 + n1
+    for i in range(n):
+        row = set(nl.idx[nl.ptr[i]:nl.ptr[i + 1]].tolist())
+        if not active[i]:
+            assert not row
+            continue
+        d = np.sqrt(((x - x[:, i:i + 1]) ** 2).sum(axis=0))
+        cand = (level == level[i]) & (d < KAPPA * 0.5 * (h + h[i]) + skins[level[i]])
+        cand[i] = False
+        cand[:n] &= active
+        assert row == set(np.flatnonzero(cand).tolist()), i
+
+
+def test_one_level_list_is_the_plain_list():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 1, (2, 400))
+    h = np.full(400, 0.03)
+    level = np.zeros(400, np.int8)
+    a = build_neighbours(x, h, 350, 400, KAPPA, 0.01, half=True)
+    b = build_level_neighbours(x, h, level, 350, 400, level_ranges(level, np.ones(350, bool), 350), KAPPA, [0.01])
+    assert np.array_equal(a.ptr, b.ptr) and np.array_equal(a.idx, b.idx)
+
+
+# ---------------------------------------------------------------------- roles and daughters
+def _refined_state(zone, extra=None):
+    """A still square of water (no gravity) with one zone, after the initial refinement."""
+    over = {"case.template": "generic", "fluid.c0": 20.0, "discretisation.dx": 0.05, "time.t_end": 0.1,
+            "fluid_blocks": [{"min": [0.0, 0.0], "max": [2.0, 2.0]}],
+            "refinement.zones": [zone], **(extra or {})}
+    cfg = sph.load_case("jet-plate", over)
+    sim = Simulation(cfg)
+    solver = sim.solver_cls(cfg, sim.case_module)
+    return cfg, solver, solver.initial_state()
+
+
+def test_daughters_on_the_fixed_pattern_with_their_links():
+    cfg, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]})
+    pa = state.particles
+    n = pa.n_real
+    mothers = np.flatnonzero(pa.level[:n] == 0)
+    dau = np.flatnonzero(pa.level[:n] == 1)
+    gid_at = {int(g): i for i, g in enumerate(pa.gid[:n])}
+    refined = {int(p) for p in pa.parent[dau]}
+    assert len(dau) == 4 * len(refined) and np.all(pa.parent[mothers] == NO_PARENT)
+    dx = 0.05
+    for m_gid in list(refined)[:50]:
+        m = gid_at[m_gid]
+        mine = dau[pa.parent[dau] == m_gid]
+        off = np.round((pa.x[:, mine] - pa.x[:, m:m + 1]) / (dx / 4), 12)
+        assert sorted(map(tuple, off.T.tolist())) == [(-1, -1), (-1, 1), (1, -1), (1, 1)]
+        np.testing.assert_allclose(pa.w[mine], pa.w[m] / 4, rtol=1e-14)
+        np.testing.assert_allclose(pa.h[mine], pa.h[m] / 2, rtol=1e-14)
+    # the mothers refined are those within the creation band of the zone
+    hp = solver.hapr
+    d = hp.distance(1, pa.x[:, mothers])
+    assert {int(g) for g in pa.gid[mothers][d < hp.creation_width(1)]} == refined
+
+
+def test_roles_follow_the_bands():
+    cfg, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]})
+    pa = state.particles
+    n = pa.n_real
+    hp = solver.hapr
+    x = pa.x_ref[:, :n]
+    lv, role, kind = pa.level[:n], pa.role[:n], pa.kind[:n]
+    d = hp.distance(1, x)
+    fine, coarse = lv == 1, lv == 0
+    assert np.all(role[fine & (d > 0)] == ROLE_GUARD)
+    assert np.all(role[fine & (d <= 0) & (d > -hp.hw * hp.reach[1])] == HYBRID)
+    assert np.all(role[fine & (d <= -hp.hw * hp.reach[1])] == SPH)
+    assert np.all(role[coarse & (d >= 0)] == SPH)
+    assert np.all(role[coarse & (d < 0) & (d > -hp.gw * hp.reach[0])] == ROLE_GUARD)
+    assert np.all(role[coarse & (d <= -hp.gw * hp.reach[0])] == ROLE_DORMANT)
+    assert np.all(kind[role == ROLE_GUARD] == GUARD) and np.all(kind[role == ROLE_DORMANT] == DORMANT)
+    assert np.all(kind[(role == SPH) | (role == HYBRID)] == FLUID)
+    # the interpolated fields of the still water: uniform to round-off
+    solver.rates(pa, 0)
+    np.testing.assert_allclose(pa.rho[:n], cfg.fluid.rho0, rtol=1e-12)
+    assert np.abs(pa.v[:, :n]).max() < 1e-12
+    # the levels tile the water: the fine (material and hybrid) the zone, the coarse material the rest
+    inside_f = fine & ((role == SPH) | (role == HYBRID))
+    assert pa.w[:n][inside_f].sum() == pytest.approx(0.8 * 0.8, rel=1e-12)
+    assert pa.w[:n][coarse & (role == SPH)].sum() == pytest.approx(4.0 - 0.64, rel=1e-12)
+
+
+def test_plain_apr_has_no_hybrids():
+    _, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]},
+                                      {"refinement.hybrid_width": 0.0})
+    assert solver.hapr.census(state.particles)["n_hybrids"] == 0
