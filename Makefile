@@ -6,18 +6,24 @@
 PYTHON   ?= python3.11
 VENV     ?= .venv
 CASE     ?= jet-plate
-# particle spacing of the default job (m): the jet is 0.03 m wide; 0.003 finishes in minutes
-DX       ?= 0.003
+# particle spacing of the jet (m), B/20 of its 0.03 m width: e_cp about 0.009, Cp(0) 0.985 in
+# 2-3 minutes. Passed only to jet-plate (the other cases take their resolution from their case
+# file, e.g. taylor_green.n), or to any case when given on the command line (make run DX=...)
+DX       ?= 0.0015
 RUN_ARGS ?=
 OUT      ?= runs/$(CASE)
 PYTEST_ARGS ?=
 # the test run compiles into a fresh Numba cache (the cache does not see edits in other files)
 TEST_CACHE ?= $(CURDIR)/build/numba-cache-test
 
+# the developer's edit-test loop reuses this cache (make test-fast); `make clean` when in doubt
+DEV_CACHE ?= $(CURDIR)/build/numba-cache-dev
+
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.sphale-installed
+SET_DX := $(if $(or $(filter jet-plate,$(CASE)),$(filter command line,$(origin DX))),--set discretisation.dx=$(DX))
 
-.PHONY: all venv run test docs clean
+.PHONY: all venv run test test-fast docs clean
 
 all: test
 
@@ -29,15 +35,22 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/sphale run $(CASE) --out $(OUT) --set discretisation.dx=$(DX) $(RUN_ARGS)
+	$(BIN)/sphale run $(CASE) --out $(OUT) $(SET_DX) $(RUN_ARGS)
 
+# CI: every Numba loop compiled afresh, so a stale cache can never hide a compile error
 test: $(STAMP)
 	rm -rf $(TEST_CACHE)
 	NUMBA_CACHE_DIR=$(TEST_CACHE) $(BIN)/python -m pytest $(PYTEST_ARGS)
+
+# edit-test loop: compiled loops kept between calls. Numba's cache notices edits to the file
+# of a compiled function, not to the files it calls into (an inlined helper, a constant):
+# after such edits `make clean`, or `make test`
+test-fast: $(STAMP)
+	NUMBA_CACHE_DIR=$(DEV_CACHE) $(BIN)/python -m pytest $(PYTEST_ARGS)
 
 # regenerate src/sphale/config/defaults.toml and the README key table from the schema
 docs: $(STAMP)
 	$(BIN)/python -m sphale.config.docs
 
 clean:
-	rm -rf build $(TEST_CACHE) .pytest_cache
+	rm -rf build $(TEST_CACHE) $(DEV_CACHE) .pytest_cache

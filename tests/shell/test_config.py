@@ -1,4 +1,8 @@
 """Case files: layering, validation messages, `sphale show` / `sphale cases`, generated docs."""
+import os
+import shlex
+import shutil
+import subprocess
 import tomllib
 
 import pytest
@@ -197,3 +201,78 @@ def test_set_none_is_a_value_where_the_schema_allows_it():
 
     assert parse_overrides(["scheme.limiter=none"]) == {"scheme.limiter": "none"}
     assert parse_overrides(["time.max_steps=none"]) == {"time.max_steps": None}
+
+
+# ---------------------------------------------------------------- resolution of the lattice templates
+# (case, count key, side length, default count): one rule for all, n or dx
+LATTICE = [("taylor-green", "taylor_green.n", 1.0, 50), ("taylor-green-3d", "taylor_green.n", 1.0, 16),
+           ("gresho", "gresho.n", 1.0, 50), ("riemann-tube", "riemann_problem.n", 1.0, 200)]
+
+
+def _count(cfg, key):
+    section, leaf = key.split(".")
+    return getattr(getattr(cfg, section), leaf)
+
+
+@pytest.mark.parametrize("case, key, side, default", LATTICE)
+def test_lattice_resolution_from_dx_or_n(case, key, side, default):
+    cfg = load_case(case)  # neither: the template's default count
+    assert _count(cfg, key) == default and cfg.discretisation.dx == side / default
+    cfg = load_case(case, {"discretisation.dx": side / 8})  # dx only: n derived
+    assert _count(cfg, key) == 8 and cfg.discretisation.dx == side / 8
+    cfg = load_case(case, {key: 10})  # n only: dx derived
+    assert _count(cfg, key) == 10 and cfg.discretisation.dx == side / 10
+    cfg = load_case(case, {key: 10, "discretisation.dx": 0.1})  # both, agreeing
+    assert _count(cfg, key) == 10 and cfg.discretisation.dx == side / 10
+    # the resolved configuration holds both; loaded again it resolves to itself
+    assert load_case(case, cfg.flat() | {"case.name": cfg.case.name}) == cfg
+
+
+@pytest.mark.parametrize("case, key, side, default", LATTICE)
+def test_lattice_resolution_refuses_a_mismatch(case, key, side, default):
+    with pytest.raises(ConfigError) as e:  # both, disagreeing
+        load(case, [f"{key}=10", "discretisation.dx=0.05"])
+    assert "discretisation.dx = 0.05" in str(e.value) and f"{key} = 10" in str(e.value)
+    assert "disagree" in str(e.value)
+    with pytest.raises(ConfigError) as e:  # side/dx not a whole number
+        load(case, ["discretisation.dx=0.03"])
+    assert "discretisation.dx = 0.03" in str(e.value) and "whole number" in str(e.value)
+    assert e.value.key == "discretisation.dx"
+
+
+def test_lattice_resolution_tolerates_rounding_only():
+    """side/dx within 1e-6 (relative) of a whole number is accepted, beyond it refused."""
+    assert load_case("taylor-green", {"discretisation.dx": 1.0 / 30 * (1 + 5e-7)}).taylor_green.n == 30
+    with pytest.raises(ConfigError, match="whole number"):
+        load_case("taylor-green", {"discretisation.dx": 1.0 / 30 * (1 + 5e-6)})
+
+
+def test_cli_mismatched_dx_exit_2():
+    r = sphale("show", "gresho", "--set", "gresho.n=20", "discretisation.dx=0.04")
+    assert_clean_error(r, 2, "discretisation.dx = 0.04", "gresho.n = 20", "disagree")
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="no make")
+@pytest.mark.parametrize("args, case, n_particles", [
+    (["CASE=taylor-green"], "taylor-green", 2500),       # the README's example: not the jet's DX
+    (["CASE=gresho", "DX=0.04"], "gresho", 625),         # DX given on the command line is passed
+    ([], "jet-plate", None),
+])
+def test_make_run_passes_dx_to_the_jet_only(args, case, n_particles):
+    """The command `make run ...` would run (make -n), and the configuration it resolves to."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    r = subprocess.run(["make", "-n", "run", *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                       stderr=subprocess.PIPE, text=True, timeout=60)  # not the variables of a parent make
+    assert r.returncode == 0, r.stderr
+    line = next(s for s in r.stdout.splitlines() if "sphale run" in s)
+    words = shlex.split(line)
+    words = words[words.index("run") + 1:]
+    assert words[0] == case
+    sets = [w for w in words[1:] if "=" in w]
+    cfg = load_case(case, sets)
+    if n_particles is None:  # the jet at B/20
+        assert sets == ["discretisation.dx=0.0015"] and cfg.jet.width / cfg.discretisation.dx == 20
+        return
+    from sphale.cases import get_case_module
+
+    assert get_case_module(cfg.case.template).make_particles(cfg).n_real == n_particles

@@ -63,7 +63,7 @@ import numpy as np
 
 from ..boundaries.ghosts import Boundaries, PeriodicBox
 from ..config.schema import ConfigError
-from .lattice import lattice, particles_from_pressure, read_profile_csv
+from .lattice import lattice, lattice_count, particles_from_pressure, read_profile_csv
 from .taylor_green import kinetic_energy
 
 NAME = "gresho"
@@ -80,17 +80,21 @@ C0_DEFAULT = 10.0
 T_END_DEFAULT = 0.5
 #: G(r) for r >= 0.4
 G_FAR = 4.0 * np.log(2.0) - 2.0
+#: particles per side when neither gresho.n nor discretisation.dx is given
+N_DEFAULT = 50
 
 PROFILE_FILE = "gresho_profile.csv"
 PLOT_FILE = "gresho_profile.png"
 
 
 def resolve(cfg):
-    """Derived values: dx = 1/n, c0 = 10 u_max = 10 m/s, t_end = 0.5 s (when unset)."""
+    """Derived values: n and dx = 1/n (from n or dx: :func:`.lattice.lattice_count`),
+    c0 = 10 u_max = 10 m/s, t_end = 0.5 s (when unset)."""
     if cfg.case.dim != 2:
         raise ConfigError(f"bad value for case.dim = {cfg.case.dim}: template 'gresho' is "
                           "2D (set case.dim = 2)", "case.dim")
-    upd = {"discretisation.dx": SIDE / cfg.gresho.n}
+    n = lattice_count(cfg, SIDE, cfg.gresho.n, "gresho.n", N_DEFAULT)
+    upd = {"discretisation.dx": SIDE / n, "gresho.n": n}
     if cfg.fluid.c0 is None:
         upd["fluid.c0"] = C0_DEFAULT
     if cfg.time.t_end is None:

@@ -54,7 +54,7 @@ from ..boundaries.ghosts import Boundaries, PeriodicBox
 from ..config.schema import ConfigError
 from ..kernels import KAPPA
 from ..riemann.exact import exact_solve, sample_exact_solution
-from .lattice import lattice, particles_from_pressure, read_profile_csv
+from .lattice import lattice, lattice_count, particles_from_pressure, read_profile_csv
 
 NAME = "riemann-tube"
 DESCRIPTION = "Tait Riemann problem in a periodic strip: L1 errors of rho and u against the exact solution"
@@ -63,6 +63,8 @@ DESCRIPTION = "Tait Riemann problem in a periodic strip: L1 errors of rho and u 
 C0_DEFAULT = 100.0
 #: end time when unset, in units of L / c0 (the waves of the two problems meet near 0.25)
 T_END_FACTOR = 0.2
+#: particles along the tube when neither riemann_problem.n nor discretisation.dx is given
+N_DEFAULT = 200
 
 PROFILE_FILE = "riemann_profile.csv"
 PLOT_FILE = "riemann_profile.png"
@@ -72,12 +74,14 @@ PLOT_FILE = "riemann_profile.png"
 # Configuration and geometry
 # ---------------------------------------------------------------------------
 def resolve(cfg):
-    """Derived values: dx = L/n, c0 = max(100, 10 max(|u_L|, |u_R|)) m/s, t_end = 0.2 L/c0."""
+    """Derived values: n and dx = L/n (from n or dx: :func:`.lattice.lattice_count`),
+    c0 = max(100, 10 max(|u_L|, |u_R|)) m/s, t_end = 0.2 L/c0 (when unset)."""
     if cfg.case.dim != 2:
         raise ConfigError(f"bad value for case.dim = {cfg.case.dim}: template 'riemann-tube' is "
                           "2D (set case.dim = 2)", "case.dim")
     rp = cfg.riemann_problem
-    upd = {"discretisation.dx": rp.length / rp.n}
+    n = lattice_count(cfg, rp.length, rp.n, "riemann_problem.n", N_DEFAULT)
+    upd = {"discretisation.dx": rp.length / n, "riemann_problem.n": n}
     c0 = cfg.fluid.c0
     if c0 is None:
         c0 = max(C0_DEFAULT, 10.0 * max(abs(rp.u_l), abs(rp.u_r)))

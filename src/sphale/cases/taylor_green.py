@@ -7,17 +7,20 @@ kinetic energy measures the numerical dissipation.
 import numpy as np
 
 from ..boundaries.ghosts import Boundaries, PeriodicBox
-from .lattice import lattice, particles_from_pressure
+from .lattice import lattice, lattice_count, particles_from_pressure
 
 NAME = "taylor-green"
 DESCRIPTION = "2D periodic inviscid Taylor-Green vortex: numerical dissipation, conservation"
 
+#: particles per side when neither taylor_green.n nor discretisation.dx is given
+N_DEFAULT = 50
+
 
 def resolve(cfg):
+    """Derived values: n and dx = L/n (from n or dx: :func:`.lattice.lattice_count`), c0 = 10 U,
+    t_end = 1 s (when unset)."""
     tg = cfg.taylor_green
-    n = tg.n
-    if cfg.discretisation.dx is not None:  # an explicit spacing wins over the particle count
-        n = max(int(round(tg.side / cfg.discretisation.dx)), 2)
+    n = lattice_count(cfg, tg.side, tg.n, "taylor_green.n", N_DEFAULT)
     upd = {"discretisation.dx": tg.side / n, "taylor_green.n": n}
     if cfg.fluid.c0 is None:
         upd["fluid.c0"] = 10.0 * tg.speed

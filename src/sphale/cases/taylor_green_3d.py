@@ -32,7 +32,7 @@ import numpy as np
 
 from ..boundaries.ghosts import Boundaries, PeriodicBox
 from ..config.schema import ConfigError
-from .lattice import lattice, particles_from_pressure
+from .lattice import lattice, lattice_count, particles_from_pressure
 from .taylor_green import kinetic_energy
 
 NAME = "taylor-green-3d"
@@ -40,15 +40,19 @@ DESCRIPTION = "3D periodic inviscid Taylor-Green vortex: early-time numerical di
 
 #: end time when neither the case file nor --set gives one [s]
 T_END_DEFAULT = 0.2
+#: particles per side when neither taylor_green.n nor discretisation.dx is given (16^3 = 4096)
+N_DEFAULT = 16
 
 
 def resolve(cfg):
-    """Derived values: dx = L / n, c0 = 10 U, t_end = 0.2 s (when unset)."""
+    """Derived values: n and dx = L/n (from n or dx: :func:`.lattice.lattice_count`), c0 = 10 U,
+    t_end = 0.2 s (when unset)."""
     if cfg.case.dim != 3:
         raise ConfigError(f"bad value for case.dim = {cfg.case.dim}: template 'taylor-green-3d' is "
                           "3D (set case.dim = 3)", "case.dim")
     tg = cfg.taylor_green
-    upd = {"discretisation.dx": tg.side / tg.n}
+    n = lattice_count(cfg, tg.side, tg.n, "taylor_green.n", N_DEFAULT)
+    upd = {"discretisation.dx": tg.side / n, "taylor_green.n": n}
     if cfg.fluid.c0 is None:
         upd["fluid.c0"] = 10.0 * tg.speed
     if cfg.time.t_end is None:

@@ -225,11 +225,14 @@ class JetSection(Section):
 class TaylorGreenSection(Section):
     speed: float = F(1.0, "m/s", "velocity amplitude", gt=0)
     side: float = F(1.0, "m", "side of the periodic square", gt=0)
-    n: int = F(50, "", "particles per side", ge=2)
+    n: Optional[int] = F(None, "", "particles per side; unset: side / discretisation.dx, or 50 "
+                         "(16 in 3D) when neither is given (both given: they must agree)", ge=2)
 
 
 class GreshoSection(Section):
-    n: int = F(50, "", "particles per side", ge=2)
+    n: Optional[int] = F(None, "", "particles per side of the unit box; unset: 1 / "
+                         "discretisation.dx, or 50 when neither is given (both given: they must "
+                         "agree)", ge=2)
 
 
 class RiemannProblemSection(Section):
@@ -238,7 +241,8 @@ class RiemannProblemSection(Section):
     rho_r: float = F(1000.0, "kg/m^3", "right density", gt=0)
     u_r: float = F(0.0, "m/s", "right velocity")
     length: float = F(1.0, "m", "tube length", gt=0)
-    n: int = F(200, "", "particles along the tube", ge=2)
+    n: Optional[int] = F(None, "", "particles along the tube; unset: length / discretisation.dx, "
+                         "or 200 when neither is given (both given: they must agree)", ge=2)
 
 
 class HydrostaticSection(Section):
@@ -251,9 +255,6 @@ class DamBreakSection(Section):
     column_height: float = F(0.6, "m", "water column height", gt=0)
     tank_width: float = F(3.22, "m", "tank width", gt=0)
     tank_height: float = F(1.8, "m", "tank height", gt=0)
-
-
-TEMPLATE_SECTIONS = ("jet", "taylor_green", "gresho", "riemann_problem", "hydrostatic", "dam_break")
 
 
 # ---------------------------------------------------------------------------
