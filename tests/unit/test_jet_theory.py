@@ -11,7 +11,7 @@ from sphale.cases.jet_theory import (
     x_over_b_of_s,
 )
 
-# CASES.md, case J
+# docs/cases.md, the jet's table
 TABLE_X = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0]
 TABLE_CP = [1.0, 0.975, 0.902, 0.782, 0.628, 0.461, 0.276, 0.148, 0.035, 0.007, 0.002]
 
@@ -59,10 +59,34 @@ def test_symmetry_and_monotonicity():
     assert np.all(np.diff(x_over_b_of_s(np.linspace(0.0, 0.99, 100))) > 0.0)
 
 
-def test_axis_law():
-    y = np.linspace(0.0, 4.0, 41)
-    np.testing.assert_array_equal(cp_axis(y), cp_plate(y))
+def test_axis_law_against_the_field():
+    """On the jet axis x = 0 the flow field itself follows y/B = (2/pi)(artanh s + arctan s),
+    Cp = 1 - s^2, with the flow going down (s = |v|/U); cp_axis gives the same Cp."""
+    s = np.linspace(0.0, 0.995, 60)
+    y = B * (2.0 / np.pi) * (np.arctanh(s) + np.arctan(s))  # the law, written out here
+    vx, vy, cp = flow_field(np.zeros_like(y), y, B, U)
+    np.testing.assert_allclose(cp, 1.0 - s**2, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(vy, -U * s, rtol=0, atol=1e-9)
+    assert np.abs(vx).max() < 1e-12
+    np.testing.assert_allclose(cp_axis(y / B), cp, rtol=0, atol=1e-10)
     assert cp_axis(3.0) == pytest.approx(0.0016, abs=1e-4)  # the inlet of case J: nearly uniform
+
+
+def test_flow_field_satisfies_the_hodograph_map():
+    """z(zeta) = (2B/pi)(artanh zeta + arctan zeta) = x + iy, zeta = (vx - i vy)/U from the field,
+    at points of the quarter x >= 0 on both sides of the diagonal and on the axis (flow_field
+    solves only y <= x and maps the rest by symmetry: this checks that map too)."""
+    x, y = _grid()
+    right = x >= 0.0
+    x = np.concatenate([x[right], np.zeros(30)])
+    y = np.concatenate([y[right], np.linspace(0.01 * B, 3 * B, 30)])
+    vx, vy, cp = flow_field(x, y, B, U)
+    zeta = (vx - 1j * vy) / U
+    z = (2.0 * B / np.pi) * (np.arctanh(zeta) + np.arctan(zeta))
+    np.testing.assert_allclose(z.real, x, rtol=0, atol=1e-9 * B)
+    np.testing.assert_allclose(z.imag, y, rtol=0, atol=1e-9 * B)
+    np.testing.assert_allclose(cp, 1.0 - np.abs(zeta) ** 2, rtol=0, atol=1e-12)  # Bernoulli
+    assert ((y > x) & (x > 0)).sum() > 100 and ((y < x) & (y > 0)).sum() > 100
 
 
 def test_scalar_in_scalar_out():

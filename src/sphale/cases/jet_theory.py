@@ -3,7 +3,7 @@ r"""Free-streamline theory of a plane jet impinging normally on a flat plate (ca
 A 2D jet of width :math:`B` and speed :math:`U` hits the infinite plate
 :math:`y = 0`. With :math:`s = q/U` the speed on the plate relative to
 :math:`U` and :math:`x` measured from the stagnation point (Michell 1890,
-Milne-Thomson; re-derived in CASES.md),
+Milne-Thomson; derived in docs/cases.md),
 
 .. math::
     \frac{|x|}{B} = \frac{2}{\pi}\left(\operatorname{artanh} s + \arctan s\right),
@@ -178,11 +178,6 @@ def plate_force_over_rho_u2_b(n_gauss=32):
 
 
 # ---------------------------------------------------------------------- the whole flow field
-def _z_of_zeta(zeta, b):
-    r""":math:`z(\zeta) = \frac{2B}{\pi}(\operatorname{artanh}\zeta + \arctan\zeta)`, the hodograph map."""
-    return (2.0 * b / np.pi) * (np.arctanh(zeta) + np.arctan(zeta))
-
-
 def inside(x, y, b, tol=0.0):
     r"""True where :math:`(x, y)`, :math:`y \ge 0`, lies in the theoretical flow.
 

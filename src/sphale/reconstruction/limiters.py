@@ -57,11 +57,10 @@ class LimiterId(IntEnum):
 # config name -> id; tests parametrise over this table, so a new limiter is tested automatically
 LIMITER_NAMES = {"minmod": 0, "vanleer": 1, "vanalbada": 2, "none": 3, "unlimited": 4}
 
-# plain ints, frozen into the compiled function
+# plain ints, frozen into the compiled function (NONE needs none: it is the fall-through 0)
 _MINMOD = int(LimiterId.MINMOD)
 _VANLEER = int(LimiterId.VANLEER)
 _VANALBADA = int(LimiterId.VANALBADA)
-_NONE = int(LimiterId.NONE)
 _UNLIMITED = int(LimiterId.UNLIMITED)
 
 
