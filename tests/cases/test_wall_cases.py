@@ -35,7 +35,7 @@ def test_hydrostatic_quick():
 
 @pytest.mark.slow
 def test_hydrostatic_issue_figures():
-    """CASES.md / issue 4: after 10 sqrt(H/g) at dx = H/30: p within 1 %, speed <= 0.01 sqrt(gH)."""
+    """docs/cases.md / issue 4: after 10 sqrt(H/g) at dx = H/30: p within 1 %, speed <= 0.01 sqrt(gH)."""
     s = _run("hydrostatic", {}).summary
     assert abs(s["p_mid_depth_ratio"] - 1.0) <= 0.01
     assert s["max_speed_over_sqrt_gh"] <= 0.01

@@ -342,7 +342,7 @@ def test_corrected_gradient_flux_equals_a_python_gather(name, overrides):
 
 
 def test_corrected_gradient_conservation_drift_is_bounded():
-    """The correction breaks the pair antisymmetry: mass and momentum drift (METHOD.md section 6).
+    """The correction breaks the pair antisymmetry: mass and momentum drift (docs/method.md, "Corrections").
 
     Measured on Taylor-Green (periodic, t = 0.6 s, motion + gradient corrections), relative
     mass drift and momentum drift over m0 U:

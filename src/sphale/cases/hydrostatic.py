@@ -1,4 +1,4 @@
-r"""Still water in a closed tank under gravity (CASES.md, hydrostatic tank).
+r"""Still water in a closed tank under gravity (docs/cases.md, hydrostatic tank).
 
 Reference: :math:`p = \rho_0 g (H - y)` (the Tait integral of dp/dy = -rho g differs by
 O(gH/c0^2)); the spurious speed over :math:`\sqrt{gH}` must stay small and the free

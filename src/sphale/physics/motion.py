@@ -1,4 +1,4 @@
-r"""Particle-motion correction of the transport velocity (METHOD.md section 6).
+r"""Particle-motion correction of the transport velocity (docs/method.md, "Corrections").
 
 .. math:: v_{0,i} = v_i + \delta v_{0,i},\qquad \delta v_{0,i} = \alpha\, c_0\, h_i\, b_i,
           \qquad b_i = \sum_j \omega_j \nabla_i W_{ij}

@@ -1,6 +1,7 @@
 """Numbered Riemann solvers: the config string maps to an int that compiled loops branch on.
 
-Functions are never passed into compiled loops (Numba caching, STYLE.md section 3.4);
+Functions are never passed into compiled loops (Numba may fail to cache a function that
+takes another function as an argument);
 a loop receives ``rs_id`` and calls :func:`sphale.riemann.riemann_solve`.
 """
 from enum import IntEnum
