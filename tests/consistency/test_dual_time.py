@@ -17,7 +17,12 @@ def test_conserves_mass_and_momentum_to_round_off(physical):
     s = _run({"time.max_steps": 40, "time.t_end": 10.0, "dual_time.physical": physical}).summary
     assert abs(s["mass_drift"]) < 1e-12
     assert abs(s["momentum_drift"]) < 1e-12
-    assert 1 <= s["pseudo_iterations_per_step"] <= 50
+    # every step reached tol = 1e-2, in a few iterations: measured 7.05 (BDF1) and 6.2 (BDF2)
+    # per step against max_iter = 50, so a smoother that stops converging fails here
+    assert s["dts_steps_not_converged"] == 0
+    assert 2 <= s["pseudo_iterations_per_step"] <= 12
+    if physical == "bdf2":  # BDF2 from the second step on (the first is BDF1), never reset
+        assert s["dts_bdf2_steps"] == 39
 
 
 def test_fixed_iterations_mode():
