@@ -18,9 +18,10 @@ def test_conserves_mass_and_momentum_to_round_off(physical):
     assert abs(s["mass_drift"]) < 1e-12
     assert abs(s["momentum_drift"]) < 1e-12
     # every step reached tol = 1e-2, in a few iterations: measured 7.05 (BDF1) and 6.2 (BDF2)
-    # per step against max_iter = 50, so a smoother that stops converging fails here
+    # per step against max_iter = 50 (k_pseudo 0.4 instead of 1: 10.1), so a smoother that
+    # converges much slower, or not at all, fails here
     assert s["dts_steps_not_converged"] == 0
-    assert 2 <= s["pseudo_iterations_per_step"] <= 12
+    assert 2 <= s["pseudo_iterations_per_step"] <= 10
     if physical == "bdf2":  # BDF2 from the second step on (the first is BDF1), never reset
         assert s["dts_bdf2_steps"] == 39
 
