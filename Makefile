@@ -6,9 +6,9 @@
 PYTHON   ?= python3.11
 VENV     ?= .venv
 CASE     ?= jet-plate
-# particle spacing of the jet (m), B/20 of its 0.03 m width: e_cp 0.0084, Cp(0) 0.987 in about
-# 4 minutes on one core. Passed only to jet-plate (the other cases take their resolution from their case
-# file, e.g. taylor_green.n), or to any case when given on the command line (make run DX=...)
+# particle spacing of the jet (m), B/20 of its 0.03 m width: e_cp 0.0084, Cp(0) 0.987 in
+# about 4 minutes on one core. Passed only to jet-plate (the other cases take their resolution
+# from their case file, e.g. taylor_green.n), or to any case when given on the command line
 DX       ?= 0.0015
 RUN_ARGS ?=
 OUT      ?= runs/$(CASE)
