@@ -137,6 +137,7 @@ class Solver:
             self.hapr = Hapr(cfg.refinement, self.dim, self.dx, self.h0, self.skin, self.kid, self.motion_id == 0,
                              (self.rho0, self.c0, self.gamma, self.p0))
         self.interp_misses = 0
+        self.guards_stale = True  # the interpolated fields no longer match the state
         self.nl = None
         self.work = None
         self.ranges = None
@@ -159,6 +160,7 @@ class Solver:
         state.counters["mass0"] = float(pa.real("m")[mat].sum())
         state.counters["momentum0"] = [float(v) for v in pa.real("mv")[:, mat].sum(axis=1)]
         state.counters["speed0"] = float(np.sqrt((pa.real("v")[:, mat] ** 2).sum(axis=0)).max(initial=0.0))
+        self.guards_stale = False  # the daughters start from interpolated fields (as after a step)
         return state
 
     def _check_zones(self, pa) -> None:
@@ -179,6 +181,7 @@ class Solver:
         """After loading a checkpoint: ghosts and neighbour list from the stored ``x_ref``."""
         self._update_primitives(state.particles)
         self._build(state.particles)
+        self.guards_stale = False  # a step ends with its guards and hybrids refreshed
 
     def rebuild(self, state: State) -> None:
         """New reference positions, outlets applied, cell-sorted order, ghosts, neighbour list."""
@@ -223,6 +226,8 @@ class Solver:
         self.work.buffer(self.blocks.n_rows, max(gradient_columns(self.dim), flux_columns(self.dim)))
         if self.hapr is not None:
             self.hapr.prepare(pa)
+            # new guards and new roles: their fields now; the hybrids already follow this state
+            self.interp_misses += self.hapr.refresh(pa, blend=False)
 
     def open_boundaries(self, state: State, rebuild_due: bool = True) -> bool:
         """Inlets, wall safety net and outlets, between steps. True when the particle set changed.
@@ -249,6 +254,17 @@ class Solver:
         if self.hapr is not None and (changed or rebuild_due):
             changed |= self.hapr.adapt(pa, c)  # (de-)refinement where the outlets act: before a rebuild
         return changed
+
+    def refresh_guards(self, pa) -> None:
+        """HAPR: guards, hybrids and dormant mothers from the other level, once per new state.
+
+        Called wherever the state changes (after a build, every stage combination, every
+        pseudo-iteration, the end of a step), so that the state a step starts from, which the
+        Runge-Kutta stages and BDF2 build on, already holds the blended hybrids.
+        """
+        if self.hapr is not None and self.guards_stale:
+            self.interp_misses += self.hapr.refresh(pa)
+            self.guards_stale = False
 
     def select_pairs(self, pa: ParticleArrays, dt: float) -> None:
         """The pairs that can interact during a step of length dt: the (half) Verlet list itself.
@@ -295,8 +311,7 @@ class Solver:
         3. Riemann fluxes (MUSCL pass 2).
         """
         wk = self.work
-        if self.hapr is not None:  # guards and hybrids follow the other level at every evaluation
-            self.interp_misses += self.hapr.refresh(pa)
+        self.refresh_guards(pa)
         self._sync_ghosts(pa)
         self.gradients(pa)
         if self.motion_corr:
@@ -326,6 +341,8 @@ class Solver:
                                     self.p0, self.eta, buf)
         _update_sph_ale_rates(pa.n_real, pa.kind, pa.w, pa.rho, pa.v0, self.gravity, bl.start, bl.off, bl.first,
                               buf, k["w"][s, 0], k["m"][s, 0], k["mv"][s], wk.m_in[s], k["x"][s])
+        if self.hapr is not None and self.hapr.hybrids.size:
+            k["w"][s, 0, self.hapr.hybrids] = 0.0  # hybrids keep their volume (refinement/hapr.py)
 
     # ------------------------------------------------------------------ stepping
     def stable_dt(self, state: State) -> float:
@@ -339,6 +356,7 @@ class Solver:
         """Stage or final state Psi0 + dt sum_l coefs[l] K_l, with its primitives."""
         wk = self.work
         y0, k = wk.y0, wk.k
+        self.guards_stale = True
         _combine(pa.n_real, y0["x"], y0["w"], y0["m"], y0["mv"], k["x"], k["w"], k["m"], k["mv"], coefs, n_k, dt,
                  pa.x, pa.w[None, :], pa.m[None, :], pa.mv, pa.kind, pa.rho, pa.v, pa.v0, pa.p, self.motion_id,
                  self.rho0, self.c0, self.gamma, self.p0)
@@ -353,9 +371,14 @@ class Solver:
 
     def step(self, state: State, dt: float) -> StepStatus:
         """One physical step: explicit Runge-Kutta, or dual time when ``time.integrator = "dts"``."""
-        if self.dual is not None:
-            return self.step_dual(state, dt)
-        return self.step_explicit(state, dt)
+        status = self.step_dual(state, dt) if self.dual is not None else self.step_explicit(state, dt)
+        if self.hapr is not None:  # the interpolation counts live in the state (resume)
+            c = state.counters
+            c["interpolations"] = c.get("interpolations", 0.0) + self.hapr.interpolations
+            c["interpolation_misses"] = c.get("interpolation_misses", 0.0) + self.interp_misses
+            self.hapr.interpolations = 0
+            self.interp_misses = 0
+        return status
 
     def step_dual(self, state: State, dt: float) -> StepStatus:
         """One implicit step by dual time (see :mod:`sphale.time.dual`)."""
@@ -368,6 +391,7 @@ class Solver:
         self._update_primitives(pa)
         self.pairs = self.nl  # positions move by up to dt |v|: the whole Verlet list
         n_inner, res, ok = self.dual.step(self, state, dt)
+        self.refresh_guards(pa)
         if self.bnd.inlets:
             state.counters["mass_in"] += self.dual.mass_increment(state, dt * float(self.work.m_in[0, : pa.n_real].sum()))
         state.t += dt
@@ -405,6 +429,7 @@ class Solver:
                 self._combine(pa, tab.a[s], s, dt)
             self.rates(pa, s)
         self._combine(pa, tab.b, tab.stages, dt)
+        self.refresh_guards(pa)
         if self.bnd.inlets:
             state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, :n].sum(axis=1))
         state.t += dt
@@ -464,7 +489,8 @@ class Solver:
             out.update(self.hapr.census(pa))
             out["refinements"] = int(c.get("refinements", 0.0))
             out["derefinements"] = int(c.get("derefinements", 0.0))
-            out["interpolation_misses"] = int(self.interp_misses)
+            out["interpolation_misses"] = int(c.get("interpolation_misses", 0.0))
+            out["interpolations"] = int(c.get("interpolations", 0.0))
         if self.dual is not None and state.step:
             out["pseudo_iterations_per_step"] = c.get("pseudo_iterations", 0.0) / state.step
             out["dts_steps_not_converged"] = int(c.get("dts_not_converged", 0.0))

@@ -26,7 +26,8 @@ def test_refinement_without_zone_is_the_single_resolution_run_bit_for_bit(case, 
     for k, v in _fields(plain).items():
         assert np.array_equal(v, ref.fields[k]), k
     assert plain.state.counters == {k: v for k, v in ref.state.counters.items()
-                                    if k not in ("refinements", "derefinements")}
+                                    if k not in ("refinements", "derefinements", "interpolations",
+                                                 "interpolation_misses")}
     for k in ("e_cp", "cp0", "cp_fluct", "kinetic_energy_ratio", "mass_drift"):
         if k in plain.summary:
             assert plain.summary[k] == ref.summary[k], k
@@ -53,7 +54,8 @@ def test_refined_jet_runs_with_roles_and_reports_them():
     assert s["n_particles_by_level"][1] > s["n_particles_by_level"][0] > 0
     assert s["n_guards"] > 0 and s["n_hybrids"] > 0 and s["n_dormant"] > 0
     assert s["n_particles"] == sum(s["n_particles_by_level"])
-    assert s["wall_crossings"] == 0 and s["interpolation_misses"] == 0
+    # a guard that drifted out of the other level's fluid (the free surface) keeps its fields: rare
+    assert s["wall_crossings"] == 0 and s["interpolation_misses"] <= 1e-3 * s["interpolations"]
     f = res.fields
     fluid = f["kind"] == FLUID
     assert f["x"][1][fluid].min() > 0.0  # nobody through the plate

@@ -194,9 +194,9 @@ def test_roles_follow_the_bands():
     lv, role, kind = pa.level[:n], pa.role[:n], pa.kind[:n]
     d = hp.distance(1, x)
     fine, coarse = lv == 1, lv == 0
-    assert np.all(role[fine & (d > 0)] == ROLE_GUARD)
-    assert np.all(role[fine & (d <= 0) & (d > -hp.hw * hp.reach[1])] == HYBRID)
-    assert np.all(role[fine & (d <= -hp.hw * hp.reach[1])] == SPH)
+    assert np.all(role[fine & (d > hp.hw * hp.reach[1])] == ROLE_GUARD)
+    assert np.all(role[fine & (d > 0) & (d <= hp.hw * hp.reach[1])] == HYBRID)
+    assert np.all(role[fine & (d <= 0)] == SPH)
     assert np.all(role[coarse & (d >= 0)] == SPH)
     assert np.all(role[coarse & (d < 0) & (d > -hp.gw * hp.reach[0])] == ROLE_GUARD)
     assert np.all(role[coarse & (d <= -hp.gw * hp.reach[0])] == ROLE_DORMANT)
@@ -206,10 +206,10 @@ def test_roles_follow_the_bands():
     solver.rates(pa, 0)
     np.testing.assert_allclose(pa.rho[:n], cfg.fluid.rho0, rtol=1e-12)
     assert np.abs(pa.v[:, :n]).max() < 1e-12
-    # the levels tile the water: the fine (material and hybrid) the zone, the coarse material the rest
-    inside_f = fine & ((role == SPH) | (role == HYBRID))
-    assert pa.w[:n][inside_f].sum() == pytest.approx(0.8 * 0.8, rel=1e-12)
+    # the material particles tile the water once: the fine the zone, the coarse the rest
+    assert pa.w[:n][fine & (role == SPH)].sum() == pytest.approx(0.8 * 0.8, rel=1e-12)
     assert pa.w[:n][coarse & (role == SPH)].sum() == pytest.approx(4.0 - 0.64, rel=1e-12)
+    assert pa.w[:n][solver.material(pa)].sum() == pytest.approx(4.0, rel=1e-12)
 
 
 def test_plain_apr_has_no_hybrids():

@@ -146,7 +146,7 @@ def apply_outlets(pa, bnd, counters) -> bool:
     gone &= pa.kind[:n] != INLET  # fluid, and the guards and dormant mothers of HAPR
     if not gone.any():
         return False
-    # the mass balance counts material particles only (HAPR guards carry no mass of the flow)
+    # the mass balance counts material particles only (HAPR: guards and hybrids carry none)
     out = gone & (pa.kind[:n] == FLUID) & (pa.role[:n] == SPH)
     counters["mass_out"] = counters.get("mass_out", 0.0) + float(pa.m[:n][out].sum())
     counters["n_removed"] = counters.get("n_removed", 0.0) + float(out.sum())

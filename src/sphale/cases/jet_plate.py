@@ -178,7 +178,8 @@ def init_case_state(state, solver):
 
 
 def _fluid_mass(pa):
-    """Mass of the material fluid (HAPR: role SPH, all levels; guards and hybrids carry none)."""
+    """Mass of the material fluid (HAPR: role SPH, all levels; guards, hybrids and dormant
+    mothers carry none of the flow's mass)."""
     return float(pa.m[: pa.n_real][material_mask(pa)].sum())
 
 

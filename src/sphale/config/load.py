@@ -272,17 +272,17 @@ def check_refinement(cfg: Config) -> None:
     zones = [Zone.from_section(z) for z in ref.zones]
     for i, z in enumerate(zones):
         lv = z.level
-        # the mothers' guards go gw R_{l-1} deep into the zone, the hybrids hw R_l
-        need = ref.guard_width * reach[lv - 1] + ref.hybrid_width * reach[lv]
+        # the mothers' guards go gw R_{l-1} deep into the zone, and its material core must remain
+        need = ref.guard_width * reach[lv - 1]
         if z.inner_size() <= need:
             raise ConfigError(f"bad value for refinement.zones.{i}: the zone is {2 * z.inner_size():.4g} m "
-                              f"across at its narrowest, too small for its guard and hybrid bands "
-                              f"({need:.4g} m deep: refinement.guard_width x {reach[lv - 1]:.4g} m + "
-                              f"refinement.hybrid_width x {reach[lv]:.4g} m); make it larger or dx smaller",
-                              f"refinement.zones.{i}")
+                              f"across at its narrowest, too small for the guard band of the level below "
+                              f"({need:.4g} m deep: refinement.guard_width x {reach[lv - 1]:.4g} m); make "
+                              "it larger or dx smaller", f"refinement.zones.{i}")
     for lv in range(2, ref.levels + 1):
-        margin = (ref.guard_width * reach[lv] + 0.5 * dx / 2 ** (lv - 1)
-                  + ref.hybrid_width * reach[lv - 1])
+        # the level-l creation band (hybrids, guards, half a spacing), inside the material core of l-1
+        margin = ((ref.hybrid_width + ref.guard_width) * reach[lv] + 0.5 * dx / 2 ** (lv - 1)
+                  + ref.guard_width * reach[lv - 1])
         i = nesting_violation(zones, lv, margin)
         if i is not None:
             raise ConfigError(f"bad value for refinement.zones.{i}: a level-{lv} zone must lie inside the "

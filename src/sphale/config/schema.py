@@ -226,9 +226,9 @@ class RefinementSection(Section):
                     "smoothing length h/2^l", ge=1, le=4)
     guard_width: float = F(1.0, "", "guard band width, in support radii of the level whose "
                            "supports it completes", ge=1.0)
-    hybrid_width: float = F(1.0, "", "width of the band just inside a zone where daughters are "
-                            "hybrids, in support radii of the fine level (0: plain APR, guards "
-                            "only)", ge=0)
+    hybrid_width: float = F(1.0, "", "width of the band just outside a zone where daughters are "
+                            "hybrids (their own SPH update blended with the interpolated fields), in "
+                            "support radii of the fine level (0: plain APR, guards only)", ge=0)
     interpolation: Literal["mls", "shepard"] = F(
         "mls", "", "guard fields from the other level: first-order moving least squares (Shepard "
                    "where its moment matrix is ill-conditioned) or Shepard")

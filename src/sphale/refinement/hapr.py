@@ -53,28 +53,36 @@ from .zones import Zone, level_distance
 
 @pnjit
 def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, p, lagrangian,
-                        rho0, c0, gamma, p0, misses):
+                        rho0, c0, gamma, p0, blend, misses):
     """Write the interpolated fields into the targets: guards and dormant mothers take them,
     hybrids blend them with their own state (weight chi on their own); m, mv, p and v0 follow.
 
     A target with no donor in reach (status 2) keeps its fields; misses[k] = 1 marks it.
+    ``blend=False`` leaves the hybrids as they are (blending twice the same state is not a
+    no-op: chi^2 instead of chi).
     """
     dim = v.shape[0]
     for k in prange(targets.shape[0]):
         i = targets[k]
+        if not blend and chi[k] > 0.0:
+            misses[k] = 0
+            continue
         if status[k] == 2:
             misses[k] = 1
             continue
         misses[k] = 0
         c = chi[k]
-        rho[i] = c * rho[i] + (1.0 - c) * rho_i[k]
+        m[i] = w[i] * (c * rho[i] + (1.0 - c) * rho_i[k])
         for a in range(dim):
-            v[a, i] = c * v[a, i] + (1.0 - c) * v_i[a, k]
-        p[i] = tait_p(rho[i], rho0, c0, gamma, p0)
-        m[i] = w[i] * rho[i]
+            mv[a, i] = m[i] * (c * v[a, i] + (1.0 - c) * v_i[a, k])
+        # the primitives from the conserved variables as primitives_of computes them, so that
+        # recomputing them (a resumed run does) changes no bit
+        rho[i] = m[i] / w[i]
+        inv_m = 1.0 / m[i]
         for a in range(dim):
-            mv[a, i] = m[i] * v[a, i]
+            v[a, i] = mv[a, i] * inv_m
             v0[a, i] = v[a, i] if lagrangian else 0.0
+        p[i] = tait_p(rho[i], rho0, c0, gamma, p0)
 
 
 class Group:
@@ -119,6 +127,8 @@ class Hapr:
         self.rho0, self.c0, self.gamma, self.p0 = fluid
         self.groups: list[Group] = []
         self._h_const = None
+        self.interpolations = 0  # target evaluations (the misses' denominator)
+        self.hybrids = np.zeros(0, np.int64)
         self.skin_max = skin
 
     # ------------------------------------------------------------------ geometry
@@ -127,8 +137,9 @@ class Hapr:
         return level_distance(self.zones, level, x)
 
     def creation_width(self, level):
-        """C_l = {d_l < this}: the fine guard band, plus half a coarse spacing (module doc)."""
-        return self.gw * self.reach[level] + 0.5 * self.dx[level - 1]
+        """C_l = {d_l < this}: the hybrid and guard bands of the fine level, plus half a coarse
+        spacing (zones module doc)."""
+        return (self.hw + self.gw) * self.reach[level] + 0.5 * self.dx[level - 1]
 
     def zone_outside(self, lo, hi):
         """The index of the first zone that misses the box [lo, hi] (the flow's extent), or None."""
@@ -159,11 +170,11 @@ class Hapr:
                 continue
             r = np.zeros(sel.size, dtype=np.int8)
             xs = x[:, sel]
-            if l >= 1:
+            if l >= 1:  # daughters outside Z_l: hybrids next to it, guards beyond
                 d = self.distance(l, xs)
                 r[d > 0.0] = ROLE_GUARD
                 if self.hw > 0.0:
-                    r[(d <= 0.0) & (d > -self.hw * self.reach[l])] = HYBRID
+                    r[(d > 0.0) & (d <= self.hw * self.reach[l])] = HYBRID
             if l < self.top:
                 d_up = self.distance(l + 1, xs)
                 inside = (d_up < 0.0) & (r == SPH)
@@ -288,6 +299,9 @@ class Hapr:
         kind = pa.kind[:n]
         role = pa.role[:n]
         self.groups = []
+        # hybrids keep the volume they had as guards (the daughters' w_m / 2^d): their density is
+        # blended with the other level's, so their own volume rate would drift without restoring force
+        self.hybrids = np.flatnonzero((kind == FLUID) & (role == HYBRID)).astype(np.int64)
         for l in range(self.top + 1):
             on_l = lv == l
             hybrid = on_l & (kind == FLUID) & (role == HYBRID)
@@ -303,10 +317,13 @@ class Hapr:
                     continue
                 chi = np.zeros(targets.size)
                 hyb = role[targets] == HYBRID
-                if hyb.any():
+                if hyb.any():  # own SPH share: 1 at the interface, 0 at the band's outer edge
                     d = self.distance(l, pa.x_ref[:, targets[hyb]])
-                    chi[hyb] = np.clip(-d / (self.hw * self.reach[l]), 0.0, 1.0)
-                donors = np.flatnonzero((lv == ld) & (kind == FLUID)).astype(np.int64)
+                    chi[hyb] = np.clip(1.0 - d / (self.hw * self.reach[l]), 0.0, 1.0)
+                # donors: the other level's material particles only (never its hybrids or guards: a
+                # guard fed by interpolated particles closes an interpolation loop, which amplified
+                # noise until it blew up where the flow leaves a zone)
+                donors = np.flatnonzero((lv == ld) & (kind == FLUID) & (role == SPH)).astype(np.int64)
                 # the coarser of the two levels' kernels: a coarse guard gathers the fine donors of
                 # a coarse support (4x more than a fine one: a smoother, less noisy interpolation)
                 hc = self.h[min(l, ld)]
@@ -315,9 +332,16 @@ class Hapr:
                 g.v = np.empty((self.dim, targets.size))
                 self.groups.append(g)
 
-    def refresh(self, pa) -> int:
-        """Interpolate the targets' fields at the current positions; returns the misses."""
+    def refresh(self, pa, blend=True) -> int:
+        """Interpolate the targets' fields at the current positions; returns the misses (targets
+        with no donor in reach, which keep their fields) and counts the interpolations.
+
+        ``blend=False`` (after a neighbour build, whose state the hybrids already follow):
+        guards and dormant mothers only, not counted.
+        """
         misses = 0
+        if blend:
+            self.interpolations += sum(g.targets.size for g in self.groups)
         if self._h_const is None or self._h_const[0].size < pa.capacity:
             self._h_const = [np.full(pa.capacity, hl) for hl in self.h]
         for g in self.groups:
@@ -326,7 +350,7 @@ class Hapr:
                         self.cond_min, g.rho, g.v, g.status)
             _apply_interpolated(g.targets, g.chi, g.rho, g.v, g.status, pa.w, pa.m, pa.mv, pa.rho,
                                 pa.v, pa.v0, pa.p, self.lagrangian, self.rho0, self.c0, self.gamma, self.p0,
-                                g.misses)
+                                blend, g.misses)
             misses += int(g.misses.sum())
         return misses
 

@@ -179,6 +179,7 @@ class DualTime:
 
         def sweep(mode):
             k = wk.k
+            solver.guards_stale = solver.guards_stale or mode != 0  # HAPR: the state changed
             _pseudo_step(n, mode, pa.kind, pa.h, solver.c0, self.k_pseudo, dt, have_prev, pa.x, pa.w[None, :],
                          pa.m[None, :], pa.mv, wk.y0["x"], wk.y0["w"], wk.y0["m"], wk.y0["mv"], y_nm1["x"],
                          y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"], k["mv"], pa.rho, pa.v,
