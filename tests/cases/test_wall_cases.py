@@ -1,4 +1,6 @@
 """Walls, inlet and outlet on whole runs: closed tanks, the hydrostatic tank, the jet."""
+import math
+
 import numpy as np
 import pytest
 
@@ -55,12 +57,51 @@ def test_jet_quick_mass_balance_and_plate():
     assert res.fields["x"][1][res.fields["kind"] == FLUID].min() > 0.0
 
 
-def test_oblique_jet_runs():
-    s = _run("jet-plate", {"discretisation.dx": 0.003, "time.t_end": 0.03, "jet.average_from": 0.02,
-                           "jet.angle": 30.0}).summary
+@pytest.fixture(scope="module")
+def oblique_b10():
+    """B/10 jet at 30 degrees, averaged over [10, 18] B/U (about 15 s)."""
+    return _run("jet-plate", {"discretisation.dx": 0.003, "time.t_end": 0.054, "jet.angle": 30.0}).summary
+
+
+def test_oblique_jet_plate_force_is_the_momentum_balance(oblique_b10):
+    """The plate takes the jet's normal momentum flux, rho U^2 B cos 30: measured 1.0006 x (the
+    probes' integral of Cp, force_ratio, gives 0.906 x: docs/validation.md, oblique jet)."""
+    s = oblique_b10
     assert abs(s["mass_balance"]) < 1e-9
     assert s["wall_crossings"] == 0
     assert "e_cp" not in s
+    assert abs(s["plate_force_n"] / math.cos(math.radians(30.0)) - 1.0) < 0.02
+
+
+@pytest.mark.xfail(strict=True, reason="the wall pairs limit the MUSCL velocity per Cartesian component, which "
+                   "on a rotated plate breaks the mirror symmetry of the pairs (i, ghost of j) and (j, ghost "
+                   "of i): measured 0.034 rho U^2 B; 1e-17 with a rotation-invariant reconstruction "
+                   "(docs/validation.md, oblique jet)")
+def test_free_slip_oblique_plate_takes_no_tangential_force(oblique_b10):
+    assert abs(oblique_b10["plate_force_t"]) < 1e-6
+
+
+def test_plate_load_sampling_leaves_the_run_unchanged():
+    """The plate load is computed on private copies (ghosts, gradients): sampling from t = 0
+    (the soft start's column on the plate: wall pairs from the first step) gives the same
+    particles, bit for bit, as not sampling at all."""
+    over = {"discretisation.dx": 0.003, "jet.angle": 30.0, "time.t_end": 0.003}
+    a = _run("jet-plate", {**over, "jet.average_from": 0.0})
+    b = _run("jet-plate", {**over, "jet.average_from": 1.0})
+    assert a.summary["n_samples"] > 100 and b.summary["n_samples"] == 0
+    assert "plate_force_n" in a.summary and "plate_force_n" not in b.summary
+    for k in ("x", "v", "p", "rho", "w", "m", "mv", "gid"):
+        np.testing.assert_array_equal(a.fields[k], b.fields[k])
+
+
+@pytest.mark.slow
+def test_oblique_jet_plate_force_b20():
+    """Issue 11: the normal force on the 30-degree plate within 1.5 % of rho U^2 B cos 30 at
+    dx = B/20 over [10, 30] B/U (measured 1.0016 x; about 3 min on 1 thread)."""
+    s = _run("jet-plate", {"discretisation.dx": 0.0015, "jet.angle": 30.0}).summary
+    assert abs(s["mass_balance"]) < 1e-12
+    assert s["wall_crossings"] == 0
+    assert abs(s["plate_force_n"] / math.cos(math.radians(30.0)) - 1.0) <= 0.015
 
 
 def test_jet_starts_from_the_free_streamline_field():

@@ -7,12 +7,20 @@ the plate (kernel-Shepard of the fluid pressure), binned and time-averaged from
 ``jet.average_from``; the time-mean Cp is compared with the free-streamline
 theory of :mod:`sphale.cases.jet_theory` (Michell 1890, Milne-Thomson).
 
-Metrics (CASES.md): e_cp, cp_fluct, force_ratio, cp0, mass_balance, disorder.
+Metrics (CASES.md): e_cp, cp_fluct, force_ratio, cp0, mass_balance, disorder; and the
+plate's load itself, over rho U^2 B: ``plate_force_n`` (into the plate; the momentum balance
+gives cos(angle)) and ``plate_force_t`` (along the plate's tangent (cos, sin)(angle); zero on
+a free-slip wall), the momentum that the wall pairs take from the fluid (:func:`plate_load`).
+``force_ratio`` integrates instead the pressure of the fluid particles sampled at the probes;
+the two differ by the wall pairs' acoustic term rho c (u_L - u_R) / 2, which the probes do not
+see: 0.5 % of the load on the normal jet at B/20, 5 % on the 30-degree plate
+(docs/validation.md, oblique jet).
 """
 from __future__ import annotations
 
 import csv
 import math
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -21,8 +29,13 @@ from ..boundaries.ghosts import Boundaries, segment_wall
 from ..boundaries.inlet_outlet import InletBox
 from ..boundaries.sampling import shepard_at
 from ..config.schema import ConfigError
+from .._numba import njit
+from ..fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, _restrict_correction,
+                              _update_sph_ale_rates, flux_columns)
 from ..kernels import KAPPA
-from ..particles.arrays import FLUID, INLET
+from ..neighbours import NeighbourList, plan_blocks
+from ..particles.arrays import FLUID, GHOST_WALL, INLET
+from ..solver import FULL_SUPPORT
 from . import jet_theory
 from .lattice import lattice, particles_from_pressure
 
@@ -31,6 +44,9 @@ DESCRIPTION = "2D jet impinging on a flat plate vs free-streamline theory (the t
 
 #: impulsive start (ramp_time = 0): the pre-filled free jet stops this far above the plate (in B)
 PREFILL_GAP = 1.0
+#: the plate load is sampled every this many steps (each sample costs a gradient pass); measured on
+#: the oblique jet at B/10 over [10, 30] B/U, the mean moves by 1e-4 of the load against every step
+PLATE_LOAD_EVERY = 4
 
 
 def resolve(cfg):
@@ -149,7 +165,8 @@ def init_case_state(state, solver):
     s, _ = _probes(solver.cfg)
     z = np.zeros
     return {"cp_sum": z(s.size), "cp_sq": z(s.size), "n_samples": z(1), "force": z(2), "disorder": z(2),
-            "window": z(4)}  # window: t, fluid mass, mass_in, mass_out at the start of averaging
+            "window": z(4),  # window: t, fluid mass, mass_in, mass_out at the start of averaging
+            "plate": z(4)}  # plate load: samples, sum F_n, sum F_n^2, sum F_t (over rho U^2 B)
 
 
 def _fluid_mass(pa):
@@ -169,6 +186,87 @@ def sample_cp(state, solver):
     p, _ = shepard_at(probes, pa.x, pa.w, pa.p, pa.h, cand, solver.kid)
     q = 0.5 * cfg.fluid.rho0 * cfg.jet.speed**2
     return np.nan_to_num((p - cfg.fluid.p0) / q, nan=0.0)
+
+
+# ---------------------------------------------------------------------- plate load
+@njit
+def _wall_entries(ptr, idx, kind, n_real, out_ptr, out_idx):
+    """The (fluid i, wall ghost j) entries of a half list (a real-ghost pair is in the real's row)."""
+    c = 0
+    for i in range(n_real):
+        out_ptr[i] = c
+        if kind[i] != FLUID:
+            continue
+        for k in range(ptr[i], ptr[i + 1]):
+            j = idx[k]
+            if j >= n_real and kind[j] == GHOST_WALL:
+                out_idx[c] = j
+                c += 1
+    out_ptr[n_real] = c
+    return c
+
+
+#: per solver: its neighbour list, the wall sub-list and its blocks, a private Work
+_SCRATCH = weakref.WeakKeyDictionary()
+
+
+def plate_load(state, solver):
+    """Force of the plate on the fluid (vector, N per unit span) at the current state.
+
+    The momentum rate that the fluid-wall pairs give the fluid: the solver's own flux loop
+    (the one :meth:`~sphale.solver.Solver.rates` chooses) over the (fluid, wall ghost)
+    entries of its neighbour list, with the ghosts and the MUSCL gradients of this state.
+    By Newton's third law its opposite is the force on the plate. A wall pair carries no
+    mass flux, so its momentum flux is p* grad W alone and the transport velocity (the
+    stages' wall guard) does not enter. The fluid, its ghosts and the solver's work arrays
+    are left as they were (the gradients go to a private Work, the ghosts are restored):
+    sampling does not change the run (tests/cases/test_wall_cases.py).
+    """
+    pa = state.particles
+    n, ng = pa.n_real, pa.n_ghost
+    nl = solver.pairs
+    sc = _SCRATCH.get(solver)
+    if sc is None or sc["nl"] is not nl:
+        ptr = np.empty(n + 1, dtype=nl.ptr.dtype)
+        idx = np.empty(int(nl.ptr[n]), dtype=nl.idx.dtype)
+        m = _wall_entries(nl.ptr, nl.idx, pa.kind, n, ptr, idx)
+        sub = NeighbourList(ptr, idx[:m].copy(), n, nl.n_total, nl.skin, True)
+        sc = {"nl": nl, "sub": sub, "blocks": plan_blocks(sub), "work": (sc or {}).get("work")}
+        _SCRATCH[solver] = sc
+    if sc["work"] is None or sc["work"].shepard.size < pa.capacity:
+        sc["work"] = type(solver.work).allocate(solver.dim, pa.capacity, 1)
+    sub, bl, wk = sc["sub"], sc["blocks"], sc["work"]
+    if sub.n_pairs == 0:
+        return np.zeros(solver.dim)
+    # the ghosts of this state (they hold the last stage's until the next step syncs them)
+    g = slice(n, n + ng)
+    ghost_fields = (pa.x, pa.v, pa.v0, pa.w, pa.rho, pa.p, pa.h)
+    saved = [a[..., g].copy() for a in ghost_fields]
+    own = solver.work
+    solver.work = wk
+    try:
+        solver._sync_ghosts(pa)
+        solver.gradients(pa)
+        if solver.grad_corr:
+            _restrict_correction(n, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
+        buf = wk.buffer(bl.n_rows, flux_columns(solver.dim))
+        if solver.batched:
+            _interact_sph_ale_batched(n, solver.kid, solver.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v,
+                                      pa.v0, pa.kind, wk.grad_rho, wk.grad_v, sub.ptr, sub.idx, bl.start, bl.off,
+                                      solver.rho0, solver.c0, solver.p0, solver.eta, buf)
+        else:
+            _interact_sph_ale_pairs(n, solver.kid, solver.rs_id, solver.lim_id, solver.grad_corr, KAPPA, pa.x,
+                                    pa.h, pa.w, pa.rho, pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b,
+                                    wk.shepard_nb, sub.ptr, sub.idx, bl.start, bl.off, solver.rho0, solver.c0,
+                                    solver.gamma, solver.p0, solver.eta, buf)
+        k = wk.k
+        _update_sph_ale_rates(n, pa.kind, pa.w, pa.rho, pa.v0, np.zeros(solver.dim), bl.start, bl.off, bl.first,
+                              buf, k["w"][0, 0], k["m"][0, 0], k["mv"][0], wk.m_in[0], k["x"][0])
+    finally:
+        solver.work = own
+        for a, old in zip(ghost_fields, saved):
+            a[..., g] = old
+    return k["mv"][0][:, :n].sum(axis=1)
 
 
 def on_step(state, solver):
@@ -194,6 +292,14 @@ def on_step(state, solver):
     if full.any():
         hb = pa.h[:n][full] * np.sqrt((wk.b[:, :n][:, full] ** 2).sum(axis=0))
         cs["disorder"] += (float(hb.mean()), 1.0)
+    # the plate load, normal (into the plate) and tangential (along +tangent) components,
+    # every PLATE_LOAD_EVERY steps (it costs a gradient pass)
+    if state.step % PLATE_LOAD_EVERY == 0:
+        _, u, _, _, tangent, normal, _, _, _ = _geometry(cfg)
+        f = plate_load(state, solver) / (cfg.fluid.rho0 * u * u * cfg.jet.width)
+        fn, ft = float(normal @ f), -float(tangent @ f)
+        plate = cs.setdefault("plate", np.zeros(4))  # absent from a checkpoint of an older version
+        plate += (1.0, fn, fn * fn, ft)
 
 
 def _profile(state, solver):
@@ -232,6 +338,11 @@ def summary(state, solver):
         "disorder": float(cs["disorder"][0] / cs["disorder"][1]) if cs["disorder"][1] else None,
         "average_window_s": [float(t0), float(state.t)],
     })
+    plate = cs.get("plate")
+    if plate is not None and plate[0] > 0:
+        pn = plate[1] / plate[0]
+        out.update({"plate_force_n": float(pn), "plate_force_t": float(plate[3] / plate[0]),
+                    "plate_force_fluct": float(np.sqrt(max(plate[2] / plate[0] - pn**2, 0.0)))})
     if cfg.jet.angle == 0:
         out["e_cp"] = float(np.sqrt(np.mean((mean[near] - theory[near]) ** 2)))
     return out
