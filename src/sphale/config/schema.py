@@ -904,10 +904,10 @@ def defaults_toml() -> str:
                     # an array of tables inside the section: a commented example table
                     out.append(f"# {fname}: {finfo.description}")
                     out.append(f"# [[{name}.{fname}]]")
-                    for k, v in _EXAMPLE.get(f"{name}.{fname}", {}).items():
-                        out.append(f"# {k} = {_toml_value(v)}")
+                    example = _EXAMPLE.get(f"{name}.{fname}", {})
                     for k, fi in sub.model_fields.items():
-                        out.append(f"#   {k}: {_field_comment(fi)}")
+                        out.append(f"# {k}: {_field_comment(fi)}")
+                        out.append(f"# {k} = {_toml_value(example[k]) if k in example else '(unset)'}")
                     continue
                 out.append(f"# {fname}: {_field_comment(finfo)}")
                 if finfo.is_required():
