@@ -7,7 +7,8 @@ subprocess (``python -m sphale.bench --worker SPEC``) so that its peak memory is
   2 threads (``numba.set_num_threads`` inside the worker, thread counts interleaved round by
   round so that a change of machine load hits both): one residual evaluation
   (``Solver.rates``: ghosts, gradients, fluxes) and one full RK3 step, median of the rounds;
-* ``jet-plate`` (N-RK3) to ``t_end = 30 B/U`` at ``dx = B/30`` (``--jet-n``), 2 threads:
+* ``jet-plate`` (N-RK3) to ``t_end = 30 B/U`` at ``dx = B/30`` (``--jet-n``), 2 threads, then the
+  same jet refined (HAPR, level 1 below 1.7 B: ``jet-plate-hapr``):
   time to solution.
 
 Records (JSON list, one per case, size and thread count)::
@@ -218,9 +219,12 @@ def _worker_jet(spec: dict) -> list[dict]:
 
     threads = min(spec["threads"], numba.config.NUMBA_NUM_THREADS)
     b = 0.03
-    cfg = sph.load_case("jet-plate", {"jet.width": b, "discretisation.dx": b / spec["b_over_dx"],
-                                      "output.vtk": False, **({"time.max_steps": spec["max_steps"]}
-                                                             if spec.get("max_steps") else {})})
+    over = {"jet.width": b, "discretisation.dx": b / spec["b_over_dx"], "output.vtk": False}
+    if spec.get("max_steps"):
+        over["time.max_steps"] = spec["max_steps"]
+    if spec.get("refine_below"):  # HAPR: level 1 below refine_below x B (the thesis' RH at 1.7)
+        over["jet.refine_below"] = spec["refine_below"] * b
+    cfg = sph.load_case("jet-plate", over)
     u = float(cfg.jet.speed)
     cfg = cfg.with_updates({"time.t_end": spec["t_end_b_over_u"] * b / u})
     warm = cfg.with_updates({"time.max_steps": 2})
@@ -232,15 +236,20 @@ def _worker_jet(spec: dict) -> list[dict]:
     rss = _rss_mb()
     steps = int(s["steps"])
     wall = float(s["wall_seconds"])
-    return [{
-        "case": "jet-plate/time-to-solution", "dim": 2, "integrator": cfg.time.integrator,
+    rec = {
+        "case": "jet-plate-hapr/time-to-solution" if spec.get("refine_below") else "jet-plate/time-to-solution",
+        "dim": 2, "integrator": cfg.time.integrator,
         "n_particles": int(s["n_particles"]), "threads": threads, "steps": steps, "wall_seconds": wall,
         "particle_steps_per_s": float(s["particle_steps_per_s"]), "pair_interactions_per_s": float("nan"),
         "peak_rss_mb": rss, "bytes_per_particle": (rss - rss0) * 2**20 / max(int(s["n_particles"]), 1),
         "b_over_dx": spec["b_over_dx"], "t_end": float(cfg.time.t_end), "t_reached": float(s["t"]),
         "status": s.get("status"), "load_average": [load0, _load()], "threading_layer": _layer(),
         "e_cp": s.get("e_cp"), "mass_balance": s.get("mass_balance"),
-    }]
+    }
+    for k in ("n_particles_by_level", "n_guards", "n_hybrids", "n_dormant"):
+        if k in s:
+            rec[k] = s[k]
+    return [rec]
 
 
 def _run_worker(spec: dict) -> list[dict]:
@@ -336,6 +345,10 @@ def main(args) -> int:
         print(f"  jet-plate dx = B/{b_over_dx:g} to {t_end:g} B/U ...", file=sys.stderr, flush=True)
         records += _run_worker({"kind": "jet", "b_over_dx": b_over_dx, "t_end_b_over_u": t_end,
                                 "threads": max(threads), "max_steps": jet[2]})
+        print(f"  jet-plate HAPR dx = B/{b_over_dx:g} -> B/{2 * b_over_dx:g} below 1.7 B ...", file=sys.stderr,
+              flush=True)
+        records += _run_worker({"kind": "jet", "b_over_dx": b_over_dx, "t_end_b_over_u": t_end,
+                                "threads": max(threads), "max_steps": jet[2], "refine_below": 1.7})
     print(_table(records))
     for line in _speedups(records):
         print(line)
