@@ -255,7 +255,7 @@ class Solver:
             changed |= self.hapr.adapt(pa, c)  # (de-)refinement where the outlets act: before a rebuild
         return changed
 
-    def refresh_guards(self, pa) -> None:
+    def refresh_guards(self, pa, end_of_step=False) -> None:
         """HAPR: guards, hybrids and dormant mothers from the other level, once per new state.
 
         Called wherever the state changes (after a build, every stage combination, every
@@ -263,7 +263,7 @@ class Solver:
         Runge-Kutta stages and BDF2 build on, already holds the blended hybrids.
         """
         if self.hapr is not None and self.guards_stale:
-            self.interp_misses += self.hapr.refresh(pa)
+            self.interp_misses += self.hapr.refresh(pa, dormant=end_of_step)
             self.guards_stale = False
 
     def select_pairs(self, pa: ParticleArrays, dt: float) -> None:
@@ -391,7 +391,8 @@ class Solver:
         self._update_primitives(pa)
         self.pairs = self.nl  # positions move by up to dt |v|: the whole Verlet list
         n_inner, res, ok = self.dual.step(self, state, dt)
-        self.refresh_guards(pa)
+        self.guards_stale = True  # the dormant mothers, once a step
+        self.refresh_guards(pa, end_of_step=True)
         if self.bnd.inlets:
             state.counters["mass_in"] += self.dual.mass_increment(state, dt * float(self.work.m_in[0, : pa.n_real].sum()))
         state.t += dt
@@ -429,7 +430,7 @@ class Solver:
                 self._combine(pa, tab.a[s], s, dt)
             self.rates(pa, s)
         self._combine(pa, tab.b, tab.stages, dt)
-        self.refresh_guards(pa)
+        self.refresh_guards(pa, end_of_step=True)
         if self.bnd.inlets:
             state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, :n].sum(axis=1))
         state.t += dt

@@ -88,9 +88,10 @@ def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, 
 class Group:
     """Targets of one level interpolated from one donor level, with their gather list."""
 
-    def __init__(self, targets, chi, ptr, idx, h_kernel):
+    def __init__(self, targets, chi, ptr, idx, h_kernel, dormant=False):
         self.targets = targets
         self.h_kernel = h_kernel
+        self.dormant = dormant  # refreshed once a step (they move with it), not at every stage
         self.chi = chi
         self.ptr = ptr
         self.idx = idx
@@ -311,7 +312,9 @@ class Hapr:
                 sel = np.flatnonzero(guard)
                 outside[sel] = self.distance(l, pa.x_ref[:, sel]) > 0.0
             # daughters outside Z_l and hybrids: from level l-1; mothers inside Z_{l+1}: from l+1
-            for ld, tsel in ((l - 1, hybrid | (guard & outside)), (l + 1, (guard & ~outside) | (on_l & (kind == DORMANT)))):
+            dormant = on_l & (kind == DORMANT)
+            for ld, tsel, dor in ((l - 1, hybrid | (guard & outside), False), (l + 1, guard & ~outside, False),
+                                  (l + 1, dormant, True)):
                 targets = np.flatnonzero(tsel).astype(np.int64)
                 if targets.size == 0 or not 0 <= ld <= self.top:
                     continue
@@ -325,26 +328,31 @@ class Hapr:
                 # noise until it blew up where the flow leaves a zone)
                 donors = np.flatnonzero((lv == ld) & (kind == FLUID) & (role == SPH)).astype(np.int64)
                 # the coarser of the two levels' kernels: a coarse guard gathers the fine donors of
-                # a coarse support (4x more than a fine one: a smoother, less noisy interpolation)
-                hc = self.h[min(l, ld)]
+                # a coarse support (4x more than a fine one: a smoother, less noisy interpolation);
+                # dormant mothers, which only need to follow the flow, the donors' own (4x cheaper)
+                hc = self.h[ld] if dor else self.h[min(l, ld)]
                 ptr, idx = cross_neighbours(pa.x, targets, donors, KAPPA * hc + self.skin_max)
-                g = Group(targets, chi, ptr, idx, hc)
+                g = Group(targets, chi, ptr, idx, hc, dor)
                 g.v = np.empty((self.dim, targets.size))
                 self.groups.append(g)
 
-    def refresh(self, pa, blend=True) -> int:
+    def refresh(self, pa, blend=True, dormant=True) -> int:
         """Interpolate the targets' fields at the current positions; returns the misses (targets
         with no donor in reach, which keep their fields) and counts the interpolations.
 
         ``blend=False`` (after a neighbour build, whose state the hybrids already follow):
-        guards and dormant mothers only, not counted.
+        guards and dormant mothers only, not counted. ``dormant=False`` (a Runge-Kutta stage, a
+        pseudo-iteration): not the dormant mothers, which take part in no loop and need the
+        fine velocity once a step only (measured: 45 % of the step in interpolation otherwise).
         """
         misses = 0
-        if blend:
-            self.interpolations += sum(g.targets.size for g in self.groups)
         if self._h_const is None or self._h_const[0].size < pa.capacity:
             self._h_const = [np.full(pa.capacity, hl) for hl in self.h]
         for g in self.groups:
+            if g.dormant and not dormant:
+                continue
+            if blend:
+                self.interpolations += g.targets.size
             h_k = self._h_const[self.h.index(g.h_kernel)]  # every donor weighted with the group's kernel
             interpolate(self.method, self.kid, g.targets, g.ptr, g.idx, pa.x, pa.w, pa.rho, pa.v, h_k,
                         self.cond_min, g.rho, g.v, g.status)
