@@ -74,7 +74,7 @@ def measure(n_side, threads, rounds, case="taylor-green"):
     dt = s.stable_dt(st)
     s.step(st, dt)
     s._update_primitives(pa)
-    s.select_pairs(pa, dt)
+    s.select_pairs(pa)
     n, cap, dim = pa.n_real, pa.capacity, pa.dim
     n_int = count_interactions(s.pairs, pa.x, pa.h, KAPPA)
     full = full_list(s.pairs)

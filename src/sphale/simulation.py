@@ -6,7 +6,7 @@ It drives a solver through this contract (``sphale.solver``)::
     state = solver.initial_state()        # State(particles, t, step, case_state, counters)
     solver.prepare(state)                 # after loading a checkpoint
     dt = solver.stable_dt(state)
-    status = solver.step(state, dt)       # StepStatus(ok, dt, n_inner, residual, message)
+    status = solver.step(state, dt)       # StepStatus(ok, dt, n_inner, message)
     solver.diagnose(state) -> str | None  # None if healthy
     solver.summary(state) -> dict
     solver.write_case_outputs(state, out_dir)

@@ -53,7 +53,6 @@ class StepStatus:
     ok: bool
     dt: float
     n_inner: int = 0
-    residual: float = 0.0
     message: str = ""
 
 
@@ -83,6 +82,26 @@ class Work:
                "mv": f((stages, dim, cap))},
             m_in=f((stages, cap)), shepard_nb=f(cap), pair_buf=np.zeros(0), dv0=f((dim, cap)),
         )
+
+    def grow(self, cap):
+        """Enlarge every per-particle array to ``cap`` particles in place, contents kept.
+
+        The same object, and the same dicts, with longer arrays: a holder of this Work (dual
+        time, inside a step whose neighbour refresh added ghosts) sees the new arrays.
+        """
+        def bigger(a):
+            out = np.zeros(a.shape[:-1] + (cap,), dtype=a.dtype)
+            out[..., : a.shape[-1]] = a
+            return out
+
+        for name, val in vars(self).items():
+            if name == "pair_buf" or val is None:
+                continue
+            if isinstance(val, dict):
+                for key in val:
+                    val[key] = bigger(val[key])
+            elif isinstance(val, np.ndarray) and val.shape[-1] < cap:
+                setattr(self, name, bigger(val))
 
     def buffer(self, rows, cols):
         """A (rows, cols) view of the pair buffer, grown (x1.25) only when too small."""
@@ -221,8 +240,10 @@ class Solver:
                                              self.hapr.skin, half=True)
         self.pairs = self.nl
         self.blocks = plan_blocks(self.nl)
-        if self.work is None or self.work.shepard.size < pa.capacity:
+        if self.work is None:
             self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
+        elif self.work.shepard.size < pa.capacity:
+            self.work.grow(pa.capacity)  # in place: dual time holds it across a refresh
         self.work.buffer(self.blocks.n_rows, max(gradient_columns(self.dim), flux_columns(self.dim)))
         if self.hapr is not None:
             self.hapr.prepare(pa)
@@ -266,7 +287,7 @@ class Solver:
             self.interp_misses += self.hapr.refresh(pa, dormant=end_of_step)
             self.guards_stale = False
 
-    def select_pairs(self, pa: ParticleArrays, dt: float) -> None:
+    def select_pairs(self, pa: ParticleArrays) -> None:
         """The pairs that can interact during a step of length dt: the (half) Verlet list itself.
 
         A per-step close-pair sub-list (tried, removed) cost more to
@@ -404,7 +425,7 @@ class Solver:
         on_step = getattr(self.case, "on_step", None)
         if on_step is not None:
             on_step(state, self)
-        return StepStatus(ok=True, dt=dt, n_inner=n_inner, residual=res)
+        return StepStatus(ok=True, dt=dt, n_inner=n_inner)
 
     def step_explicit(self, state: State, dt: float) -> StepStatus:
         """One explicit Runge-Kutta step.
@@ -424,7 +445,7 @@ class Solver:
         for name, arr in fields.items():
             wk.y0[name][:, :n] = arr[:, :n]
         self._update_primitives(pa)
-        self.select_pairs(pa, dt)
+        self.select_pairs(pa)
         for s in range(tab.stages):
             if s > 0:
                 self._combine(pa, tab.a[s], s, dt)

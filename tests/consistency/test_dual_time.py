@@ -92,3 +92,38 @@ def test_motion_correction_inside_dual_time_conserves(motion):
     assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-12
     if motion == "frozen":
         assert s["dts_steps_not_converged"] == 0
+
+
+def test_work_growth_inside_a_dual_time_step_changes_nothing(monkeypatch):
+    """The neighbour refresh inside a dual-time step may add ghosts and grow the particle
+    capacity, hence the Work arrays: the step must go on with the grown arrays (in place),
+    bit for bit as without the growth."""
+    from sphale.solver import Solver
+
+    over = {"time.max_steps": 6, "time.t_end": 10.0, "dual_time.physical": "bdf2", "neighbours.skin": 0.0}
+    plain = _run(over)
+    grown = []
+    build = Solver._build
+
+    def growing_build(self, pa):
+        if self.work is not None and self.dual.__dict__.get("_inside") and len(grown) < 4:
+            pa.ensure_capacity(pa.capacity + 64)  # a refresh inside a step: force a capacity growth
+            grown.append(pa.capacity)
+        build(self, pa)
+
+    refresh = Solver.refresh_if_moved
+
+    def refresh_inside(self, pa):
+        self.dual._inside = True
+        try:
+            refresh(self, pa)
+        finally:
+            self.dual._inside = False
+
+    monkeypatch.setattr(Solver, "refresh_if_moved", refresh_inside)
+
+    monkeypatch.setattr(Solver, "_build", growing_build)
+    res = _run(over)
+    assert len(grown) == 4  # refreshes inside the steps grew the arrays
+    for k, v in plain.fields.items():
+        assert np.array_equal(v, res.fields[k]), k

@@ -47,7 +47,7 @@ def new_rates(solver, state):
     """The solver's rates of stage 0 at the current state (pair-symmetric loops)."""
     pa = state.particles
     solver._update_primitives(pa)
-    solver.select_pairs(pa, solver.stable_dt(state))
+    solver.select_pairs(pa)
     solver.rates(pa, 0)
     n = pa.n_real
     k = solver.work.k

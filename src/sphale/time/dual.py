@@ -118,13 +118,13 @@ class DualTime:
         self.max_iter = int(d.max_iter)
         self.min_iter = int(d.min_iter)
         self.tol = float(d.tol)
-        self.atol = float(getattr(d, "atol", 0.0) or 0.0)
+        self.atol = float(d.atol)
         self.k_pseudo = float(d.k_pseudo)
         self.fixed = d.fixed_iterations
         self.bdf2 = d.physical == "bdf2"
-        self.predictor = bool(getattr(d, "predictor", True))
-        self.stall = float(getattr(d, "stall", 0.0) or 0.0)
-        self.freeze_motion = getattr(d, "motion", "frozen") == "frozen"
+        self.predictor = bool(d.predictor)
+        self.stall = float(d.stall)
+        self.freeze_motion = d.motion == "frozen"
         self._used_bdf2 = False
         self._hist_dm = 0.0
 
@@ -172,7 +172,6 @@ class DualTime:
         else:
             y_nm1 = wk.y0
             self._hist_dm = 0.0
-        res = wk.res
         r0 = None
         r = 0.0
         m_iter = 0
@@ -183,8 +182,8 @@ class DualTime:
             _pseudo_step(n, mode, pa.kind, pa.h, solver.c0, self.k_pseudo, dt, have_prev, pa.x, pa.w[None, :],
                          pa.m[None, :], pa.mv, wk.y0["x"], wk.y0["w"], wk.y0["m"], wk.y0["mv"], y_nm1["x"],
                          y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"], k["mv"], pa.rho, pa.v,
-                         pa.v0, pa.p, solver.motion_id, solver.rho0, solver.gamma, solver.p0, res)
-            return math.sqrt(float(res[:n].sum()) / n_fluid)
+                         pa.v0, pa.p, solver.motion_id, solver.rho0, solver.gamma, solver.p0, wk.res)
+            return math.sqrt(float(wk.res[:n].sum()) / n_fluid)
 
         # the explicit Euler predictor is stable up to about the acoustic CFL only
         predictor = self.predictor and self.fixed is None and dt * solver.c0 <= float(pa.real("h").min()) * 1.000001
