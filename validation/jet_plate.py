@@ -55,7 +55,21 @@ RUNSET = {
                   "dual_time.max_iter": 60, "dual_time.stall": 0.0}),
     "b30_rk3_motion": ("N-RK3 + motion correction", {"scheme.corrections": ["motion"]}),
     "b30_rk3_corr": ("N-RK3 + motion and kernel-gradient corrections", {"scheme.corrections": ["motion", "gradient"]}),
+    # issue 12: HAPR, coarse B/15 refined to B/30 (level 1), against uniform B/15 and B/30
+    "u15": ("uniform B/15", {"discretisation.dx": B / 15}),
+    "u30": ("uniform B/30", {"discretisation.dx": B / 30}),
+    "hapr_rh15": ("HAPR RH: B/15 -> B/30 below H_a = 1.7 B", {"discretisation.dx": B / 15,
+                                                               "jet.refine_below": 1.7 * B}),
+    "hapr_rb15": ("HAPR RB: B/15 -> B/30 below H_a = 0.7 B", {"discretisation.dx": B / 15,
+                                                               "jet.refine_below": 0.7 * B}),
+    "hapr_box15": ("HAPR box: B/15 -> B/30 in |x| <= 2 B, y <= 1.5 B",
+                   {"discretisation.dx": B / 15, "refinement.zones": [
+                       {"shape": "box", "min": [-2 * B, -B / 3], "max": [2 * B, 1.5 * B]}]}),
 }
+HAPR_RUNS = ["u15", "u30", "hapr_rh15", "hapr_rb15", "hapr_box15"]
+HAPR_METRICS = ["e_cp", "cp0", "cp_fluct", "force_ratio", "plate_force_n", "mass_balance", "disorder",
+                "wall_crossings", "n_particles_by_level", "n_guards", "n_hybrids", "n_dormant", "refinements",
+                "derefinements", "steps", "wall_seconds"]
 DTS_RUNS = ["b30_rk3", "b30_rk3_motion", "b30_rk3_corr", "b30_dts1", "b30_dts2", "b30_dts5"]
 METRICS = ["e_cp", "cp0", "cp_fluct", "force_ratio", "mass_balance", "disorder", "wall_crossings",
            "n_particles", "steps", "wall_seconds", "particle_steps_per_s", "pseudo_iterations_per_step"]
@@ -69,7 +83,7 @@ def run(name):
         return json.loads((out / "summary.json").read_text())
     desc, over = RUNSET[name]
     over = dict(over)
-    over.setdefault("output.vtk", name in ("b30", "b30_rk3", "b30_dts1"))
+    over.setdefault("output.vtk", name in ("b30", "b30_rk3", "b30_dts1", "hapr_rh15", "hapr_rb15", "u15", "u30"))
     print(f"[{name}] {desc} ...", flush=True)
     res = sph.run(sph.load_case("jet-plate", over), out_dir=out, quiet=True)
     return res.summary
@@ -88,13 +102,13 @@ def fmt(v):
     return str(v)
 
 
-def table(names):
-    rows = ["| run | " + " | ".join(METRICS) + " |", "|---" * (len(METRICS) + 1) + "|"]
+def table(names, metrics=METRICS):
+    rows = ["| run | " + " | ".join(metrics) + " |", "|---" * (len(metrics) + 1) + "|"]
     for n in names:
         s = load(n)
         if s is None:
             continue
-        rows.append(f"| {RUNSET[n][0]} | " + " | ".join(fmt(s.get(m)) for m in METRICS) + " |")
+        rows.append(f"| {RUNSET[n][0]} | " + " | ".join(fmt(s.get(m)) for m in metrics) + " |")
     return "\n".join(rows)
 
 
@@ -131,6 +145,7 @@ def figures():
     FIG.mkdir(parents=True, exist_ok=True)
     cp_figure(plt, jet_plate, jet_theory, ("b10", "b20", "b30", "b60", "b20_acoustic"), "jet_cp_convergence.png")
     dts_figures(plt, jet_plate, jet_theory)
+    hapr_figures(plt, jet_plate, jet_theory)
     for n in ("b30",):
         if (RUNS / n / "cp.png").exists():
             (FIG / f"jet_cp_{n}.png").write_bytes((RUNS / n / "cp.png").read_bytes())
@@ -167,11 +182,90 @@ def dts_figures(plt, jet_plate, jet_theory):
     plt.close(fig)
 
 
+def _last_snapshot(name):
+    import glob
+
+    import meshio
+
+    files = sorted(glob.glob(str(RUNS / name / "snapshots" / "snap_*.vtu")))
+    return (meshio.read(files[-1]), files) if files else (None, [])
+
+
+def hapr_figures(plt, jet_plate, jet_theory):
+    """Issue 12: Cp of the refined runs against uniform ones; a snapshot by role and by pressure;
+    the time-mean pressure along the jet axis through the interface."""
+    import meshio
+
+    cp_figure(plt, jet_plate, jet_theory, HAPR_RUNS, "jet_cp_hapr.png", "HAPR: coarse B/15, fine B/30")
+    m, files = _last_snapshot("hapr_rh15")
+    if m is None:
+        return
+    q = 0.5 * 1000.0 * 10.0**2
+    x, pd = m.points / B, m.point_data
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), sharey=True)
+    names = {(0, 0): ("coarse material", "tab:blue", 6), (0, 1): ("fine material", "tab:orange", 1.5),
+             (1, 0): ("coarse guard", "tab:red", 6), (1, 1): ("fine guard", "m", 1.5),
+             (2, 1): ("fine hybrid", "tab:green", 1.5), (3, 0): ("dormant mother", "k", 4)}
+    for (r, lv), (lab, c, size) in names.items():
+        sel = (pd["role"] == r) & (pd["level"] == lv) & (pd["kind"] != 1)
+        axes[0].scatter(x[sel, 0], x[sel, 1], s=size, c=c, label=lab, rasterized=True)
+    axes[0].legend(fontsize=6, markerscale=2, loc="upper right")
+    axes[0].set_title("HAPR RH (B/15 -> B/30 below 1.7 B): particles by role", fontsize=9)
+    mat = (pd["role"] == 0) & (pd["kind"] == 0)
+    sc = axes[1].scatter(x[mat, 0], x[mat, 1], c=pd["pressure"][mat] / q, s=1.5, cmap="viridis", vmin=-0.1,
+                         vmax=1.1, rasterized=True)
+    axes[1].set_title("material particles: Cp", fontsize=9)
+    for ax in axes:
+        ax.set_aspect("equal")
+        ax.set_xlabel("x / B")
+        ax.set_xlim(-4, 4)
+    axes[0].set_ylabel("y / B")
+    fig.colorbar(sc, ax=axes, shrink=0.8)
+    fig.savefig(FIG / "jet_hapr_roles_pressure.png", dpi=130)
+    plt.close(fig)
+    # pressure along the axis, |x| < B/4, averaged over the snapshots of the averaging window
+    fig, ax = plt.subplots(figsize=(7, 4))
+    bins = np.arange(0.0, 3.01, 0.05)
+    for name, style in (("hapr_rh15", "-"), ("hapr_rb15", "-"), ("u15", ":"), ("u30", "--")):
+        _, fl = _last_snapshot(name)
+        if not fl:
+            continue
+        acc = {0: [np.zeros(bins.size), np.zeros(bins.size)], 1: [np.zeros(bins.size), np.zeros(bins.size)]}
+        for f in fl[len(fl) // 3:]:
+            mm = meshio.read(f)
+            xx, dd = mm.points / B, mm.point_data
+            for lv in (0, 1):
+                sel = (np.abs(xx[:, 0]) < 0.25) & (dd["role"] == 0) & (dd["kind"] == 0) & (dd["level"] == lv)
+                k = np.digitize(xx[sel, 1], bins) - 1
+                np.add.at(acc[lv][0], k, dd["pressure"][sel] / q)
+                np.add.at(acc[lv][1], k, 1.0)
+        for lv in (0, 1):
+            ok = acc[lv][1] > 0
+            if ok.any():
+                ax.plot(bins[ok] + 0.025, acc[lv][0][ok] / acc[lv][1][ok], style,
+                        label=f"{RUNSET[name][0]}, level {lv}")
+    ys = np.linspace(0, 3, 301)
+    ax.plot(ys, jet_theory.cp_axis(ys), "k", lw=0.8, label="theory")
+    for ha in (1.7, 0.7):
+        ax.axvline(ha, color="grey", lw=0.5)
+    ax.set_xlabel("y / B (jet axis)")
+    ax.set_ylabel("time-mean Cp, |x| < B/4")
+    ax.legend(fontsize=6)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(FIG / "jet_hapr_axis.png", dpi=120)
+    plt.close(fig)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", nargs="*", help="run only these (names: " + ", ".join(RUNSET) + ")")
     ap.add_argument("--report", action="store_true", help="no runs: tables and figures from existing runs")
+    ap.add_argument("--runs", help="folder of the runs (default runs/validation)")
     args = ap.parse_args(argv)
+    global RUNS
+    if args.runs:
+        RUNS = Path(args.runs)
     if not args.report:
         for n in args.only or list(RUNSET):
             s = run(n)
@@ -180,6 +274,8 @@ def main(argv=None):
     print(table(list(RUNSET)))
     print()
     print(table(DTS_RUNS))
+    print()
+    print(table(HAPR_RUNS, HAPR_METRICS))
 
 
 if __name__ == "__main__":

@@ -406,6 +406,35 @@ def read_profile(out_dir):
     return data["x_over_B"], data["cp_mean"], data["cp_std"], data["cp_theory"]
 
 
+def _title(out_dir, xb, mean, theory):
+    """Case, spacing (refinement) and the metrics computed from the profile itself."""
+    import tomllib
+
+    text = "jet-plate"
+    cfg_file = Path(out_dir) / "config.toml"
+    if cfg_file.exists():
+        with open(cfg_file, "rb") as f:
+            cfg = tomllib.load(f)
+        b = cfg["jet"]["width"]
+        dx = cfg["discretisation"]["dx"]
+        text += f", dx = B/{b / dx:.3g}"
+        ang = cfg["jet"].get("angle", 0.0)
+        if ang:
+            text += f", angle {ang:g}°"
+        zones = cfg.get("refinement", {}).get("zones", [])
+        if zones:
+            top = max(z.get("level", 1) for z in zones)
+            ha = cfg["jet"].get("refine_below")
+            text += f", HAPR to B/{b / dx * 2**top:.3g}" + (f" below {ha / b:.2g} B" if ha else "")
+        if cfg["time"].get("integrator", "rk3") == "dts":
+            text += f", DTS K_CFL {cfg['time'].get('cfl', 0.3):g}"
+    near = np.abs(xb) <= 2.0 + 1e-9
+    if np.isfinite(theory[near]).all():
+        e_cp = float(np.sqrt(np.mean((mean[near] - theory[near]) ** 2)))
+        text += f": e_cp {e_cp:.2g}, Cp(0) {float(mean[np.argmin(np.abs(xb))]):.3f}"
+    return text
+
+
 def plot(out_dir):
     """Redraw cp.png from plate_cp.csv: time-mean Cp with its +-1 std band, and the theory."""
     import matplotlib
@@ -423,6 +452,7 @@ def plot(out_dir):
     ax.set_xlabel("x / B")
     ax.set_ylabel("Cp = p / (ρ U² / 2)")
     ax.set_xlim(xb.min(), xb.max())
+    ax.set_title(_title(out_dir, xb, mean, theory), fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
