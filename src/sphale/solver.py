@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .boundaries.ghosts import (Boundaries, _limit_wall_approach, _update_ghost_gradients, _update_ghosts,
-                               make_ghosts, wall_arrays)
+from .boundaries import Boundaries
+from .boundaries.ghosts import PeriodicTooShort, _update_ghost_gradients, _update_ghosts, make_ghosts
+from .boundaries.walls import limit_wall_approach, wall_arrays
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .config.schema import ConfigError
 from .fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, _restrict_correction,
@@ -229,7 +230,10 @@ class Solver:
             for l, a, d, b in self.ranges:
                 r_lv[l] = KAPPA * float(pa.h[a:b].max()) + self.hapr.skin[l]
             r_g = r_lv[pa.level[:n]]
-        make_ghosts(pa, self.bnd, r_g)
+        try:
+            make_ghosts(pa, self.bnd, r_g)
+        except PeriodicTooShort as e:
+            raise ConfigError(str(e), "periodic") from None
         self._sync_ghosts(pa)
         # half Verlet list: each real-real pair once (j > i), every real-ghost pair; the
         # pair-symmetric loops skip the skin pairs with a distance test
@@ -343,7 +347,7 @@ class Solver:
                 _update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
                                           FULL_SUPPORT, self.dv0_max, wk.dv0)
         if self.wall_guard:
-            _limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, *self.wall_geo, 0.25 * self.dx, 0.5 * self.dx)
+            limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, *self.wall_geo, 0.25 * self.dx, 0.5 * self.dx)
         if self.motion_corr or self.wall_guard:
             self._sync_ghosts(pa)
         if self.grad_corr:

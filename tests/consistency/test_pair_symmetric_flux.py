@@ -23,7 +23,7 @@ from sphale.kernels import KAPPA, kernel_fac, kernel_w
 from sphale.solver import FULL_SUPPORT
 from sphale.neighbours import build_neighbours, full_list, plan_blocks
 from sphale.physics.eos import tait_p, tait_rho
-from sphale.reconstruction.gradients import kernel_pair
+from sphale.kernels.pair import kernel_pair
 from sphale.reconstruction.limiters import LIMITER_NAMES, limited_slope
 from sphale.riemann import riemann_solve
 from sphale.riemann.ids import RIEMANN_NAMES

@@ -2,7 +2,9 @@
 import numpy as np
 import pytest
 
-from sphale.boundaries.ghosts import Boundaries, MirrorWall, PeriodicBox, box_walls, make_ghosts, segment_wall
+from sphale.boundaries import Boundaries, MirrorWall, PeriodicBox
+from sphale.boundaries.ghosts import make_ghosts
+from sphale.boundaries.walls import box_walls, segment_wall
 from sphale.boundaries.inlet_outlet import InletBox, apply_inlets, apply_outlets
 from sphale.particles.arrays import FLUID, GHOST_PERIODIC, GHOST_WALL, INLET, ParticleArrays
 

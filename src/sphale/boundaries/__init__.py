@@ -1,0 +1,20 @@
+"""Boundaries of a case: walls (``walls``), periodic boxes (``periodic``), their ghost particles
+(``ghosts``), inlets and outlets (``inlet_outlet``) and wall-pressure probes (``sampling``)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .periodic import PeriodicBox
+from .walls import MirrorWall
+
+
+@dataclass
+class Boundaries:
+    """Everything that bounds a case: periodic box, walls, inlets, outlets, domain box."""
+
+    periodic: PeriodicBox | None = None
+    walls: list = field(default_factory=list)  # MirrorWall
+    inlets: list = field(default_factory=list)
+    outlets: list = field(default_factory=list)  # (lo, hi) boxes: particles inside are removed
+    half_spaces: list = field(default_factory=list)  # (point, normal): particles with (x-point).normal > 0 removed
+    domain: tuple | None = None  # (lo, hi): particles outside are removed

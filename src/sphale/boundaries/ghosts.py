@@ -16,102 +16,18 @@ deterministic function of the stored state.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from .._numba import pnjit, prange
-from ..config.schema import ConfigError
-from ..particles.arrays import DORMANT, FLUID, GHOST_PERIODIC, GHOST_WALL
+from ..particles.arrays import DORMANT, GHOST_PERIODIC, GHOST_WALL
 from ..physics.eos import tait_c, tait_rho
 
 
-@dataclass(frozen=True)
-class MirrorWall:
-    """Free-slip wall: the plane through ``point`` with unit ``normal`` pointing into the fluid.
-
-    For a finite segment (2D) or rectangle, ``tangent`` and ``length`` bound the
-    part of the plane that mirrors: only particles whose projection
-    ``(x - point) . tangent`` lies in ``[-r, length + r]`` get a ghost.
-    """
-
-    point: np.ndarray
-    normal: np.ndarray
-    tangent: np.ndarray | None = None
-    length: float = np.inf
-    #: push back fluid particles found just behind the wall (off for two-sided segments)
-    enforce: bool = True
-
-    def signed_distance(self, x):
-        return np.einsum("k,kn->n", self.normal, x - self.point[:, None])
-
-    def covers(self, x, r):
-        if self.tangent is None or not np.isfinite(self.length):
-            return np.ones(x.shape[1], dtype=bool)
-        t = np.einsum("k,kn->n", self.tangent, x - self.point[:, None])
-        return (t >= -r) & (t <= self.length + r)
+class PeriodicTooShort(ValueError):
+    """A periodic box shorter than the ghost band: one image per side would truncate supports."""
 
 
-def segment_wall(start, end, fluid_side=None) -> list[MirrorWall]:
-    """A 2D wall segment. Fluid on both sides unless ``fluid_side`` (a point) picks one."""
-    start = np.asarray(start, float)
-    end = np.asarray(end, float)
-    t = end - start
-    length = float(np.linalg.norm(t))
-    if length == 0:
-        raise ValueError("wall segment of zero length")
-    t = t / length
-    n = np.array([-t[1], t[0]])
-    if fluid_side is not None:
-        if np.dot(np.asarray(fluid_side, float) - start, n) < 0:
-            n = -n
-        return [MirrorWall(start, n, t, length)]
-    return [MirrorWall(start, n, t, length, False), MirrorWall(start, -n, t, length, False)]
-
-
-def box_walls(lo, hi) -> list[MirrorWall]:
-    """The faces of a closed box tank, fluid inside."""
-    lo = np.asarray(lo, float)
-    hi = np.asarray(hi, float)
-    walls = []
-    for k in range(lo.size):
-        e = np.zeros(lo.size)
-        e[k] = 1.0
-        walls.append(MirrorWall(lo.copy(), e))
-        walls.append(MirrorWall(hi.copy(), -e))
-    return walls
-
-
-@dataclass(frozen=True)
-class PeriodicBox:
-    lo: np.ndarray
-    hi: np.ndarray
-    axes: tuple  # bool per axis
-
-    @property
-    def length(self):
-        return self.hi - self.lo
-
-    def wrap(self, x):
-        """Wrap positions into the box along the periodic axes (in place)."""
-        for k, per in enumerate(self.axes):
-            if per:
-                x[k] = self.lo[k] + np.mod(x[k] - self.lo[k], self.length[k])
-
-
-@dataclass
-class Boundaries:
-    """Everything that bounds a case: periodic box, walls, inlets, outlets, domain box."""
-
-    periodic: PeriodicBox | None = None
-    walls: list = field(default_factory=list)  # MirrorWall
-    inlets: list = field(default_factory=list)
-    outlets: list = field(default_factory=list)  # (lo, hi) boxes: particles inside are removed
-    half_spaces: list = field(default_factory=list)  # (point, normal): particles with (x-point).normal > 0 removed
-    domain: tuple | None = None  # (lo, hi): particles outside are removed
-
-
-def make_ghosts(pa, bnd: Boundaries, r_g) -> None:
+def make_ghosts(pa, bnd, r_g) -> None:
     """(Re)build the ghost block ``[n_real, n_real + n_ghost)`` of ``pa``.
 
     Selection uses ``x_ref``; the ghost ``x_ref`` is the image of the source ``x_ref``.
@@ -146,9 +62,9 @@ def make_ghosts(pa, bnd: Boundaries, r_g) -> None:
                 continue
             if length[k] < r_max:
                 # one image per side would leave kernel supports truncated
-                raise ConfigError(f"periodic box too short along axis {k}: length {length[k]:.4g} m is below "
-                                  f"the ghost band {r_max:.4g} m (support radius plus skin); make the box "
-                                  "longer, dx smaller or discretisation.h_over_dx smaller", "periodic")
+                raise PeriodicTooShort(f"periodic box too short along axis {k}: length {length[k]:.4g} m is below "
+                                       f"the ghost band {r_max:.4g} m (support radius plus skin); make the box "
+                                       "longer, dx smaller or discretisation.h_over_dx smaller")
             r_e = rad[src]
             for side, shift in ((pos[k] < lo[k] + r_e, length[k]), (pos[k] > hi[k] - r_e, -length[k])):
                 sel = np.flatnonzero(side)
@@ -246,56 +162,3 @@ def _update_ghost_gradients(n_real, n_ghost, src, ga, kind, rho, gravity, rho0, 
                     for d in range(dim):
                         acc += ga[a, c, g] * grad_v[c, d, s] * ga[b, d, g]
                 grad_v[a, b, g] = acc
-
-
-
-def wall_arrays(walls):
-    """Walls as arrays for compiled loops: point, normal, tangent (0 if none), length (inf if none)."""
-    dim = walls[0].point.size if walls else 2
-    m = len(walls)
-    point = np.zeros((m, dim))
-    normal = np.zeros((m, dim))
-    tangent = np.zeros((m, dim))
-    length = np.full(m, np.inf)
-    for k, wl in enumerate(walls):
-        point[k] = wl.point
-        normal[k] = wl.normal
-        if wl.tangent is not None:
-            tangent[k] = wl.tangent
-            length[k] = wl.length
-    return point, normal, tangent, length
-
-
-@pnjit
-def _limit_wall_approach(n_real, kind, x, v0, point, normal, tangent, length, d_min, d_max):
-    r"""ALE transport velocity near walls: no approach closer than ``d_min``.
-
-    A fluid particle at distance d < d_max of a wall keeps only the fraction
-    :math:`s = (d - d_{min})/(d_{max} - d_{min})` (clipped to [0, 1]) of the
-    wall-ward normal component of its transport velocity. The fluid still flows towards
-    the wall through the mass fluxes of the ALE formulation; the particle slides along the
-    wall instead of being pushed through it (the mirror-pair repulsion vanishes as d -> 0,
-    the kernel gradient being zero at the origin).
-    """
-    dim = x.shape[0]
-    m = point.shape[0]
-    for i in prange(n_real):
-        if kind[i] != FLUID:
-            continue
-        for k in range(m):
-            d = 0.0
-            t = 0.0
-            vn = 0.0
-            for a in range(dim):
-                d += (x[a, i] - point[k, a]) * normal[k, a]
-                t += (x[a, i] - point[k, a]) * tangent[k, a]
-                vn += v0[a, i] * normal[k, a]
-            if d < 0.0 or d >= d_max or vn >= 0.0:
-                continue
-            if length[k] < np.inf and (t < 0.0 or t > length[k]):
-                continue
-            s = (d - d_min) / (d_max - d_min)
-            if s < 0.0:
-                s = 0.0
-            for a in range(dim):
-                v0[a, i] -= (1.0 - s) * vn * normal[k, a]

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..boundaries.ghosts import Boundaries, MirrorWall, PeriodicBox, box_walls, segment_wall
+from ..boundaries import Boundaries, MirrorWall, PeriodicBox
+from ..boundaries.walls import box_walls, segment_wall
 from ..boundaries.inlet_outlet import InletBox
 from ..config.schema import ConfigError
 from ..particles.arrays import FLUID, INLET, ParticleArrays

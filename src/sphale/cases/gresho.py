@@ -61,7 +61,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..boundaries.ghosts import Boundaries, PeriodicBox
+from ..boundaries import Boundaries, PeriodicBox
 from ..config.schema import ConfigError
 from .lattice import lattice, lattice_count, particles_from_pressure, read_profile_csv
 from .taylor_green import kinetic_energy

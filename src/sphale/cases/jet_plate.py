@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..boundaries.ghosts import Boundaries, segment_wall
+from ..boundaries import Boundaries
+from ..boundaries.walls import segment_wall
 from ..boundaries.inlet_outlet import InletBox
 from ..boundaries.sampling import shepard_at
 from ..config.schema import ConfigError

@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..boundaries.ghosts import Boundaries, PeriodicBox
+from ..boundaries import Boundaries, PeriodicBox
 from ..config.schema import ConfigError
 from ..kernels import KAPPA
 from ..riemann.exact import exact_solve, sample_exact_solution

@@ -6,7 +6,7 @@ kinetic energy measures the numerical dissipation.
 """
 import numpy as np
 
-from ..boundaries.ghosts import Boundaries, PeriodicBox
+from ..boundaries import Boundaries, PeriodicBox
 from .lattice import lattice, lattice_count, particles_from_pressure
 
 NAME = "taylor-green"

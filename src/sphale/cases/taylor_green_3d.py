@@ -30,7 +30,7 @@ Brachet, M. E., Meiron, D. I., Orszag, S. A., Nickel, B. G., Morf, R. H., & Fris
 """
 import numpy as np
 
-from ..boundaries.ghosts import Boundaries, PeriodicBox
+from ..boundaries import Boundaries, PeriodicBox
 from ..config.schema import ConfigError
 from .lattice import lattice, lattice_count, particles_from_pressure
 from .taylor_green import kinetic_energy

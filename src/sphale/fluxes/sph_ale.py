@@ -70,7 +70,8 @@ from .._numba import njit, pnjit, prange
 from ..particles.arrays import FLUID, GHOST_WALL, INLET
 from ..physics.eos import _pow_ratio, tait_pc, tait_rho
 from ..kernels.ids import KernelId
-from ..reconstruction.gradients import block_totals, kernel_pair, zero_rows
+from ..kernels.pair import kernel_pair
+from ..neighbours.blocks import block_totals, zero_rows
 from ..reconstruction.limiters import LimiterId, limited_slope
 from ..riemann import riemann_solve
 from ..riemann.acoustic import acoustic_star

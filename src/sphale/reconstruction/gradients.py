@@ -34,63 +34,18 @@ import math
 
 import numpy as np
 
-from .._numba import njit, pnjit, prange
+from .._numba import pnjit, prange
 from ..kernels import kernel_w
-
-_CUBIC = 1
+from ..kernels.pair import kernel_pair
+from ..neighbours.blocks import block_totals, zero_rows
 
 
 # ---------------------------------------------------------------------------
 # Pair-symmetric form (half lists)
 # ---------------------------------------------------------------------------
-@njit(inline="always")
-def kernel_pair(kid, r, h, dim):
-    """``(W(r, h), (1/r) dW/dr)`` with one division: the kernels of ``sphale.kernels`` fused.
-
-    Equal to ``(kernel_w, kernel_fac)`` up to round-off (the constants are grouped
-    differently); zero outside the support 2h.
-    """
-    inv_h = 1.0 / h
-    q = r * inv_h
-    if q >= 2.0:
-        return 0.0, 0.0
-    ih2 = inv_h * inv_h
-    if kid == _CUBIC:
-        if dim == 2:
-            sig = 10.0 / (7.0 * math.pi) * ih2
-        elif dim == 3:
-            sig = 1.0 / math.pi * ih2 * inv_h
-        else:
-            sig = 2.0 / 3.0 * inv_h
-        if q < 1.0:
-            return sig * (1.0 - 1.5 * q * q + 0.75 * q * q * q), sig * (-3.0 + 2.25 * q) * ih2
-        t = 2.0 - q
-        if q == 0.0:
-            return sig * 0.25 * t * t * t, 0.0
-        return sig * 0.25 * t * t * t, -sig * 0.75 * t * t * ih2 / q
-    t = 1.0 - 0.5 * q
-    if dim == 2:
-        sig = 7.0 / (4.0 * math.pi) * ih2
-    elif dim == 3:
-        sig = 21.0 / (16.0 * math.pi) * ih2 * inv_h
-    else:
-        sig = 5.0 / 8.0 * inv_h
-        return sig * t * t * t * (1.0 + 1.5 * q), -sig * 3.75 * t * t * ih2
-    t3 = t * t * t
-    return sig * t3 * t * (1.0 + 2.0 * q), -sig * 5.0 * t3 * ih2
-
-
 def gradient_columns(dim):
     """Columns of the gradient pass buffer: S', b (dim), grad rho (dim), grad v (dim^2), M (upper)."""
     return 1 + 2 * dim + dim * dim + dim * (dim + 1) // 2
-
-
-@njit(inline="always")
-def zero_rows(buf, lo, hi):
-    """Clear the block-buffer rows [lo, hi) before a block's pair sums (both pair passes)."""
-    for r in range(lo, hi):
-        for a in range(buf.shape[1]):
-            buf[r, a] = 0.0
 
 
 @pnjit
@@ -264,24 +219,6 @@ def _interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bst
                 buf[row, o_m + 3] += m02
                 buf[row, o_m + 4] += m12
                 buf[row, o_m + 5] += m22
-
-
-@njit(inline="always")
-def block_totals(buf, bstart, boff, bfirst, c, i, tot):
-    """Totals of every buffer column for particle i of block c into ``tot``.
-
-    Its buffer rows are summed in increasing block order: a fixed order whatever the
-    number of threads. Shared by the gradient and the flux passes.
-    """
-    nc = tot.shape[0]
-    for a in range(nc):
-        tot[a] = 0.0
-    for cc in range(bfirst[c], c + 1):
-        rr = i - bstart[cc]
-        if rr < boff[cc + 1] - boff[cc]:
-            row = boff[cc] + rr
-            for a in range(nc):
-                tot[a] += buf[row, a]
 
 
 @pnjit

@@ -1,0 +1,118 @@
+"""Free-slip mirror walls: planes, segments and box tanks, their arrays for compiled loops, and
+the limiter that keeps the ALE transport velocity from pushing particles into a wall."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._numba import pnjit, prange
+from ..particles.arrays import FLUID
+
+
+@dataclass(frozen=True)
+class MirrorWall:
+    """Free-slip wall: the plane through ``point`` with unit ``normal`` pointing into the fluid.
+
+    For a finite segment (2D) or rectangle, ``tangent`` and ``length`` bound the
+    part of the plane that mirrors: only particles whose projection
+    ``(x - point) . tangent`` lies in ``[-r, length + r]`` get a ghost.
+    """
+
+    point: np.ndarray
+    normal: np.ndarray
+    tangent: np.ndarray | None = None
+    length: float = np.inf
+    #: push back fluid particles found just behind the wall (off for two-sided segments)
+    enforce: bool = True
+
+    def signed_distance(self, x):
+        return np.einsum("k,kn->n", self.normal, x - self.point[:, None])
+
+    def covers(self, x, r):
+        if self.tangent is None or not np.isfinite(self.length):
+            return np.ones(x.shape[1], dtype=bool)
+        t = np.einsum("k,kn->n", self.tangent, x - self.point[:, None])
+        return (t >= -r) & (t <= self.length + r)
+
+
+def segment_wall(start, end, fluid_side=None) -> list[MirrorWall]:
+    """A 2D wall segment. Fluid on both sides unless ``fluid_side`` (a point) picks one."""
+    start = np.asarray(start, float)
+    end = np.asarray(end, float)
+    t = end - start
+    length = float(np.linalg.norm(t))
+    if length == 0:
+        raise ValueError("wall segment of zero length")
+    t = t / length
+    n = np.array([-t[1], t[0]])
+    if fluid_side is not None:
+        if np.dot(np.asarray(fluid_side, float) - start, n) < 0:
+            n = -n
+        return [MirrorWall(start, n, t, length)]
+    return [MirrorWall(start, n, t, length, False), MirrorWall(start, -n, t, length, False)]
+
+
+def box_walls(lo, hi) -> list[MirrorWall]:
+    """The faces of a closed box tank, fluid inside."""
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    walls = []
+    for k in range(lo.size):
+        e = np.zeros(lo.size)
+        e[k] = 1.0
+        walls.append(MirrorWall(lo.copy(), e))
+        walls.append(MirrorWall(hi.copy(), -e))
+    return walls
+
+
+def wall_arrays(walls):
+    """Walls as arrays for compiled loops: point, normal, tangent (0 if none), length (inf if none)."""
+    dim = walls[0].point.size if walls else 2
+    m = len(walls)
+    point = np.zeros((m, dim))
+    normal = np.zeros((m, dim))
+    tangent = np.zeros((m, dim))
+    length = np.full(m, np.inf)
+    for k, wl in enumerate(walls):
+        point[k] = wl.point
+        normal[k] = wl.normal
+        if wl.tangent is not None:
+            tangent[k] = wl.tangent
+            length[k] = wl.length
+    return point, normal, tangent, length
+
+
+@pnjit
+def limit_wall_approach(n_real, kind, x, v0, point, normal, tangent, length, d_min, d_max):
+    r"""ALE transport velocity near walls: no approach closer than ``d_min``.
+
+    A fluid particle at distance d < d_max of a wall keeps only the fraction
+    :math:`s = (d - d_{min})/(d_{max} - d_{min})` (clipped to [0, 1]) of the
+    wall-ward normal component of its transport velocity. The fluid still flows towards
+    the wall through the mass fluxes of the ALE formulation; the particle slides along the
+    wall instead of being pushed through it (the mirror-pair repulsion vanishes as d -> 0,
+    the kernel gradient being zero at the origin).
+    """
+    dim = x.shape[0]
+    m = point.shape[0]
+    for i in prange(n_real):
+        if kind[i] != FLUID:
+            continue
+        for k in range(m):
+            d = 0.0
+            t = 0.0
+            vn = 0.0
+            for a in range(dim):
+                d += (x[a, i] - point[k, a]) * normal[k, a]
+                t += (x[a, i] - point[k, a]) * tangent[k, a]
+                vn += v0[a, i] * normal[k, a]
+            if d < 0.0 or d >= d_max or vn >= 0.0:
+                continue
+            if length[k] < np.inf and (t < 0.0 or t > length[k]):
+                continue
+            s = (d - d_min) / (d_max - d_min)
+            if s < 0.0:
+                s = 0.0
+            for a in range(dim):
+                v0[a, i] -= (1.0 - s) * vn * normal[k, a]
