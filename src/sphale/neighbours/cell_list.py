@@ -53,7 +53,7 @@ def _offsets(dim):
 
 
 @njit
-def _bin(x, n_total, lo, cell, ncell):
+def bin_points(x, n_total, lo, cell, ncell):
     """Counting sort of particles into cells. Returns (cell coordinate per particle, sorted ids, cell starts)."""
     dim = x.shape[0]
     ccoord = np.empty((dim, n_total), dtype=np.int64)
@@ -134,14 +134,14 @@ def _search(x, h, order, n_query, ccoord, start, ncell, rows, kappa, skin, count
 
 
 @pnjit
-def _sort_rows(ptr, idx):
+def sort_rows(ptr, idx):
     # neighbours in increasing index: a canonical order, independent of the cell layout
     for i in prange(ptr.shape[0] - 1):
         row = idx[ptr[i] : ptr[i + 1]]
         row.sort()
 
 
-def _row_offsets(dim):
+def row_offsets(dim):
     """Offsets of the rows of neighbour cells along the axes after the first: (3^(dim-1), dim-1)."""
     if dim == 1:
         return np.zeros((1, 0), dtype=np.int64)
@@ -182,8 +182,8 @@ def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> Neighbo
         return NeighbourList(np.zeros(n_query + 1, np.int64), np.zeros(0, np.int32), n_query, n_total, skin,
                              half)
     lo, cell, ncell = _grid(xs, hs, n_total, kappa, skin)
-    ccoord, order, start = _bin(xs, n_total, lo, cell, ncell)
-    rows = _row_offsets(dim)
+    ccoord, order, start = bin_points(xs, n_total, lo, cell, ncell)
+    rows = row_offsets(dim)
     counts = np.zeros(n_query, dtype=np.int64)
     ptr = np.zeros(n_query + 1, dtype=np.int64)
     dummy = np.zeros(1, dtype=np.int32)
@@ -194,7 +194,7 @@ def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> Neighbo
     idx = np.empty(int(ptr[-1]), dtype=np.int32)
     _search(*args, idx, True, half)
     del args, ccoord, order, start, xs, hs  # peak memory: the temporaries go before the sort
-    _sort_rows(ptr, idx)
+    sort_rows(ptr, idx)
     return NeighbourList(ptr, idx, n_query, n_total, skin, half)
 
 
@@ -208,7 +208,7 @@ def cell_order(x, h, n, kappa, skin) -> np.ndarray:
     # slabs across the narrow extent, which keeps the windows of the pair blocks short
     axes = np.argsort(ncell, kind="stable")
     xs = np.ascontiguousarray(xs[axes])
-    _, order, _ = _bin(xs, n, lo[axes], cell, ncell[axes])
+    _, order, _ = bin_points(xs, n, lo[axes], cell, ncell[axes])
     return order
 
 

@@ -73,6 +73,7 @@ import numpy as np
 
 from .._numba import njit, pnjit, prange
 from ..kernels import kernel_w
+from ..neighbours.cell_list import bin_points, row_offsets, sort_rows
 
 #: method names (configuration strings) to the ids :func:`interpolate` takes
 METHOD_NAMES = {"shepard": 0, "mls": 1}
@@ -89,43 +90,6 @@ STATUS_NO_DONOR = 2
 # --------------------------------------------------------------------------------------
 # cross neighbour search: targets against donors
 # --------------------------------------------------------------------------------------
-
-
-@njit
-def _bin_donors(x, donors, lo, cell, ncell):
-    """Counting sort of the donors into cells: (donor ids in cell order, cell starts).
-
-    Stable: donors keep their order in ``donors`` inside a cell.
-    """
-    dim = x.shape[0]
-    n = donors.shape[0]
-    n_cells = 1
-    for a in range(dim):
-        n_cells *= ncell[a]
-    flat = np.empty(n, dtype=np.int64)
-    start = np.zeros(n_cells + 1, dtype=np.int64)
-    for s in range(n):
-        j = donors[s]
-        f = 0
-        stride = 1
-        for a in range(dim):
-            c = int((x[a, j] - lo[a]) / cell)
-            if c < 0:
-                c = 0
-            elif c >= ncell[a]:
-                c = ncell[a] - 1
-            f += c * stride
-            stride *= ncell[a]
-        flat[s] = f
-        start[f + 1] += 1
-    for c in range(n_cells):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
-    for s in range(n):
-        order[fill[flat[s]]] = donors[s]
-        fill[flat[s]] += 1
-    return order, start
 
 
 @pnjit
@@ -181,22 +145,6 @@ def _cross_search(x, targets, order, start, lo, cell, ncell, rows, r2max, counts
             counts[k] = cnt
 
 
-@pnjit
-def _sort_rows(ptr, idx):
-    # increasing particle index: a canonical order, independent of the cell layout
-    for k in prange(ptr.shape[0] - 1):
-        row = idx[ptr[k] : ptr[k + 1]]
-        row.sort()
-
-
-def _row_offsets(dim):
-    """Offsets of the rows of neighbour cells along the axes after the first: (3^(dim-1), dim-1)."""
-    if dim == 1:
-        return np.zeros((1, 0), dtype=np.int64)
-    grids = np.meshgrid(*([np.array([-1, 0, 1])] * (dim - 1)), indexing="ij")
-    return np.stack([g.ravel() for g in grids], axis=1).astype(np.int64)
-
-
 def cross_neighbours(x, targets, donors, radius):
     """Donors within ``radius`` of each target, as a CSR list.
 
@@ -242,8 +190,10 @@ def cross_neighbours(x, targets, donors, radius):
     while np.prod(ncell.astype(np.float64)) > 8 * (n_t + n_d) + 64:
         cell *= 1.5
         ncell = np.maximum(((hi - lo) / cell).astype(np.int64) + 1, 1)
-    order, start = _bin_donors(x, donors, lo, cell, ncell)
-    rows = _row_offsets(dim)
+    # the donors binned alone (a compact copy): cell_list's counting sort, mapped back to particles
+    _, order_d, start = bin_points(np.ascontiguousarray(xd), n_d, lo, cell, ncell)
+    order = donors[order_d]
+    rows = row_offsets(dim)
     counts = np.zeros(n_t, dtype=np.int64)
     dummy = np.zeros(1, dtype=np.int64)
     r2max = radius * radius
@@ -251,7 +201,7 @@ def cross_neighbours(x, targets, donors, radius):
     np.cumsum(counts, out=ptr[1:])
     idx = np.empty(int(ptr[-1]), dtype=np.int64)
     _cross_search(x, targets, order, start, lo, cell, ncell, rows, r2max, counts, ptr, idx, True)
-    _sort_rows(ptr, idx)
+    sort_rows(ptr, idx)
     return ptr, idx
 
 
