@@ -1,4 +1,4 @@
-r"""2D plane jet impinging on a flat plate (the thesis case, CASES.md case J).
+r"""2D plane jet impinging on a flat plate (the thesis case: docs/cases.md).
 
 A jet of width B and speed U leaves an inlet at height H = 3B and hits a plate
 of half length L = 4B at y = 0 (rotated by ``jet.angle`` about the stagnation
@@ -7,7 +7,7 @@ the plate (kernel-Shepard of the fluid pressure), binned and time-averaged from
 ``jet.average_from``; the time-mean Cp is compared with the free-streamline
 theory of :mod:`sphale.cases.jet_theory` (Michell 1890, Milne-Thomson).
 
-Metrics (CASES.md): e_cp, cp_fluct, force_ratio, cp0, mass_balance, disorder; and the
+Metrics (docs/cases.md): e_cp, cp_fluct, force_ratio, cp0, mass_balance, disorder; and the
 plate's load itself, over rho U^2 B: ``plate_force_n`` (into the plate; the momentum balance
 gives cos(angle)) and ``plate_force_t`` (along the plate's tangent (cos, sin)(angle); zero on
 a free-slip wall), the momentum that the wall pairs take from the fluid (:func:`plate_load`).

@@ -41,7 +41,7 @@ Three loops compute the same rates:
   vectorises, for the usual numerics (:func:`batched_supported`; 1.55x the scalar loop at
   N = 1e5, benchmarks/README.md), which the solver uses where it applies.
 
-Kernel-gradient correction (METHOD.md section 6, ``grad_corr``):
+Kernel-gradient correction (docs/method.md, "Corrections"; ``grad_corr``):
 
 .. math::
     \widetilde{\nabla W}_{ij} = \nabla_i W_{ij} - \beta_{ij} b_i,\qquad

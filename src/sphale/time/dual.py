@@ -1,6 +1,6 @@
 r"""Dual-time stepping (DTS): implicit physical step solved by pseudo-time marching.
 
-Backward Euler in physical time (METHOD.md section 6),
+Backward Euler in physical time (docs/method.md, "Dual-time stepping"),
 
 .. math:: F_n(\Psi) = \Psi - \Psi^n - \Delta t\, R(\Psi) = 0, \qquad R = -\mathcal{H},
 
