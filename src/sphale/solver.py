@@ -250,7 +250,6 @@ class Solver:
             self.work.grow(pa.capacity)  # in place: dual time holds it across a refresh
         self.work.buffer(self.blocks.n_rows, max(gradient_columns(self.dim), flux_columns(self.dim)))
         if self.hapr is not None:
-            self.hapr.guard_volumes(pa, self.nl)
             self.hapr.prepare(pa)
             # new guards and new roles: their fields now; the hybrids already follow this state
             self.interp_misses += self.hapr.refresh(pa, blend=False)

@@ -43,8 +43,8 @@ import math
 
 import numpy as np
 
-from .._numba import njit, pnjit, prange
-from ..kernels import KAPPA, kernel_w
+from .._numba import pnjit, prange
+from ..kernels import KAPPA
 from ..particles.arrays import DORMANT, FLUID, GUARD, HYBRID, INLET, NO_PARENT, ROLE_DORMANT, ROLE_GUARD, SPH
 from ..physics.eos import tait_p
 from .interpolation import DEFAULT_COND_MIN, METHOD_NAMES, cross_neighbours, interpolate
@@ -83,30 +83,6 @@ def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, 
             v[a, i] = mv[a, i] * inv_m
             v0[a, i] = v[a, i] if lagrangian else 0.0
         p[i] = tait_p(rho[i], rho0, c0, gamma, p0)
-
-
-@njit
-def _number_density(x, h, kid, ptr, idx, n_real, sel, out):
-    """out[i] = W(0, h_i) + sum_j W(|x_i - x_j|, h_ij) over the half list (both directions) for the
-    particles with sel[i], real neighbours only (serial: a fixed summation order)."""
-    dim = x.shape[0]
-    for i in range(n_real):
-        if sel[i]:
-            out[i] += kernel_w(kid, 0.0, h[i], dim)
-    for i in range(n_real):
-        for k in range(ptr[i], ptr[i + 1]):
-            j = idx[k]
-            if not (sel[i] or (j < n_real and sel[j])):
-                continue
-            r2 = 0.0
-            for a in range(dim):
-                d = x[a, i] - x[a, j]
-                r2 += d * d
-            wk = kernel_w(kid, math.sqrt(r2), 0.5 * (h[i] + h[j]), dim)
-            if sel[i]:
-                out[i] += wk
-            if j < n_real and sel[j]:
-                out[j] += wk
 
 
 class Group:
@@ -359,37 +335,6 @@ class Hapr:
                 g = Group(targets, chi, ptr, idx, hc, dor)
                 g.v = np.empty((self.dim, targets.size))
                 self.groups.append(g)
-
-    def guard_volumes(self, pa, nl) -> None:
-        """The mothers' guards of a zone take the volume of their place in the coarse tiling,
-        w = 1 / sum_j W_ij (number density at x_ref, same-level neighbours).
-
-        Dormant, they were carried by the fine velocity as tracers with the volume they had on
-        entering; a shear or a stagnation flow distorts that tiling (measured: Taylor-Green with
-        a static zone, mothers back out of the zone with 5 % too little density and blew up).
-        A function of the positions only: recomputed on a resume, it gives the same bits.
-        """
-        n = pa.n_real
-        sel = (pa.kind[:n] == GUARD) & (pa.level[:n] < self.top)
-        if self.top == 0 or not sel.any():
-            return
-        lv_dau = pa.level[:n] + 1
-        sel &= self.distance_of(pa, sel, lv_dau)
-        dens = np.zeros(n)
-        _number_density(pa.x_ref, pa.h, self.kid, nl.ptr, nl.idx, n, sel, dens)
-        w_new = 1.0 / dens[sel]
-        pa.w[:n][sel] = w_new
-        pa.m[:n][sel] = w_new * pa.rho[:n][sel]
-        pa.mv[:, :n][:, sel] = pa.m[:n][sel] * pa.v[:, :n][:, sel]
-
-    def distance_of(self, pa, sel, lv_up):
-        """True for the selected particles that lie inside the zone of the next level (mothers)."""
-        out = np.zeros(pa.n_real, dtype=bool)
-        idx = np.flatnonzero(sel)
-        for l in np.unique(lv_up[idx]):
-            k = idx[lv_up[idx] == l]
-            out[k] = self.distance(int(l), pa.x_ref[:, k]) < 0.0
-        return out
 
     def refresh(self, pa, blend=True, dormant=True) -> int:
         """Interpolate the targets' fields at the current positions; returns the misses (targets
