@@ -1,0 +1,67 @@
+"""Share of the step time that HAPR adds: interpolation, (de-)refinement, gathers, lists.
+
+Times the refinement's functions inside the steps of a refined jet (wrapping them with
+timers, no change to the numerics) and prints each one's share of the step:
+
+    python benchmarks/hapr_profile.py [--threads 1] [--dx 0.002] [--steps 300] [--refine-below 0.051]
+"""
+import argparse
+import time
+
+import numba
+
+import sphale.api as sph
+import sphale.neighbours.cell_list  # noqa: F401
+import sphale.refinement.hapr as hapr
+import sphale.solver as solver_mod
+from sphale.simulation import Simulation
+
+TIMES: dict = {}
+
+
+def timed(owner, name, label):
+    fn = getattr(owner, name)
+
+    def wrapper(*a, **k):
+        t0 = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            TIMES[label] = TIMES.get(label, 0.0) + time.perf_counter() - t0
+
+    setattr(owner, name, wrapper)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--dx", type=float, default=0.002, help="coarse spacing (m); B = 0.03 m")
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--refine-below", type=float, default=0.051, help="H_a (m)")
+    args = ap.parse_args()
+    numba.set_num_threads(args.threads)
+    timed(hapr.Hapr, "refresh", "interpolation (refresh)")
+    timed(hapr.Hapr, "adapt", "refine / de-refine (adapt)")
+    timed(hapr.Hapr, "prepare", "cross-level gathers (prepare)")
+    timed(hapr.Hapr, "assign_roles", "roles")
+    timed(solver_mod, "build_level_neighbours", "per-level neighbour lists")
+    timed(solver_mod, "level_cell_order", "per-level cell sort")
+    timed(solver_mod.Solver, "step", "step (total)")
+    cfg = sph.load_case("jet-plate", {"discretisation.dx": args.dx, "jet.refine_below": args.refine_below,
+                                      "output.vtk": False, "time.t_end": 1.0})
+    sim = Simulation(cfg)
+    solver = sim.solver_cls(cfg, sim.case_module)
+    state = solver.initial_state()
+    for _ in range(20):  # compiled, first touches
+        solver.step(state, solver.stable_dt(state))
+    TIMES.clear()
+    for _ in range(args.steps):
+        solver.step(state, solver.stable_dt(state))
+    total = TIMES["step (total)"]
+    for k, v in sorted(TIMES.items(), key=lambda kv: -kv[1]):
+        print(f"{k:32s} {v:8.3f} s  {100 * v / total:5.1f} %")
+    print(solver.hapr.census(state.particles))
+
+
+if __name__ == "__main__":
+    main()
