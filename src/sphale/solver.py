@@ -517,6 +517,7 @@ class Solver:
             out["derefinements"] = int(c.get("derefinements", 0.0))
             out["interpolation_misses"] = int(c.get("interpolation_misses", 0.0))
             out["interpolations"] = int(c.get("interpolations", 0.0))
+            out["guard_wall_crossings"] = int(c.get("guard_wall_crossings", 0.0))
         if self.dual is not None and state.step:
             out["pseudo_iterations_per_step"] = c.get("pseudo_iterations", 0.0) / state.step
             out["dts_steps_not_converged"] = int(c.get("dts_not_converged", 0.0))

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..particles.arrays import FLUID, GUARD, INLET, SPH
+from ..particles.arrays import DORMANT, FLUID, GUARD, INLET, SPH
 
 
 def ramp(t, t_ramp):
@@ -157,17 +157,20 @@ def apply_outlets(pa, bnd, counters) -> bool:
 def enforce_walls(pa, walls, counters) -> int:
     """Safety net: a fluid particle found behind a wall is mirrored back (normal velocity reversed).
 
-    Counted in ``counters["wall_crossings"]``: a healthy run keeps it at 0.
+    Counted in ``counters["wall_crossings"]`` (fluid particles: a healthy run keeps it at 0);
+    HAPR guards and dormant mothers, which follow the other level's interpolated velocity,
+    are put back the same way and counted in ``counters["guard_wall_crossings"]``.
     """
     n = pa.n_real
     total = 0
+    guards = 0
     for wall in walls:
         if not wall.enforce:
             continue
         x = pa.x[:, :n]
         d = wall.signed_distance(x)
         # only the part of the plane the wall covers, and only just behind it (not the far side of a thin plate)
-        movable = (pa.kind[:n] == FLUID) | (pa.kind[:n] == GUARD)
+        movable = (pa.kind[:n] == FLUID) | (pa.kind[:n] == GUARD) | (pa.kind[:n] == DORMANT)
         behind = (d < 0.0) & (d > -0.5 * float(pa.h[:n].max())) & wall.covers(x, 0.0) & movable
         if not behind.any():
             continue
@@ -177,7 +180,11 @@ def enforce_walls(pa, walls, counters) -> int:
         vn = np.einsum("k,kn->n", wall.normal, pa.v[:, idx])
         pa.v[:, idx] -= 2.0 * np.minimum(vn, 0.0) * nrm
         pa.mv[:, idx] = pa.m[idx] * pa.v[:, idx]
-        total += idx.size
+        fluid = int((pa.kind[idx] == FLUID).sum())
+        total += fluid
+        guards += idx.size - fluid
     if total:
         counters["wall_crossings"] = counters.get("wall_crossings", 0.0) + total
-    return total
+    if guards:
+        counters["guard_wall_crossings"] = counters.get("guard_wall_crossings", 0.0) + guards
+    return total + guards
