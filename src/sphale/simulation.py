@@ -421,6 +421,8 @@ class Simulation:
             solver.write_case_outputs(state, self.out_dir)
         status = "completed" if stop == "t_end" else "max_steps"
         summary = self._summary(solver, state, status)
+        if summary.get("warnings") and status == "completed":
+            summary["status"] = "completed_with_warnings"  # never a plain success (README)
         self._write_summary(summary)
         if self.progress_cb is not None:
             self.progress_cb(_progress(window, state, t_end, 0.0, solver.live_metric(state),
@@ -583,6 +585,8 @@ def _final_message(summary, out_dir, stop, max_steps) -> str:
     lines = [head]
     if metrics:
         lines.append(f"  {metrics}")
+    for w in summary.get("warnings", []):
+        lines.append(f"  [bold yellow]warning[/bold yellow]: {w}")
     if out_dir is not None:
         lines.append(f"  results in {out_dir}/ (summary.json, snapshots.pvd, checkpoint.h5)")
     return "\n".join(lines)

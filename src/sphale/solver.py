@@ -34,6 +34,9 @@ from .time.dual import DualTime, allocate_dual
 from .time.explicit import SCHEMES, _combine
 
 
+#: a refined run whose material mass balance or drift exceeds this reports a warning
+REFINED_MASS_TOL = 1e-2
+
 #: Shepard sum above which a particle has a full kernel support (not at a free surface)
 FULL_SUPPORT = 0.98
 
@@ -534,7 +537,25 @@ class Solver:
         fn = getattr(self.case, "summary", None)
         if fn is not None:
             out.update(fn(state, self))
+        if self.hapr is not None:
+            out["warnings"] = self.hapr_warnings(out)
         return out
+
+    @staticmethod
+    def hapr_warnings(out) -> list:
+        """What a refined run must not report as a plain success (README, "Refinement")."""
+        warn = []
+        for key in ("mass_balance", "mass_drift"):
+            v = out.get(key)
+            if v is not None and abs(v) > REFINED_MASS_TOL:
+                warn.append(f"{key} = {v:.3g}: refinement lost or made more than {REFINED_MASS_TOL:g} of the "
+                            "material mass (refinement is not conservative; see docs/validation.md)")
+        if out.get("interpolation_misses", 0) > 1e-3 * max(out.get("interpolations", 0), 1):
+            warn.append(f"{out['interpolation_misses']} guard updates found no donor (kept their fields)")
+        if out.get("wall_crossings", 0) or out.get("guard_wall_crossings", 0):
+            warn.append(f"{out.get('wall_crossings', 0)} fluid particles and {out.get('guard_wall_crossings', 0)} "
+                        "guards were put back from behind a wall")
+        return warn
 
     def level_counts(self, state: State):
         """Material particles per level (the progress bar), None without refinement."""

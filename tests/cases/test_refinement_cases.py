@@ -103,3 +103,19 @@ def test_three_dimensional_refinement_runs():
     s = sph.run(sph.load_case("taylor-green-3d", over)).summary
     assert s["status"] == "max_steps" and s["n_particles_by_level"][1] > 0 and s["n_guards"] > 0
     assert abs(s["mass_drift"]) < 1e-2
+
+
+def test_a_refined_run_that_loses_mass_says_so(monkeypatch):
+    """A refined run whose material mass balance is off by more than 1 % must not end as a plain
+    success: the warnings, and the status, in summary.json (the rule, then a real run with the
+    tolerance lowered below what it measures)."""
+    from sphale import solver as solver_mod
+
+    w = solver_mod.Solver.hapr_warnings({"mass_balance": 0.34, "interpolations": 10, "interpolation_misses": 0})
+    assert len(w) == 1 and w[0].startswith("mass_balance = 0.34")
+    assert solver_mod.Solver.hapr_warnings({"mass_balance": 1e-4, "interpolations": 10}) == []
+    monkeypatch.setattr(solver_mod, "REFINED_MASS_TOL", 1e-9)
+    s = sph.run(sph.load_case("jet-plate", {**JET_BOX, "time.t_end": 0.003})).summary
+    assert abs(s["mass_balance"]) > 1e-9
+    assert s["status"] == "completed_with_warnings"
+    assert any(x.startswith("mass_balance") for x in s["warnings"])
