@@ -114,6 +114,8 @@ def table(names, metrics=METRICS):
 
 def cp_figure(plt, jet_plate, jet_theory, names, file, title=None):
     """Time-mean plate Cp of the runs ``names`` (those present) against the theory."""
+    if not any((RUNS / n / "plate_cp.csv").exists() for n in names):
+        return  # none of these runs here: keep the figure as it is
     fig, ax = plt.subplots(figsize=(7, 4))
     xs = np.linspace(-3, 3, 601)
     ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
