@@ -18,3 +18,6 @@ class Boundaries:
     outlets: list = field(default_factory=list)  # (lo, hi) boxes: particles inside are removed
     half_spaces: list = field(default_factory=list)  # (point, normal): particles with (x-point).normal > 0 removed
     domain: tuple | None = None  # (lo, hi): particles outside are removed
+
+
+__all__ = ["Boundaries", "MirrorWall", "PeriodicBox"]
