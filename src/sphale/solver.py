@@ -22,7 +22,7 @@ from .fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs,
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import (build_level_neighbours, build_neighbours, cell_order, level_cell_order, level_ranges,
                          max_displacement, plan_blocks)
-from .particles.arrays import DORMANT, FLUID, INLET, ParticleArrays
+from .particles.arrays import DORMANT, FLUID, ParticleArrays
 from .physics.eos import tait_rho
 from .physics.motion import _add_motion_correction, _update_motion_correction
 from .physics.variables import MOTION_NAMES, _update_primitives
@@ -490,8 +490,7 @@ class Solver:
     @staticmethod
     def material(pa) -> np.ndarray:
         """Mask of the material particles: all real ones but HAPR's guards, hybrids and dormant."""
-        n = pa.n_real
-        return material_mask(pa) | (pa.kind[:n] == INLET)
+        return material_mask(pa, inlet=True)
 
     def conservation(self, state: State) -> dict:
         """Mass and momentum of the material particles against their initial values."""

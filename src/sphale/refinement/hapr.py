@@ -8,11 +8,12 @@ particles this module manages:
 * **guards** (kind ``GUARD``): daughters outside the refined zone Z_l and mothers just inside
   it, whose fields are interpolated from the other level; they complete the supports of their
   level's particles and get no rates of their own;
-* **hybrids** (kind ``FLUID``, role ``HYBRID``): daughters in a band just inside Z_l, integrated
-  by their level's SPH like material particles, then blended with the interpolated coarse
-  fields, :math:`\phi = \chi\,\phi_{SPH} + (1 - \chi)\,\phi_{interp}`, with :math:`\chi` rising
-  from 0 at the interface to 1 across the band (a continuous transition of the daughters'
-  fields: refining and de-refining without instabilities);
+* **hybrids** (kind ``FLUID``, role ``HYBRID``): daughters in a band just outside Z_l,
+  integrated by their level's SPH like material particles (volume kept), then blended with the
+  fields interpolated from the coarse material particles,
+  :math:`\phi = \chi\,\phi_{SPH} + (1 - \chi)\,\phi_{interp}`, :math:`\chi` falling from 1 at
+  the interface to 0 at the band's outer edge (a continuous transition of the daughters' fields);
+  they are never donors, so no interpolation loop closes inside a stage;
 * **dormant** mothers (kind ``DORMANT``) deep inside Z_l: carried by the interpolated fine
   velocity, in no pair loop; they are there again when the flow leaves the zone.
 
@@ -35,7 +36,7 @@ and at every residual evaluation (:meth:`Hapr.refresh`) the interpolation of the
 follow the other level inside every Runge-Kutta stage and every pseudo-iteration.
 
 Refinement is not conservative: the material mass (role SPH) changes where particles change
-role. The solver reports its balance (``mass_balance``, ``refinement_mass_drift``).
+role. The solver reports its balance (``mass_balance``, ``mass_drift``) and warns past 1 %.
 """
 from __future__ import annotations
 
@@ -215,7 +216,7 @@ class Hapr:
             found = mgid[order][pos] == pa.parent[dau]
             m_idx = moth[order][pos]
             outside_c[found] = self.distance(l, pa.x[:, m_idx[found]]) >= self.creation_width(l)
-        # only guards go: a daughter inside Z_l is material (or a hybrid) and keeps its mass
+        # only daughters outside Z_l go (guards, hybrids): inside it a daughter is material
         gone_d = outside_c & (self.distance(l, pa.x[:, dau]) > 0.0)
         if not gone_d.any():
             return False
@@ -368,7 +369,7 @@ class Hapr:
         n = pa.n_real
         lv = pa.level[:n]
         kind = pa.kind[:n]
-        material = (kind == FLUID) & (pa.role[:n] == SPH) | (kind == INLET)
+        material = material_mask(pa, inlet=True)
         return {
             "n_particles_by_level": [int((material & (lv == l)).sum()) for l in range(self.top + 1)],
             "n_guards": int((kind == GUARD).sum()),
@@ -377,10 +378,12 @@ class Hapr:
         }
 
 
-def material_mask(pa) -> np.ndarray:
-    """Material fluid particles (role SPH, kind FLUID) among the real ones."""
+def material_mask(pa, inlet=False) -> np.ndarray:
+    """Material fluid particles (role SPH, kind FLUID) among the real ones, and with ``inlet``
+    the inlet buffer's (material too, not yet fluid)."""
     n = pa.n_real
-    return (pa.kind[:n] == FLUID) & (pa.role[:n] == SPH)
+    mat = (pa.kind[:n] == FLUID) & (pa.role[:n] == SPH)
+    return mat | (pa.kind[:n] == INLET) if inlet else mat
 
 
 __all__ = ["Hapr", "material_mask", "NO_PARENT"]

@@ -9,14 +9,15 @@ level l is the union of the zones of level >= l,
 with :math:`d_z` the signed distance to the zone's boundary (negative inside). The min of
 signed distances is exact outside the union and a lower bound of the depth inside, which is
 what the bands need: a particle is in a band when its distance to the interface is below the
-band's width. Around the interface of level l (slides, section 2; METHOD section 5):
+band's width. Around the interface of level l (slides, section 2; docs/method.md, "HAPR"):
 
-* creation zone :math:`C_l = \{d_l < g R_l + \Delta x_{l-1}/2\}`: mothers (level l-1) there
-  have daughters (the guard band of the fine level, widened by half a coarse spacing so the
-  daughters of the mothers at its edge still cover it);
-* outside :math:`Z_l` the daughters are guards (fields from level l-1);
-* inside, within :math:`h_w R_l` of the interface, hybrids, with the blend weight
-  :math:`\chi = -d_l / (h_w R_l)` rising from 0 at the interface to 1;
+* creation zone :math:`C_l = \{d_l < (h_w + g) R_l + \Delta x_{l-1}/2\}`: mothers (level l-1)
+  there have daughters (the hybrid and guard bands of the fine level, widened by half a coarse
+  spacing so the daughters of the mothers at its edge still cover it);
+* inside :math:`Z_l` the daughters are material;
+* outside, within :math:`h_w R_l` of the interface, hybrids, with the weight of their own SPH
+  update :math:`\chi = 1 - d_l / (h_w R_l)` falling from 1 at the interface to 0; beyond,
+  guards (fields from level l-1);
 * inside, mothers are guards (fields from level l) down to the depth :math:`g R_{l-1}`,
   dormant below.
 
