@@ -21,7 +21,7 @@ from .fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs,
                              _update_sph_ale_rates, batched_supported, flux_columns)
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import (build_level_neighbours, build_neighbours, cell_order, level_cell_order, level_ranges,
-                         max_displacement, plan_blocks)
+                         max_displacement, plan_blocks, rows_subset)
 from .particles.arrays import DORMANT, FLUID, ParticleArrays
 from .physics.eos import tait_rho
 from .physics.motion import _add_motion_correction, _update_motion_correction
@@ -159,6 +159,11 @@ class Solver:
         if cfg.refinement is not None:
             self.hapr = Hapr(cfg.refinement, self.dim, self.dx, self.h0, self.skin, self.kid, self.motion_id == 0,
                              (self.rho0, self.c0, self.gamma, self.p0))
+        # per-level time stepping: each level its own CFL step, the finer ones sub-cycled
+        self.per_level = (self.hapr is not None and self.hapr.top > 0
+                          and cfg.refinement.time_stepping == "per_level")
+        self.level_plans = {}  # level -> (its rows of the list, their block plan)
+        self.level_ctx = None  # inside a per-level step: (level, donors of the level below)
         self.interp_misses = 0
         self.guards_stale = True  # the interpolated fields no longer match the state
         self.nl = None
@@ -246,7 +251,12 @@ class Solver:
             self.nl = build_level_neighbours(pa.x_ref, pa.h, pa.level, pa.n_real, pa.n_total, self.ranges, KAPPA,
                                              self.hapr.skin, half=True)
         self.pairs = self.nl
-        self.blocks = plan_blocks(self.nl)
+        self.blocks = self.blocks_all = plan_blocks(self.nl)
+        if self.per_level:
+            self.level_plans = {}
+            for l, a, d, b in self.ranges:
+                sub = rows_subset(self.nl, a, d)
+                self.level_plans[l] = (sub, plan_blocks(sub))
         if self.work is None:
             self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
         elif self.work.shepard.size < pa.capacity:
@@ -291,7 +301,12 @@ class Solver:
         Runge-Kutta stages and BDF2 build on, already holds the blended hybrids.
         """
         if self.hapr is not None and self.guards_stale:
-            self.interp_misses += self.hapr.refresh(pa, dormant=end_of_step)
+            if self.level_ctx is None:
+                self.interp_misses += self.hapr.refresh(pa, dormant=end_of_step)
+            else:  # per-level step: its level's targets, the level below interpolated in time
+                level, coarse = self.level_ctx
+                donors = self._donors_in_time(pa, coarse) if coarse is not None else None
+                self.interp_misses += self.hapr.refresh(pa, dormant=False, level=level, donors=donors)
             self.guards_stale = False
 
     def select_pairs(self, pa: ParticleArrays) -> None:
@@ -374,8 +389,13 @@ class Solver:
 
     # ------------------------------------------------------------------ stepping
     def stable_dt(self, state: State) -> float:
-        """dt = K_CFL min_i h_i / c0 (acoustic CFL of the method)."""
-        return self.cfl * float(state.particles.real("h").min()) / self.c0
+        """dt = K_CFL min_i h_i / c0 (acoustic CFL of the method); with per-level time stepping
+        the coarse level's step, min_i 2^level_i h_i (the finer levels sub-cycle it)."""
+        pa = state.particles
+        if self.per_level:
+            n = pa.n_real
+            return self.cfl * float((pa.h[:n] * np.exp2(pa.level[:n])).min()) / self.c0
+        return self.cfl * float(pa.real("h").min()) / self.c0
 
     def _fields(self, pa):
         return {"x": pa.x, "w": pa.w[None, :], "m": pa.m[None, :], "mv": pa.mv}
@@ -399,7 +419,12 @@ class Solver:
 
     def step(self, state: State, dt: float) -> StepStatus:
         """One physical step: explicit Runge-Kutta, or dual time when ``time.integrator = "dts"``."""
-        status = self.step_dual(state, dt) if self.dual is not None else self.step_explicit(state, dt)
+        if self.dual is not None:
+            status = self.step_dual(state, dt)
+        elif self.per_level:
+            status = self.step_per_level(state, dt)
+        else:
+            status = self.step_explicit(state, dt)
         if self.hapr is not None:  # the interpolation counts live in the state (resume)
             c = state.counters
             c["interpolations"] = c.get("interpolations", 0.0) + self.hapr.interpolations
@@ -520,6 +545,7 @@ class Solver:
             out["interpolation_misses"] = int(c.get("interpolation_misses", 0.0))
             out["interpolations"] = int(c.get("interpolations", 0.0))
             out["guard_wall_crossings"] = int(c.get("guard_wall_crossings", 0.0))
+            out["dormant_wall_crossings"] = int(c.get("dormant_wall_crossings", 0.0))
         if self.dual is not None and state.step:
             out["pseudo_iterations_per_step"] = c.get("pseudo_iterations", 0.0) / state.step
             out["dts_steps_not_converged"] = int(c.get("dts_not_converged", 0.0))
@@ -570,3 +596,94 @@ class Solver:
     def live_metric(self, state: State):
         fn = getattr(self.case, "live_metric", None)
         return fn(state, self) if fn is not None else None
+
+    # ------------------------------------------------------------------ per-level stepping
+    def step_per_level(self, state: State, dt: float) -> StepStatus:
+        """One coarse step with each finer level sub-cycled twice per coarser step (HAPR,
+        ``refinement.time_stepping = "per_level"``).
+
+        Level l advances by dt / 2^l at its own CFL: the coarser level first over its step
+        (the guards it takes from the finer level held at the start), then the finer level in
+        two half steps whose guards and hybrids interpolate the coarser level linearly in time
+        between its two states (Berger and Oliger's order). Each level's step is the explicit
+        Runge-Kutta step of its rows of the neighbour list, the other levels frozen; the step
+        ends, as a global one does, with every guard, hybrid and dormant mother refreshed.
+        """
+        pa = state.particles
+        due = self.needs_rebuild(pa)
+        if self.open_boundaries(state, due) or due:
+            self.rebuild(state)
+        self._update_primitives(pa)
+        self.select_pairs(pa)
+        try:
+            self._advance_level(state, 0, dt, None)
+        finally:
+            self.level_ctx = None
+            self.pairs, self.blocks = self.nl, self.blocks_all
+        self.guards_stale = True
+        self.refresh_guards(pa, end_of_step=True)
+        state.t += dt
+        state.step += 1
+        on_step = getattr(self.case, "on_step", None)
+        if on_step is not None:
+            on_step(state, self)
+        return StepStatus(ok=True, dt=dt)
+
+    def _level_span(self, l):
+        for lv, a, d, b in self.ranges:
+            if lv == l:
+                return a, b
+        return 0, 0
+
+    def _advance_level(self, state, l, dt, coarse):
+        """Level l by dt, then (recursively) the finer levels by two steps of dt / 2 each.
+
+        ``coarse``: (level below, its rows, its fields at the start of its step, the fraction of
+        that step where this one starts, this step's fraction of it), for the time interpolation.
+        """
+        pa = state.particles
+        lo, hi = self._level_span(l)
+        kept = None
+        if l < self.hapr.top and hi > lo:
+            kept = (pa.x[:, lo:hi].copy(), pa.w[lo:hi].copy(), pa.rho[lo:hi].copy(), pa.v[:, lo:hi].copy())
+        if l in self.level_plans:
+            self._step_level(state, l, dt, lo, hi, coarse)
+        if l < self.hapr.top:
+            if self.needs_rebuild(pa):  # same order: the kept rows stay valid
+                self.refresh_if_moved(pa)
+            for half in range(2):
+                below = (l, lo, hi, kept, 0.5 * half, 0.5) if kept is not None else None
+                self._advance_level(state, l + 1, 0.5 * dt, below)
+
+    def _step_level(self, state, l, dt, lo, hi, coarse):
+        """The explicit Runge-Kutta step of level l's particles [lo, hi), all others frozen."""
+        pa = state.particles
+        n = pa.n_real
+        wk = self.work
+        tab = self.tableau
+        self.pairs, self.blocks = self.level_plans[l]
+        for name, arr in self._fields(pa).items():
+            wk.y0[name][:, :n] = arr[:, :n]
+        self._sync_ghosts(pa)
+        for s in range(tab.stages):
+            if s > 0:
+                self._combine(pa, tab.a[s], s, dt)
+            self.guards_stale = True
+            self.level_ctx = (l, None if coarse is None else coarse + (float(tab.c[s]),))
+            self.rates(pa, s)
+            for arr in (wk.k["x"][s], wk.k["w"][s], wk.k["m"][s], wk.k["mv"][s], wk.m_in[s : s + 1]):
+                arr[:, :lo] = 0.0  # frozen: the other levels keep their state exactly
+                arr[:, hi:n] = 0.0
+        self._combine(pa, tab.b, tab.stages, dt)
+        if self.bnd.inlets:
+            state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, :n].sum(axis=1))
+
+    def _donors_in_time(self, pa, coarse):
+        """(donor level, x, w, rho, v): the particles' arrays with the coarser level's rows at
+        the stage time, linear between its state at the start of its step (kept) and now."""
+        l_c, lo, hi, kept, start, frac, c_s = coarse
+        theta = start + frac * c_s
+        x, w, rho, v = pa.x.copy(), pa.w.copy(), pa.rho.copy(), pa.v.copy()
+        for now, old in zip((x, w, rho, v), kept):
+            now[..., lo:hi] = (1.0 - theta) * old + theta * now[..., lo:hi]
+        return (l_c, x, w, rho, v)

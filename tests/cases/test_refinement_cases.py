@@ -62,12 +62,14 @@ def test_refined_jet_runs_with_roles_and_reports_them():
     assert set(np.unique(f["role"][fluid]).tolist()) <= {SPH, HYBRID}
 
 
-@pytest.mark.parametrize("integrator", ["rk3", "dts"])
+@pytest.mark.parametrize("integrator", ["rk3", "dts", "rk3-per-level"])
 def test_refined_jet_resumed_is_identical(tmp_path, integrator):
     """Refinement and de-refinement between the checkpoint and the end: resumed bit for bit."""
-    over = {**JET_BOX, "time.integrator": integrator}
+    over = {**JET_BOX, "time.integrator": integrator.removesuffix("-per-level")}
     if integrator == "dts":
         over.update({"time.cfl": 1.0, "dual_time.physical": "bdf2"})
+    if integrator.endswith("per-level"):
+        over.update({"refinement.time_stepping": "per_level", "time.t_end": 0.006})
     full = sph.run(sph.load_case("jet-plate", over), out_dir=tmp_path / "full")
     half = full.summary["steps"] // 2
     sph.run(sph.load_case("jet-plate", {**over, "time.max_steps": half}), out_dir=tmp_path / "part")
@@ -84,6 +86,34 @@ def test_refined_jet_resumed_is_identical(tmp_path, integrator):
         assert np.array_equal(a.case_state[k], b.case_state[k]), k
     for k in ("cp0", "cp_fluct", "force_ratio", "mass_balance", "n_particles_by_level", "refinements"):
         assert full.summary[k] == part.summary[k], k
+
+
+def test_per_level_still_water_stays_still_and_steps_each_level_at_its_own_dt():
+    """Per-level time stepping: the coarse step is twice the global one (half the steps), the
+    fine level sub-cycled; still water across the interface stays still to round-off."""
+    over = {"case.template": "generic", "fluid.c0": 20.0, "discretisation.dx": 0.025, "time.t_end": 0.02,
+            "fluid_blocks": [{"min": [0.0, 0.0], "max": [1.0, 1.0]}],
+            "walls": [{"shape": "box", "min": [0.0, 0.0], "max": [1.0, 1.0]}],
+            "refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
+    glob = sph.run(sph.load_case("jet-plate", over)).summary
+    res = sph.run(sph.load_case("jet-plate", {**over, "refinement.time_stepping": "per_level"}))
+    s = res.summary
+    assert s["steps"] == pytest.approx(glob["steps"] / 2, abs=1)
+    assert np.abs(res.fields["v"]).max() < 1e-9
+    assert abs(s["mass_drift"]) < 1e-12
+
+
+def test_per_level_hydrostatic_tank_matches_the_global_step():
+    """A hydrostatic tank with a refined box: per-level stepping (guards interpolated in time)
+    keeps the pressure and the rest as the global step does, within 10 %% of its own error."""
+    over = {"discretisation.dx": 1 / 20, "time.t_end": 0.2,
+            "refinement.zones": [{"shape": "box", "min": [0.25, 0.2], "max": [0.75, 0.7]}]}
+    glob = sph.run(sph.load_case("hydrostatic", over)).summary
+    per = sph.run(sph.load_case("hydrostatic", {**over, "refinement.time_stepping": "per_level"})).summary
+    assert per["steps"] < 0.6 * glob["steps"]
+    assert abs(per["p_mid_depth_ratio"] - 1.0) <= 1.1 * abs(glob["p_mid_depth_ratio"] - 1.0) + 1e-4
+    assert per["max_speed_over_sqrt_gh"] <= 1.25 * glob["max_speed_over_sqrt_gh"] + 1e-5
+    assert abs(per["mass_drift"]) < 1e-5
 
 
 def test_taylor_green_with_a_static_zone_conserves_closely():

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 import sphale.api as sph
 from sphale.config.schema import ConfigError
 from sphale.kernels import KAPPA
-from sphale.neighbours import build_level_neighbours, build_neighbours, full_list, level_ranges
+from sphale.neighbours import build_level_neighbours, build_neighbours, full_list, level_ranges, rows_subset
 from sphale.particles.arrays import DORMANT, FLUID, GUARD, HYBRID, NO_PARENT, ROLE_DORMANT, ROLE_GUARD, SPH
 from sphale.refinement.zones import Zone, level_distance, nesting_violation
 from sphale.solver import Solver
@@ -81,6 +81,9 @@ BOX = {"shape": "box", "min": [-0.06, -0.01], "max": [0.06, 0.045], "level": 1}
     ({"refinement.zones": [{"shape": "box", "min": [-0.01, 0.0], "max": [0.01, 0.02]}]}, "refinement.zones.0"),
     # a level-2 zone reaching the boundary of the level-1 zone
     ({"refinement.levels": 2, "refinement.zones": [BOX, {**BOX, "level": 2}]}, "refinement.zones.1"),
+    # per-level sub-cycling is an explicit Runge-Kutta scheme
+    ({"refinement.zones": [BOX], "refinement.time_stepping": "per_level", "time.integrator": "dts"},
+     "refinement.time_stepping"),
 ])
 def test_bad_refinement_is_refused_with_its_key(over, key):
     with pytest.raises(ConfigError) as e:
@@ -138,6 +141,21 @@ def test_level_lists_hold_same_level_pairs_only_and_all_of_them():
         cand[i] = False
         cand[:n] &= active
         assert row == set(np.flatnonzero(cand).tolist()), i
+
+
+def test_rows_subset_keeps_one_levels_rows_entry_for_entry():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0, 1, (2, 300))
+    level = np.repeat(np.array([0, 1], np.int8), [120, 180])
+    h = np.where(level == 0, 0.04, 0.02)
+    ranges = level_ranges(level, np.ones(300, bool), 300)
+    nl = build_level_neighbours(x, h, level, 300, 300, ranges, KAPPA, [0.01, 0.005])
+    for l, a, d, _ in ranges:
+        sub = rows_subset(nl, a, d)
+        rows = np.diff(sub.ptr)
+        assert rows[:a].sum() == 0 and rows[d:].sum() == 0
+        assert np.array_equal(rows[a:d], np.diff(nl.ptr)[a:d])
+        assert np.array_equal(sub.idx, nl.idx[nl.ptr[a]:nl.ptr[d]]) and sub.n_pairs == nl.ptr[d] - nl.ptr[a]
 
 
 def test_one_level_list_is_the_plain_list():
@@ -210,6 +228,29 @@ def test_roles_follow_the_bands():
     assert pa.w[:n][fine & (role == SPH)].sum() == pytest.approx(0.8 * 0.8, rel=1e-12)
     assert pa.w[:n][coarse & (role == SPH)].sum() == pytest.approx(4.0 - 0.64, rel=1e-12)
     assert pa.w[:n][solver.material(pa)].sum() == pytest.approx(4.0, rel=1e-12)
+
+
+def test_a_new_mother_removes_stale_daughters_only():
+    """Refining a mother removes the guard daughters in its cell that left the zone with the fine
+    flow (their mother inside the zone), never those of the other mothers arriving with it (where
+    mothers converge on the interface, their cells overlap: removing those lost mass)."""
+    cfg, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]})
+    pa = state.particles
+    hp = solver.hapr
+    n = pa.n_real
+    lv, role = pa.level[:n], pa.role[:n]
+    stale = set(hp._stale_daughters(pa, 1).tolist())
+    gid_at = {int(g): i for i, g in enumerate(pa.gid[:n])}
+    guards = np.flatnonzero((lv == 1) & (role == ROLE_GUARD))
+    assert guards.size > 0
+    for i in guards:
+        d_m = hp.distance(1, pa.x[:, [gid_at[int(pa.parent[i])]]])[0]
+        assert (i in stale) == (not (0.0 <= d_m < hp.creation_width(1)))
+    # a daughter whose mother went deep inside the zone becomes stale
+    i = int(guards[0])
+    m = gid_at[int(pa.parent[i])]
+    pa.x[:, m] = [1.0, 1.0]
+    assert i in set(hp._stale_daughters(pa, 1).tolist())
 
 
 def test_plain_apr_has_no_hybrids():

@@ -159,11 +159,14 @@ def enforce_walls(pa, walls, counters) -> int:
 
     Counted in ``counters["wall_crossings"]`` (fluid particles: a healthy run keeps it at 0);
     HAPR guards and dormant mothers, which follow the other level's interpolated velocity,
-    are put back the same way and counted in ``counters["guard_wall_crossings"]``.
+    are put back the same way and counted in ``counters["guard_wall_crossings"]`` and
+    ``counters["dormant_wall_crossings"]`` (tracers in no pair loop, interpolated again before
+    they are used: harmless, which a guard, part of its level's supports, is not).
     """
     n = pa.n_real
     total = 0
     guards = 0
+    dormant = 0
     for wall in walls:
         if not wall.enforce:
             continue
@@ -180,11 +183,11 @@ def enforce_walls(pa, walls, counters) -> int:
         vn = np.einsum("k,kn->n", wall.normal, pa.v[:, idx])
         pa.v[:, idx] -= 2.0 * np.minimum(vn, 0.0) * nrm
         pa.mv[:, idx] = pa.m[idx] * pa.v[:, idx]
-        fluid = int((pa.kind[idx] == FLUID).sum())
-        total += fluid
-        guards += idx.size - fluid
-    if total:
-        counters["wall_crossings"] = counters.get("wall_crossings", 0.0) + total
-    if guards:
-        counters["guard_wall_crossings"] = counters.get("guard_wall_crossings", 0.0) + guards
-    return total + guards
+        total += int((pa.kind[idx] == FLUID).sum())
+        guards += int((pa.kind[idx] == GUARD).sum())
+        dormant += int((pa.kind[idx] == DORMANT).sum())
+    for key, count in (("wall_crossings", total), ("guard_wall_crossings", guards),
+                       ("dormant_wall_crossings", dormant)):
+        if count:
+            counters[key] = counters.get(key, 0.0) + count
+    return total + guards + dormant

@@ -265,6 +265,10 @@ def check_refinement(cfg: Config) -> None:
     from ..refinement.zones import Zone, nesting_violation
 
     ref = cfg.refinement
+    if ref.time_stepping == "per_level" and cfg.time.integrator == "dts":
+        raise ConfigError("bad value for refinement.time_stepping: 'per_level' sub-cycles the explicit "
+                          "Runge-Kutta step; with time.integrator = \"dts\" use 'global'",
+                          "refinement.time_stepping")
     dx = float(cfg.discretisation.dx)
     h = float(cfg.discretisation.h_over_dx) * dx
     skin = float(cfg.neighbours.skin) * KAPPA * h

@@ -232,8 +232,10 @@ class RefinementSection(Section):
     interpolation: Literal["mls", "shepard"] = F(
         "mls", "", "guard fields from the other level: first-order moving least squares (Shepard "
                    "where its moment matrix is ill-conditioned) or Shepard")
-    time_stepping: Literal["global"] = F(
-        "global", "", "one time step for every level, from the finest (global)")
+    time_stepping: Literal["global", "per_level"] = F(
+        "global", "", "one time step for every level, from the finest (global), or each level at "
+                      "its own CFL step, a finer level sub-cycled twice per coarser step with its "
+                      "guards interpolated in time (per_level; explicit Runge-Kutta only)")
     zones: tuple[RefinementZone, ...] = F(
         (), "", "[[refinement.zones]]: the refined zones (nested zones for several levels)")
 

@@ -282,6 +282,20 @@ def build_level_neighbours(x, h, level, n_real, n_total, ranges, kappa, skins, h
     return NeighbourList(ptr, idx, n_real, n_total, float(max(skins)), half)
 
 
+def rows_subset(nl: NeighbourList, a: int, d: int) -> NeighbourList:
+    """The list ``nl`` with every row outside [a, d) emptied (HAPR's per-level time stepping:
+    the pair loops of one level's step, unchanged, over that level's rows only).
+
+    Same-level lists (:func:`build_level_neighbours`) hold, in the rows of level l, only
+    level-l particles and level-l ghosts, so the subset is that level's complete computation.
+    """
+    ptr = np.empty_like(nl.ptr)
+    ptr[: a + 1] = 0
+    ptr[a : d + 1] = nl.ptr[a : d + 1] - nl.ptr[a]
+    ptr[d + 1 :] = nl.ptr[d] - nl.ptr[a]
+    return NeighbourList(ptr, nl.idx[nl.ptr[a] : nl.ptr[d]], nl.n_query, nl.n_total, nl.skin, nl.half)
+
+
 @njit
 def _count_ghost_entries(ptr, idx, n_query):
     c = 0

@@ -24,7 +24,8 @@ bit for bit):
 1. **de-refining** a daughter: its mother (by gid) is gone or outside the creation zone C_l,
    and the daughter itself is outside Z_l (a guard, never a material particle): remove it;
 2. **refining** a mother of level l-1 that entered C_l and has no daughter: (new in HAPR)
-   remove the guard daughters of other mothers inside its cell, then create 2^d daughters on
+   remove the pre-existing guard daughters inside its cell (those that left the zone with the
+   fine flow; never those of the other mothers arriving with it), then create 2^d daughters on
    the fixed Cartesian pattern :math:`x_m + (\Delta x_{l-1}/4)(\pm 1, \pm 1[, \pm 1])` with
    :math:`\omega_d = \omega_m / 2^d`, :math:`h_d = h_m / 2`, their fields interpolated from
    level l-1 (not copied from the mother), ``parent`` = the mother's gid;
@@ -89,8 +90,10 @@ def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, 
 class Group:
     """Targets of one level interpolated from one donor level, with their gather list."""
 
-    def __init__(self, targets, chi, ptr, idx, h_kernel, dormant=False):
+    def __init__(self, targets, chi, ptr, idx, h_kernel, dormant=False, level=0, donor_level=0):
         self.targets = targets
+        self.level = level  # of the targets
+        self.donor_level = donor_level
         self.h_kernel = h_kernel
         self.dormant = dormant  # refreshed once a step (they move with it), not at every stage
         self.chi = chi
@@ -242,8 +245,9 @@ class Hapr:
             return False
         dim = self.dim
         dxm = self.dx[l - 1]
-        # (1) guard daughters of other mothers inside the cells of the new mothers
-        dau = np.flatnonzero((lv == l) & (pa.role[:n] == ROLE_GUARD)).astype(np.int64)
+        # (1) pre-existing guard daughters inside the cells of the new mothers: those that are
+        # not of the refinement front itself (see _stale_daughters)
+        dau = self._stale_daughters(pa, l)
         if dau.size:
             ptr, idx = cross_neighbours(pa.x, dau, new.astype(np.int64), 0.5 * dxm * math.sqrt(dim))
             rows = np.repeat(np.arange(dau.size), np.diff(ptr))
@@ -268,6 +272,30 @@ class Hapr:
                kind=GUARD, level=l, role=ROLE_GUARD, parent=parent)
         counters["refinements"] = counters.get("refinements", 0.0) + float(new.size)
         return True
+
+    def _stale_daughters(self, pa, l):
+        """Guard daughters of level l that a new mother may remove from its cell: those whose
+        mother is gone, inside Z_l or outside the creation zone C_l (daughters that left the zone
+        with the fine flow), never those of a mother in the creation band [0, C_l) itself.
+
+        Where the flow converges on the interface, mothers arrive closer than their nominal
+        spacing and their cells overlap: removing the daughters of the front's other mothers
+        there took half of them (each mother kept two) and lost 31 % of the jet's mass with the
+        interface at 0.7 B (B/15 -> B/30), where keeping them loses none (docs/validation.md).
+        """
+        n = pa.n_real
+        lv = pa.level[:n]
+        dau = np.flatnonzero((lv == l) & (pa.role[:n] == ROLE_GUARD)).astype(np.int64)
+        moth = np.flatnonzero(lv == l - 1)
+        if dau.size == 0 or moth.size == 0:
+            return dau
+        mgid = pa.gid[moth]
+        order = np.argsort(mgid)
+        pos = np.searchsorted(mgid[order], pa.parent[dau]).clip(0, moth.size - 1)
+        found = mgid[order][pos] == pa.parent[dau]
+        d_m = self.distance(l, pa.x[:, moth[order][pos]])
+        front = found & (d_m >= 0.0) & (d_m < self.creation_width(l))
+        return dau[~front]
 
     def _interpolate_at(self, pa, xq, donor_level):
         """Fields of level ``donor_level`` (non-dormant, non-inlet particles) at the points xq."""
@@ -333,11 +361,11 @@ class Hapr:
                 # dormant mothers, which only need to follow the flow, the donors' own (4x cheaper)
                 hc = self.h[ld] if dor else self.h[min(l, ld)]
                 ptr, idx = cross_neighbours(pa.x, targets, donors, KAPPA * hc + self.skin_max)
-                g = Group(targets, chi, ptr, idx, hc, dor)
+                g = Group(targets, chi, ptr, idx, hc, dor, l, ld)
                 g.v = np.empty((self.dim, targets.size))
                 self.groups.append(g)
 
-    def refresh(self, pa, blend=True, dormant=True) -> int:
+    def refresh(self, pa, blend=True, dormant=True, level=None, donors=None) -> int:
         """Interpolate the targets' fields at the current positions; returns the misses (targets
         with no donor in reach, which keep their fields) and counts the interpolations.
 
@@ -345,17 +373,23 @@ class Hapr:
         guards and dormant mothers only, not counted. ``dormant=False`` (a Runge-Kutta stage, a
         pseudo-iteration): not the dormant mothers, which take part in no loop and need the
         fine velocity once a step only (measured: 45 % of the step in interpolation otherwise).
+        ``level`` (per-level time stepping): the targets of that level only, the others being
+        frozen; ``donors`` = (donor level, x, w, rho, v): that level's donors read from these
+        arrays (the coarser level's fields interpolated in time) instead of the particles'.
         """
         misses = 0
         if self._h_const is None or self._h_const[0].size < pa.capacity:
             self._h_const = [np.full(pa.capacity, hl) for hl in self.h]
         for g in self.groups:
-            if g.dormant and not dormant:
+            if (g.dormant and not dormant) or (level is not None and g.level != level):
                 continue
             if blend:
                 self.interpolations += g.targets.size
             h_k = self._h_const[self.h.index(g.h_kernel)]  # every donor weighted with the group's kernel
-            interpolate(self.method, self.kid, g.targets, g.ptr, g.idx, pa.x, pa.w, pa.rho, pa.v, h_k,
+            x, w, rho, v = pa.x, pa.w, pa.rho, pa.v
+            if donors is not None and donors[0] == g.donor_level:
+                _, x, w, rho, v = donors
+            interpolate(self.method, self.kid, g.targets, g.ptr, g.idx, x, w, rho, v, h_k,
                         self.cond_min, g.rho, g.v, g.status)
             _apply_interpolated(g.targets, g.chi, g.rho, g.v, g.status, pa.w, pa.m, pa.mv, pa.rho,
                                 pa.v, pa.v0, pa.p, self.lagrangian, self.rho0, self.c0, self.gamma, self.p0,
