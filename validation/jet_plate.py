@@ -65,8 +65,17 @@ RUNSET = {
     "hapr_box15": ("HAPR box: B/15 -> B/30 in |x| <= 2 B, y <= 1.5 B",
                    {"discretisation.dx": B / 15, "refinement.zones": [
                        {"shape": "box", "min": [-2 * B, -B / 3], "max": [2 * B, 1.5 * B]}]}),
+    # the tall jet (inlet at 12 B): where refinement should pay, global and per-level steps
+    "tall_u15": ("tall jet, uniform B/15", {"discretisation.dx": B / 15, "jet.inlet_height": 12 * B}),
+    "tall_u30": ("tall jet, uniform B/30", {"discretisation.dx": B / 30, "jet.inlet_height": 12 * B}),
+    "tall_hapr_gl": ("tall jet, HAPR RH B/15 -> B/30, global step",
+                     {"discretisation.dx": B / 15, "jet.inlet_height": 12 * B, "jet.refine_below": 1.7 * B}),
+    "tall_hapr_pl": ("tall jet, HAPR RH B/15 -> B/30, per-level steps",
+                     {"discretisation.dx": B / 15, "jet.inlet_height": 12 * B, "jet.refine_below": 1.7 * B,
+                      "refinement.time_stepping": "per_level"}),
 }
 HAPR_RUNS = ["u15", "u30", "hapr_rh15", "hapr_rb15", "hapr_box15"]
+TALL_RUNS = ["tall_u15", "tall_u30", "tall_hapr_gl", "tall_hapr_pl"]
 HAPR_METRICS = ["e_cp", "cp0", "cp_fluct", "force_ratio", "plate_force_n", "mass_balance", "disorder",
                 "wall_crossings", "n_particles_by_level", "n_guards", "n_hybrids", "n_dormant", "refinements",
                 "derefinements", "steps", "wall_seconds"]
@@ -199,6 +208,7 @@ def hapr_figures(plt, jet_plate, jet_theory):
     import meshio
 
     cp_figure(plt, jet_plate, jet_theory, HAPR_RUNS, "jet_cp_hapr.png", "HAPR: coarse B/15, fine B/30")
+    cp_figure(plt, jet_plate, jet_theory, TALL_RUNS, "jet_cp_tall.png", "tall jet (inlet at 12 B): HAPR B/15 -> B/30")
     m, files = _last_snapshot("hapr_rh15")
     if m is None:
         return
@@ -278,6 +288,8 @@ def main(argv=None):
     print(table(DTS_RUNS))
     print()
     print(table(HAPR_RUNS, HAPR_METRICS))
+    print()
+    print(table(TALL_RUNS, HAPR_METRICS + ["particle_steps_per_s"]))
 
 
 if __name__ == "__main__":

@@ -587,6 +587,10 @@ def _final_message(summary, out_dir, stop, max_steps) -> str:
         lines.append(f"  {metrics}")
     for w in summary.get("warnings", []):
         lines.append(f"  [bold yellow]warning[/bold yellow]: {w}")
+    bad = summary.get("dts_steps_not_converged", 0)
+    if bad and not any("dual-time steps" in w for w in summary.get("warnings", [])):
+        lines.append(f"  note: {bad} of {summary.get('steps', 0)} dual-time steps ended without reaching "
+                     "dual_time.tol (below the share that makes it a warning)")
     if out_dir is not None:
         lines.append(f"  results in {out_dir}/ (summary.json, snapshots.pvd, checkpoint.h5)")
     return "\n".join(lines)

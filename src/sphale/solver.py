@@ -37,6 +37,9 @@ from .time.explicit import SCHEMES, _combine
 #: a refined run whose material mass balance or drift exceeds this reports a warning
 REFINED_MASS_TOL = 1e-2
 
+#: a dual-time run with more than this share of its steps unconverged reports a warning
+DTS_UNCONVERGED_SHARE = 0.01
+
 #: Shepard sum above which a particle has a full kernel support (not at a free surface)
 FULL_SUPPORT = 0.98
 
@@ -309,6 +312,12 @@ class Solver:
                 self.interp_misses += self.hapr.refresh(pa, dormant=False, level=level, donors=donors)
             self.guards_stale = False
 
+    def regularise_dormant(self, pa, dt) -> None:
+        """HAPR: the dormant mothers kept a tiling of the fluid (Hapr.regularise_dormant)."""
+        import os
+        if self.hapr is not None and self.hapr.tiling and os.environ.get("SPH_SHIFT"):
+            self.hapr.regularise_dormant(pa, self.alpha * self.c0 * dt * float(os.environ["SPH_SHIFT"]), FULL_SUPPORT)
+
     def select_pairs(self, pa: ParticleArrays) -> None:
         """The pairs that can interact during a step of length dt: the (half) Verlet list itself.
 
@@ -365,7 +374,8 @@ class Solver:
                 _update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
                                           FULL_SUPPORT, self.dv0_max, wk.dv0)
         if self.wall_guard:
-            limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, *self.wall_geo, 0.25 * self.dx, 0.5 * self.dx)
+            limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self.wall_geo, 0.25 * self.dx,
+                                0.5 * self.dx)
         if self.motion_corr or self.wall_guard:
             self._sync_ghosts(pa)
         if self.grad_corr:
@@ -446,6 +456,7 @@ class Solver:
         n_inner, res, ok = self.dual.step(self, state, dt)
         self.guards_stale = True  # the dormant mothers, once a step
         self.refresh_guards(pa, end_of_step=True)
+        self.regularise_dormant(pa, dt)
         if self.bnd.inlets:
             state.counters["mass_in"] += self.dual.mass_increment(state, dt * float(self.work.m_in[0, : pa.n_real].sum()))
         state.t += dt
@@ -484,6 +495,7 @@ class Solver:
             self.rates(pa, s)
         self._combine(pa, tab.b, tab.stages, dt)
         self.refresh_guards(pa, end_of_step=True)
+        self.regularise_dormant(pa, dt)
         if self.bnd.inlets:
             state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, :n].sum(axis=1))
         state.t += dt
@@ -562,13 +574,14 @@ class Solver:
         fn = getattr(self.case, "summary", None)
         if fn is not None:
             out.update(fn(state, self))
-        if self.hapr is not None:
-            out["warnings"] = self.hapr_warnings(out)
+        out["wall_crossings"] = int(c.get("wall_crossings", 0.0))
+        out["warnings"] = self.run_warnings(out)
         return out
 
     @staticmethod
-    def hapr_warnings(out) -> list:
-        """What a refined run must not report as a plain success (README, "Refinement")."""
+    def run_warnings(out) -> list:
+        """What a run must not report as a plain success (README, "Warnings"): the status then
+        says ``completed_with_warnings`` and the terminal lists these at the end."""
         warn = []
         for key in ("mass_balance", "mass_drift"):
             v = out.get(key)
@@ -580,6 +593,11 @@ class Solver:
         if out.get("wall_crossings", 0) or out.get("guard_wall_crossings", 0):
             warn.append(f"{out.get('wall_crossings', 0)} fluid particles and {out.get('guard_wall_crossings', 0)} "
                         "guards were put back from behind a wall")
+        bad = out.get("dts_steps_not_converged", 0)
+        if bad > DTS_UNCONVERGED_SHARE * max(out.get("steps", 0), 1):
+            warn.append(f"{bad} of {out.get('steps', 0)} dual-time steps ended without reaching "
+                        f"dual_time.tol (more than {DTS_UNCONVERGED_SHARE:.0%}): their states are not the "
+                        "implicit step's solution (lower time.cfl, or raise dual_time.max_iter)")
         return warn
 
     def level_counts(self, state: State):
@@ -622,6 +640,7 @@ class Solver:
             self.pairs, self.blocks = self.nl, self.blocks_all
         self.guards_stale = True
         self.refresh_guards(pa, end_of_step=True)
+        self.regularise_dormant(pa, dt)
         state.t += dt
         state.step += 1
         on_step = getattr(self.case, "on_step", None)

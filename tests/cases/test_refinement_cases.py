@@ -141,9 +141,9 @@ def test_a_refined_run_that_loses_mass_says_so(monkeypatch):
     tolerance lowered below what it measures)."""
     from sphale import solver as solver_mod
 
-    w = solver_mod.Solver.hapr_warnings({"mass_balance": 0.34, "interpolations": 10, "interpolation_misses": 0})
+    w = solver_mod.Solver.run_warnings({"mass_balance": 0.34, "interpolations": 10, "interpolation_misses": 0})
     assert len(w) == 1 and w[0].startswith("mass_balance = 0.34")
-    assert solver_mod.Solver.hapr_warnings({"mass_balance": 1e-4, "interpolations": 10}) == []
+    assert solver_mod.Solver.run_warnings({"mass_balance": 1e-4, "interpolations": 10}) == []
     monkeypatch.setattr(solver_mod, "REFINED_MASS_TOL", 1e-9)
     s = sph.run(sph.load_case("jet-plate", {**JET_BOX, "time.t_end": 0.003})).summary
     assert abs(s["mass_balance"]) > 1e-9

@@ -127,3 +127,31 @@ def test_work_growth_inside_a_dual_time_step_changes_nothing(monkeypatch):
     assert len(grown) == 4  # refreshes inside the steps grew the arrays
     for k, v in plain.fields.items():
         assert np.array_equal(v, res.fields[k]), k
+
+
+def test_dual_time_alone_gives_the_validated_configuration():
+    """`time.integrator = "dts"` and nothing else: BDF2, the motion correction, K_CFL 1
+    (docs/validation.md); Runge-Kutta keeps K_CFL 0.3 and no correction; set values win."""
+    dts = sph.load_case("jet-plate", {"time.integrator": "dts"})
+    assert (dts.time.cfl, dts.scheme.corrections, dts.dual_time.physical) == (1.0, ("motion",), "bdf2")
+    rk = sph.load_case("jet-plate", {})
+    assert (rk.time.cfl, rk.scheme.corrections) == (0.3, ())
+    own = sph.load_case("jet-plate", {"time.integrator": "dts", "time.cfl": 2.0, "scheme.corrections": []})
+    assert (own.time.cfl, own.scheme.corrections) == (2.0, ())
+
+
+def test_unconverged_steps_are_not_a_plain_success():
+    """Every step stopped at max_iter far from tol: the status and the terminal say so."""
+    from sphale.simulation import _final_message
+
+    s = sph.run(sph.load_case("taylor-green", {**TG, "time.t_end": 0.02, "dual_time.tol": 1e-12,
+                                               "dual_time.max_iter": 2, "dual_time.min_iter": 1})).summary
+    assert s["dts_steps_not_converged"] == s["steps"] > 0
+    assert s["status"] == "completed_with_warnings"
+    assert any("dual-time steps ended without reaching dual_time.tol" in w for w in s["warnings"])
+    assert "warning" in _final_message(s, None, "t_end", None) and "dual_time.tol" in _final_message(s, None, "t_end", None)
+    # below the share: noted, not a warning
+    from sphale.solver import DTS_UNCONVERGED_SHARE, Solver
+    few = {"steps": 1000, "dts_steps_not_converged": int(DTS_UNCONVERGED_SHARE * 1000)}
+    assert Solver.run_warnings(few) == []
+    assert len(Solver.run_warnings({**few, "dts_steps_not_converged": few["dts_steps_not_converged"] + 1})) == 1

@@ -84,7 +84,7 @@ def wall_arrays(walls):
 
 
 @pnjit
-def limit_wall_approach(n_real, kind, x, v0, point, normal, tangent, length, d_min, d_max):
+def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, length, d_min, d_max):
     r"""ALE transport velocity near walls: no approach closer than ``d_min``.
 
     A fluid particle at distance d < d_max of a wall keeps only the fraction
@@ -93,12 +93,21 @@ def limit_wall_approach(n_real, kind, x, v0, point, normal, tangent, length, d_m
     the wall through the mass fluxes of the ALE formulation; the particle slides along the
     wall instead of being pushed through it (the mirror-pair repulsion vanishes as d -> 0,
     the kernel gradient being zero at the origin).
+
+    ``d_min`` and ``d_max`` are those of level 0, halved at each level (HAPR: a particle's
+    distances scale with its own spacing). With the coarse distances a fine particle's first
+    row, at dx_1/2 = d_min, could not approach the wall at all: the fluid reached it through
+    mass fluxes only, the row compressed, and the plate's first fine row read 10 % of q too
+    much pressure (the jet refined below 1.7 B: cp0 1.02, e_cp 0.018).
     """
     dim = x.shape[0]
     m = point.shape[0]
     for i in prange(n_real):
         if kind[i] != FLUID:
             continue
+        scale = 1.0 / (1 << level[i])
+        lo = d_min * scale
+        hi = d_max * scale
         for k in range(m):
             d = 0.0
             t = 0.0
@@ -107,11 +116,11 @@ def limit_wall_approach(n_real, kind, x, v0, point, normal, tangent, length, d_m
                 d += (x[a, i] - point[k, a]) * normal[k, a]
                 t += (x[a, i] - point[k, a]) * tangent[k, a]
                 vn += v0[a, i] * normal[k, a]
-            if d < 0.0 or d >= d_max or vn >= 0.0:
+            if d < 0.0 or d >= hi or vn >= 0.0:
                 continue
             if length[k] < np.inf and (t < 0.0 or t > length[k]):
                 continue
-            s = (d - d_min) / (d_max - d_min)
+            s = (d - lo) / (hi - lo)
             if s < 0.0:
                 s = 0.0
             for a in range(dim):

@@ -241,6 +241,11 @@ _REQUIRED = {
 }
 
 
+#: the K_CFL of the validated explicit and dual-time runs (docs/validation.md)
+RK_CFL = 0.3
+DTS_CFL = 1.0
+
+
 def finish(cfg: Config) -> Config:
     """Check the values every run needs are set, fill generic derived ones."""
     flat = cfg.flat()
@@ -252,6 +257,13 @@ def finish(cfg: Config) -> Config:
         raise ConfigError("\n".join(lines), missing[0])
     if cfg.output.snapshot_every is None:
         cfg = cfg.with_updates({"output.snapshot_every": cfg.time.t_end / 20.0})
+    # the validated configuration of each integrator (docs/validation.md): dual time at K_CFL 1
+    # with the motion correction, explicit Runge-Kutta at 0.3 without
+    dts = cfg.time.integrator == "dts"
+    if cfg.time.cfl is None:
+        cfg = cfg.with_updates({"time.cfl": DTS_CFL if dts else RK_CFL})
+    if cfg.scheme.corrections is None:
+        cfg = cfg.with_updates({"scheme.corrections": ["motion"] if dts else []})
     if cfg.refinement is not None:
         check_refinement(cfg)
     return cfg

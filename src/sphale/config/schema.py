@@ -83,14 +83,15 @@ class SchemeSection(Section):
     limiter: Literal["minmod", "vanleer", "vanalbada", "none", "unlimited"] = F(
         "minmod", "", "MUSCL slope limiter ('none': first order, 'unlimited': raw gradients)")
     motion: Literal["lagrangian", "eulerian"] = F("lagrangian", "", "particle motion (ALE frame)")
-    corrections: tuple[Literal["motion", "gradient"], ...] = F(
-        (), "", "corrections applied: subset of 'motion', 'gradient'")
+    corrections: Optional[tuple[Literal["motion", "gradient"], ...]] = F(
+        None, "", "corrections applied: subset of 'motion', 'gradient' (unset: none with Runge-Kutta, "
+                  "['motion'] with dual time, as validated)")
     eta: float = F(3.0, "", "low-dissipation Riemann factor", ge=0)
     alpha: float = F(-0.05, "", "motion-correction coefficient")
 
     @model_validator(mode="after")
     def _unique(self):
-        if len(set(self.corrections)) != len(self.corrections):
+        if self.corrections is not None and len(set(self.corrections)) != len(self.corrections):
             raise ConfigError(f"bad value for scheme.corrections = {list(self.corrections)!r}: "
                               "each correction at most once", "scheme.corrections")
         return self
@@ -98,7 +99,8 @@ class SchemeSection(Section):
 
 class TimeSection(Section):
     integrator: Literal["rk3", "rk4", "euler", "dts"] = F("rk3", "", "time integrator")
-    cfl: float = F(0.3, "", "CFL number", gt=0)
+    cfl: Optional[float] = F(None, "", "CFL number K_CFL (unset: 0.3 with Runge-Kutta, 1 with dual time, "
+                                        "as validated)", gt=0)
     t_end: Optional[float] = F(None, "s", "end time (a template may derive it)", gt=0)
     max_steps: Optional[int] = F(None, "", "stop after this many steps in total (unset: no limit)",
                                  ge=0)
@@ -111,7 +113,7 @@ class DualTimeSection(Section):
     k_pseudo: float = F(1.0, "", "dual time: pseudo-time CFL factor", gt=0)
     fixed_iterations: Optional[int] = F(None, "", "dual time: exactly this many iterations "
                                         "(unset: iterate to tol)", ge=1)
-    physical: Literal["bdf1", "bdf2"] = F("bdf1", "", "dual time: physical-time discretisation")
+    physical: Literal["bdf1", "bdf2"] = F("bdf2", "", "dual time: physical-time discretisation")
     atol: float = F(0.0, "", "dual time: absolute residual floor (scaled residual, 0: none)", ge=0)
     predictor: bool = F(True, "", "dual time: start the iterations from the explicit Euler "
                                   "predictor Psi^n + dt R(Psi^n) instead of Psi^n (at K_CFL <= 1 "

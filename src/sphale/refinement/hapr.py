@@ -49,6 +49,7 @@ from .._numba import pnjit, prange
 from ..kernels import KAPPA
 from ..particles.arrays import DORMANT, FLUID, GUARD, HYBRID, INLET, NO_PARENT, ROLE_DORMANT, ROLE_GUARD, SPH
 from ..physics.eos import tait_p
+from ..kernels import kernel_fac, kernel_w
 from .interpolation import DEFAULT_COND_MIN, METHOD_NAMES, cross_neighbours, interpolate
 from .zones import Zone, level_distance
 
@@ -85,6 +86,38 @@ def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, 
             v[a, i] = mv[a, i] * inv_m
             v0[a, i] = v[a, i] if lagrangian else 0.0
         p[i] = tait_p(rho[i], rho0, c0, gamma, p0)
+
+
+@pnjit
+def _tiling_shift(kid, targets, ptr, idx, x, w, h, coef, full_support, cap, out):
+    """out[:, k] = coef h b_k, b_k = sum_j w_j grad W_kj over the gathered j (the tiling of the
+    target's level), where the Shepard sum sum_j w_j W_kj (self included) reaches
+    ``full_support`` (not at a free surface or a wall), else 0; at most ``cap`` long."""
+    dim = x.shape[0]
+    for k in prange(targets.shape[0]):
+        i = targets[k]
+        sh = w[i] * kernel_w(kid, 0.0, h, dim)
+        b = np.zeros(dim)
+        for e in range(ptr[k], ptr[k + 1]):
+            j = idx[e]
+            r2 = 0.0
+            for a in range(dim):
+                d = x[a, i] - x[a, j]
+                r2 += d * d
+            r = math.sqrt(r2)
+            if r >= KAPPA * h:
+                continue
+            sh += w[j] * kernel_w(kid, r, h, dim)
+            f = w[j] * kernel_fac(kid, r, h, dim)
+            for a in range(dim):
+                b[a] += f * (x[a, i] - x[a, j])
+        n2 = 0.0
+        for a in range(dim):
+            out[a, k] = coef * h * b[a] if sh >= full_support else 0.0
+            n2 += out[a, k] ** 2
+        if n2 > cap * cap:
+            for a in range(dim):
+                out[a, k] *= cap / math.sqrt(n2)
 
 
 class Group:
@@ -131,6 +164,7 @@ class Hapr:
         self.lagrangian = lagrangian
         self.rho0, self.c0, self.gamma, self.p0 = fluid
         self.groups: list[Group] = []
+        self.tiling = []  # per level: (dormant mothers, their gather of the level's particles)
         self._h_const = None
         self.interpolations = 0  # target evaluations (the misses' denominator)
         self.hybrids = np.zeros(0, np.int64)
@@ -329,6 +363,13 @@ class Hapr:
         kind = pa.kind[:n]
         role = pa.role[:n]
         self.groups = []
+        self.tiling = []
+        for l in range(self.top):
+            dor = np.flatnonzero((lv == l) & (kind == DORMANT)).astype(np.int64)
+            if dor.size:
+                own = np.flatnonzero((lv == l) & (kind != INLET)).astype(np.int64)
+                ptr, idx = cross_neighbours(pa.x, dor, own, KAPPA * self.h[l] + self.skin_max)
+                self.tiling.append((l, dor, ptr, idx))
         # hybrids keep the volume they had as guards (the daughters' w_m / 2^d): their density is
         # blended with the other level's, so their own volume rate would drift without restoring force
         self.hybrids = np.flatnonzero((kind == FLUID) & (role == HYBRID)).astype(np.int64)
@@ -396,6 +437,22 @@ class Hapr:
                                 blend, g.misses)
             misses += int(g.misses.sum())
         return misses
+
+    def regularise_dormant(self, pa, coef, full_support) -> None:
+        """Shift the dormant mothers down the gradient of their level's particle concentration
+        by coef h b (``coef`` = alpha c0 dt: the motion correction's displacement over a step), a
+        particle shifting of tracers that no flux sees, once a step.
+
+        Carried through a zone by the interpolated fine velocity, the dormant mothers drift
+        out of their tiling (a vortex, the stagnation region): they came out of a Taylor-Green
+        zone 5 % under-dense, and out of a box zone with more mass than the daughters they
+        replace. The shift keeps them a tiling of the fluid, as the motion correction keeps the
+        material particles one; none where the support is truncated (free surface, wall).
+        """
+        for l, dor, ptr, idx in self.tiling:
+            out = np.empty((self.dim, dor.size))
+            _tiling_shift(self.kid, dor, ptr, idx, pa.x, pa.w, self.h[l], coef, full_support, 0.05 * self.dx[l], out)
+            pa.x[:, dor] += out
 
     # ------------------------------------------------------------------ reports
     def census(self, pa) -> dict:
