@@ -314,9 +314,8 @@ class Solver:
 
     def regularise_dormant(self, pa, dt) -> None:
         """HAPR: the dormant mothers kept a tiling of the fluid (Hapr.regularise_dormant)."""
-        import os
-        if self.hapr is not None and self.hapr.tiling and os.environ.get("SPH_SHIFT"):
-            self.hapr.regularise_dormant(pa, self.alpha * self.c0 * dt * float(os.environ["SPH_SHIFT"]), FULL_SUPPORT)
+        if self.hapr is not None and self.hapr.shift_dormant and self.hapr.tiling:
+            self.hapr.regularise_dormant(pa, self.alpha * self.c0 * dt, FULL_SUPPORT)
 
     def select_pairs(self, pa: ParticleArrays) -> None:
         """The pairs that can interact during a step of length dt: the (half) Verlet list itself.
@@ -455,8 +454,8 @@ class Solver:
         self.pairs = self.nl  # positions move by up to dt |v|: the whole Verlet list
         n_inner, res, ok = self.dual.step(self, state, dt)
         self.guards_stale = True  # the dormant mothers, once a step
+        self.regularise_dormant(pa, dt)  # before the refresh: the step ends with fields at their positions
         self.refresh_guards(pa, end_of_step=True)
-        self.regularise_dormant(pa, dt)
         if self.bnd.inlets:
             state.counters["mass_in"] += self.dual.mass_increment(state, dt * float(self.work.m_in[0, : pa.n_real].sum()))
         state.t += dt
@@ -494,8 +493,8 @@ class Solver:
                 self._combine(pa, tab.a[s], s, dt)
             self.rates(pa, s)
         self._combine(pa, tab.b, tab.stages, dt)
+        self.regularise_dormant(pa, dt)  # before the refresh: the step ends with fields at their positions
         self.refresh_guards(pa, end_of_step=True)
-        self.regularise_dormant(pa, dt)
         if self.bnd.inlets:
             state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, :n].sum(axis=1))
         state.t += dt
@@ -639,8 +638,8 @@ class Solver:
             self.level_ctx = None
             self.pairs, self.blocks = self.nl, self.blocks_all
         self.guards_stale = True
+        self.regularise_dormant(pa, dt)  # before the refresh: the step ends with fields at their positions
         self.refresh_guards(pa, end_of_step=True)
-        self.regularise_dormant(pa, dt)
         state.t += dt
         state.step += 1
         on_step = getattr(self.case, "on_step", None)

@@ -234,6 +234,9 @@ class RefinementSection(Section):
     interpolation: Literal["mls", "shepard"] = F(
         "mls", "", "guard fields from the other level: first-order moving least squares (Shepard "
                    "where its moment matrix is ill-conditioned) or Shepard")
+    shift_dormant: bool = F(True, "", "shift the dormant mothers down their level's particle-concentration "
+                            "gradient once a step (scheme.alpha c0 dt h b, as the motion correction), so "
+                            "that they leave a zone as a tiling of the fluid")
     time_stepping: Literal["global", "per_level"] = F(
         "global", "", "one time step for every level, from the finest (global), or each level at "
                       "its own CFL step, a finer level sub-cycled twice per coarser step with its "

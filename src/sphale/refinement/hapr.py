@@ -158,6 +158,7 @@ class Hapr:
         self.reach = [KAPPA * self.h[l] + self.skin[l] for l in range(n_lv)]  # R_l
         self.gw = float(ref.guard_width)
         self.hw = float(ref.hybrid_width)
+        self.shift_dormant = bool(ref.shift_dormant)
         self.method = int(METHOD_NAMES[ref.interpolation])
         self.cond_min = DEFAULT_COND_MIN
         self.kid = kid
