@@ -587,6 +587,9 @@ def _final_message(summary, out_dir, stop, max_steps) -> str:
         lines.append(f"  {metrics}")
     for w in summary.get("warnings", []):
         lines.append(f"  [bold yellow]warning[/bold yellow]: {w}")
+    if summary.get("dts_substeps"):
+        lines.append(f"  note: dual-time steps that did not converge were redone in halves: "
+                     f"{summary['dts_substeps']} sub-steps (dts_substeps; time.cfl is too large for them)")
     bad = summary.get("dts_steps_not_converged", 0)
     if bad and not any("dual-time steps" in w for w in summary.get("warnings", [])):
         lines.append(f"  note: {bad} of {summary.get('steps', 0)} dual-time steps ended without reaching "

@@ -30,7 +30,7 @@ from .reconstruction.gradients import _interact_gradients_pairs, _update_gradien
 from .reconstruction.limiters import LIMITER_NAMES
 from .refinement.hapr import Hapr, material_mask
 from .riemann.ids import RIEMANN_NAMES
-from .time.dual import DualTime, allocate_dual
+from .time.dual import FINAL_TOL, DualTime, allocate_dual
 from .time.explicit import SCHEMES, _combine
 
 
@@ -39,6 +39,9 @@ REFINED_MASS_TOL = 1e-2
 
 #: a dual-time run with more than this share of its steps unconverged reports a warning
 DTS_UNCONVERGED_SHARE = 0.01
+
+#: a dual-time step that ends far from converged is redone as two half steps, at most this deep
+DTS_MAX_HALVINGS = 2
 
 #: Shepard sum above which a particle has a full kernel support (not at a free surface)
 FULL_SUPPORT = 0.98
@@ -452,22 +455,60 @@ class Solver:
             allocate_dual(self.work, self.dim, pa.capacity)
         self._update_primitives(pa)
         self.pairs = self.nl  # positions move by up to dt |v|: the whole Verlet list
-        n_inner, res, ok = self.dual.step(self, state, dt)
+        n_inner, ok = self._dual_advance(state, dt, 0)
         self.guards_stale = True  # the dormant mothers, once a step
         self.regularise_dormant(pa, dt)  # before the refresh: the step ends with fields at their positions
         self.refresh_guards(pa, end_of_step=True)
-        if self.bnd.inlets:
-            state.counters["mass_in"] += self.dual.mass_increment(state, dt * float(self.work.m_in[0, : pa.n_real].sum()))
         state.t += dt
         state.step += 1
         c = state.counters
         c["pseudo_iterations"] = c.get("pseudo_iterations", 0.0) + n_inner
         c["dts_not_converged"] = c.get("dts_not_converged", 0.0) + (0.0 if ok else 1.0)
-        c["dts_bdf2_steps"] = c.get("dts_bdf2_steps", 0.0) + (1.0 if self.dual._used_bdf2 else 0.0)
         on_step = getattr(self.case, "on_step", None)
         if on_step is not None:
             on_step(state, self)
         return StepStatus(ok=True, dt=dt, n_inner=n_inner)
+
+    def _dual_advance(self, state: State, dt: float, depth: int):
+        """The implicit step over dt; one whose iterations end far from converged (residual
+        above FINAL_TOL of its first value: its last update is a pseudo-step, not the implicit
+        step's solution) is redone from its start as two steps of dt/2, down to
+        dt / 2^DTS_MAX_HALVINGS (``dts_substeps`` counts them). Returns (iterations, converged)."""
+        c = state.counters
+        saved = self._dual_save(state) if depth < DTS_MAX_HALVINGS else None
+        n_inner, res, ok = self.dual.step(self, state, dt)
+        if ok or res <= FINAL_TOL or saved is None:
+            if self.bnd.inlets:
+                c["mass_in"] += self.dual.mass_increment(state, dt * float(self.work.m_in[0, : state.particles.n_real].sum()))
+            c["dts_bdf2_steps"] = c.get("dts_bdf2_steps", 0.0) + (1.0 if self.dual._used_bdf2 else 0.0)
+            return n_inner, ok
+        self._dual_restore(state, saved)
+        c["dts_substeps"] = c.get("dts_substeps", 0.0) + 2.0
+        n1, ok1 = self._dual_advance(state, 0.5 * dt, depth + 1)
+        n2, ok2 = self._dual_advance(state, 0.5 * dt, depth + 1)
+        return n_inner + n1 + n2, ok1 and ok2
+
+    def _dual_save(self, state: State) -> dict:
+        """The state a dual-time step starts from (particles, BDF2 history), to redo it."""
+        pa = state.particles
+        n = pa.n_real
+        out = {name: getattr(pa, name)[..., :n].copy() for name in ("x", "w", "m", "mv", "v", "rho", "p", "v0")}
+        out["case_state"] = {k: np.array(v, copy=True) for k, v in state.case_state.items() if k.startswith("_dts_prev_")}
+        out["counters"] = {k: state.counters[k] for k in ("dts_prev_dt", "dts_prev_valid") if k in state.counters}
+        return out
+
+    def _dual_restore(self, state: State, saved: dict) -> None:
+        pa = state.particles
+        n = pa.n_real
+        for name in ("x", "w", "m", "mv", "v", "rho", "p", "v0"):
+            getattr(pa, name)[..., :n] = saved[name]
+        for k in [k for k in state.case_state if k.startswith("_dts_prev_")]:
+            del state.case_state[k]
+        state.case_state.update(saved["case_state"])
+        for k in ("dts_prev_dt", "dts_prev_valid"):
+            state.counters.pop(k, None)
+        state.counters.update(saved["counters"])
+        self.guards_stale = True
 
     def step_explicit(self, state: State, dt: float) -> StepStatus:
         """One explicit Runge-Kutta step.
@@ -560,6 +601,7 @@ class Solver:
         if self.dual is not None and state.step:
             out["pseudo_iterations_per_step"] = c.get("pseudo_iterations", 0.0) / state.step
             out["dts_steps_not_converged"] = int(c.get("dts_not_converged", 0.0))
+            out["dts_substeps"] = int(c.get("dts_substeps", 0.0))
             if self.dual.bdf2:
                 out["dts_bdf2_steps"] = int(c.get("dts_bdf2_steps", 0.0))
         out["rebuilds"] = int(c.get("rebuilds", 0.0))

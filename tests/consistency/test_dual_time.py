@@ -155,3 +155,24 @@ def test_unconverged_steps_are_not_a_plain_success():
     few = {"steps": 1000, "dts_steps_not_converged": int(DTS_UNCONVERGED_SHARE * 1000)}
     assert Solver.run_warnings(few) == []
     assert len(Solver.run_warnings({**few, "dts_steps_not_converged": few["dts_steps_not_converged"] + 1})) == 1
+
+
+def test_a_step_that_cannot_converge_is_redone_in_halves():
+    """K_CFL 8 with 10 iterations a step: the steps end far from converged and are redone as
+    half (then quarter) steps, counted; each accepted sub-step ends with the conservative
+    update, so mass is conserved to round-off. Without room to halve, the same run ends its
+    steps with a pseudo-step and drifts (measured: 7.5e-4; KE ratio 0.55 against 0.36 halved
+    and 0.42 at K_CFL 1)."""
+    over = {"time.cfl": 8.0, "time.t_end": 1.0, "dual_time.max_iter": 10, "dual_time.stall": 0.0}
+    s = _run(over).summary
+    assert s["dts_substeps"] > 0
+    assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-12
+    from sphale import solver as solver_mod
+
+    old = solver_mod.DTS_MAX_HALVINGS
+    try:
+        solver_mod.DTS_MAX_HALVINGS = 0
+        s0 = _run(over).summary
+    finally:
+        solver_mod.DTS_MAX_HALVINGS = old
+    assert s0["dts_substeps"] == 0 and abs(s0["mass_drift"]) > 1e-5
