@@ -1,10 +1,15 @@
 """HAPR on whole runs: the single-resolution path unchanged, still water, resume, conservation."""
 import numpy as np
+from pathlib import Path
 import pytest
 
 import sphale.api as sph
 from sphale.io.hdf5 import read_checkpoint
 from sphale.particles.arrays import FLUID, HYBRID, SPH
+
+
+#: a generic still-water case (tests/data): the overrides give its blocks and walls
+STILL = str(Path(__file__).resolve().parents[1] / "data" / "still_water.toml")
 
 JET = {"discretisation.dx": 0.003, "time.t_end": 0.004, "jet.average_from": 0.001, "output.vtk": False}
 #: the stagnation region only: the wall jets leave the zone and are de-refined
@@ -35,11 +40,11 @@ def test_refinement_without_zone_is_the_single_resolution_run_bit_for_bit(case, 
 
 def test_still_water_stays_still_across_a_refined_box():
     """Still water (no gravity) in a closed tank with a box zone: every level, guard and hybrid at rest."""
-    over = {"case.template": "generic", "fluid.c0": 20.0, "discretisation.dx": 0.025, "time.t_end": 0.02,
+    over = {"fluid.c0": 20.0, "discretisation.dx": 0.025, "time.t_end": 0.02,
             "fluid_blocks": [{"min": [0.0, 0.0], "max": [1.0, 1.0]}],
             "walls": [{"shape": "box", "min": [0.0, 0.0], "max": [1.0, 1.0]}],
             "refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
-    res = sph.run(sph.load_case("jet-plate", over))
+    res = sph.run(sph.load_case(STILL, over))
     s = res.summary
     assert s["n_particles_by_level"][1] > 0 and s["n_guards"] > 0 and s["n_hybrids"] > 0
     assert np.abs(res.fields["v"]).max() < 1e-9
@@ -91,12 +96,12 @@ def test_refined_jet_resumed_is_identical(tmp_path, integrator):
 def test_per_level_still_water_stays_still_and_steps_each_level_at_its_own_dt():
     """Per-level time stepping: the coarse step is twice the global one (half the steps), the
     fine level sub-cycled; still water across the interface stays still to round-off."""
-    over = {"case.template": "generic", "fluid.c0": 20.0, "discretisation.dx": 0.025, "time.t_end": 0.02,
+    over = {"fluid.c0": 20.0, "discretisation.dx": 0.025, "time.t_end": 0.02,
             "fluid_blocks": [{"min": [0.0, 0.0], "max": [1.0, 1.0]}],
             "walls": [{"shape": "box", "min": [0.0, 0.0], "max": [1.0, 1.0]}],
             "refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
-    glob = sph.run(sph.load_case("jet-plate", over)).summary
-    res = sph.run(sph.load_case("jet-plate", {**over, "refinement.time_stepping": "per_level"}))
+    glob = sph.run(sph.load_case(STILL, over)).summary
+    res = sph.run(sph.load_case(STILL, {**over, "refinement.time_stepping": "per_level"}))
     s = res.summary
     assert s["steps"] == pytest.approx(glob["steps"] / 2, abs=1)
     assert np.abs(res.fields["v"]).max() < 1e-9

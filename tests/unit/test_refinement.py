@@ -1,5 +1,6 @@
 """HAPR building blocks: zones, the configuration, per-level neighbour lists, roles, daughters."""
 import numpy as np
+from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -12,6 +13,10 @@ from sphale.particles.arrays import DORMANT, FLUID, GUARD, HYBRID, NO_PARENT, RO
 from sphale.refinement.zones import Zone, level_distance, nesting_violation
 from sphale.solver import Solver
 from sphale.simulation import Simulation
+
+
+#: a generic still-water case (tests/data): the overrides give its blocks and walls
+STILL = str(Path(__file__).resolve().parents[1] / "data" / "still_water.toml")
 
 
 class Z:  # a [[refinement.zones]] entry
@@ -171,10 +176,10 @@ def test_one_level_list_is_the_plain_list():
 # ---------------------------------------------------------------------- roles and daughters
 def _refined_state(zone, extra=None):
     """A still square of water (no gravity) with one zone, after the initial refinement."""
-    over = {"case.template": "generic", "fluid.c0": 20.0, "discretisation.dx": 0.05, "time.t_end": 0.1,
+    over = {"fluid.c0": 20.0, "discretisation.dx": 0.05, "time.t_end": 0.1,
             "fluid_blocks": [{"min": [0.0, 0.0], "max": [2.0, 2.0]}],
             "refinement.zones": [zone], **(extra or {})}
-    cfg = sph.load_case("jet-plate", over)
+    cfg = sph.load_case(STILL, over)
     sim = Simulation(cfg)
     solver = sim.solver_cls(cfg, sim.case_module)
     return cfg, solver, solver.initial_state()

@@ -28,7 +28,58 @@ def resolve(cfg):
             raise ConfigError(f"missing value for {key}: a case built from the generic sections must set it", key)
     if not cfg.fluid_blocks and not cfg.inlets:
         raise ConfigError("no fluid: give at least one [[fluid_blocks]] or [[inlets]] section", "fluid_blocks")
+    check_geometry(cfg)
     return cfg
+
+
+def check_geometry(cfg) -> None:
+    """Refuse, before any computation, fluid blocks that cannot be what the user meant: thinner
+    than dx (their one row would lie outside them), overlapping another block (coincident
+    particles), outside a box tank or across its walls, or behind a plane wall (whose normal
+    must point into the fluid) or across it."""
+    dx = float(cfg.discretisation.dx)
+    dim = int(cfg.case.dim)
+    eps = 1e-9 * max(dx, 1e-300)
+    boxes = [(np.asarray(b.min, float), np.asarray(b.max, float)) for b in cfg.fluid_blocks]
+    for i, (lo, hi) in enumerate(boxes):
+        if lo.size != dim or hi.size != dim:
+            continue  # the vector-length check names it
+        thin = np.flatnonzero(np.rint((hi - lo) / dx) < 1)
+        if thin.size:
+            k = int(thin[0])
+            raise ConfigError(f"bad value for fluid_blocks.{i}: the block is {hi[k] - lo[k]:.6g} m across along "
+                              f"axis {k}, less than discretisation.dx = {dx:g} (its particles would lie outside "
+                              "it); make dx smaller or the block larger", f"fluid_blocks.{i}")
+        for j in range(i):
+            lo_j, hi_j = boxes[j]
+            if np.all(np.minimum(hi, hi_j) - np.maximum(lo, lo_j) > eps):
+                raise ConfigError(f"bad value for fluid_blocks.{i}: it overlaps fluid_blocks.{j} (the overlap "
+                                  "would hold two particles at each lattice site); make the blocks meet "
+                                  "without overlapping", f"fluid_blocks.{i}")
+    for k, w in enumerate(cfg.walls):
+        if w.shape == "box":
+            a, b = np.asarray(w.min, float), np.asarray(w.max, float)
+            for i, (lo, hi) in enumerate(boxes):
+                inside = np.all(lo >= a - eps) and np.all(hi <= b + eps)
+                apart = np.any(hi <= a + eps) or np.any(lo >= b - eps)
+                if not inside:
+                    where = "outside" if apart else "across the walls of"
+                    raise ConfigError(f"bad value for fluid_blocks.{i}: the block {lo.tolist()} to {hi.tolist()} "
+                                      f"lies {where} the tank walls.{k} ({a.tolist()} to {b.tolist()}); move it "
+                                      "inside the tank", f"fluid_blocks.{i}")
+        elif w.shape == "plane":
+            pt = np.asarray(w.point, float)
+            nrm = np.asarray(w.normal, float)
+            for i, (lo, hi) in enumerate(boxes):
+                corners = np.stack(np.meshgrid(*[[lo[a], hi[a]] for a in range(dim)], indexing="ij")).reshape(dim, -1)
+                d = nrm @ (corners - pt[:, None]) / np.linalg.norm(nrm)
+                if d.max() <= eps:
+                    raise ConfigError(f"bad value for walls.{k}.normal = {nrm.tolist()}: fluid_blocks.{i} lies "
+                                      "behind the plane; the normal must point into the fluid (flip its sign)",
+                                      f"walls.{k}.normal")
+                if d.min() < -eps:
+                    raise ConfigError(f"bad value for fluid_blocks.{i}: the block crosses the plane wall walls.{k}; "
+                                      "keep it on the side its normal points to", f"fluid_blocks.{i}")
 
 
 def hydrostatic_pressure(cfg, x, top):

@@ -210,8 +210,16 @@ def resolve_config(cfg: Config, source_of=None) -> Config:
     """The case module's ``resolve(cfg)`` (derived values), then :func:`finish`."""
     from ..cases import get_case_module
 
+    from ..cases import TEMPLATE_SECTIONS
+
     module = get_case_module(cfg.case.template)
     section = template_section(module)
+    for other in sorted(set(TEMPLATE_SECTIONS.values()) - {section}):
+        if getattr(cfg, other, None) is not None:
+            readers = sorted(t for t, sec in TEMPLATE_SECTIONS.items() if sec == other)
+            raise ConfigError(f"section [{other}] is read by the template {' / '.join(readers)} only; this case's "
+                              f"template is '{cfg.case.template}', which would ignore it: remove it (or set "
+                              f"case.template)", other)
     if section is not None and getattr(cfg, section, None) is None:
         cfg = cfg.with_updates({section: {}})  # the template's section, all defaults
     fn = getattr(module, "resolve", None)

@@ -1,0 +1,56 @@
+"""A user's own case: geometry that cannot be right is refused before any computation, naming
+the key (issue: 'a user's own cases'); the example case itself loads."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import sphale.api as sph
+from sphale.config.schema import ConfigError
+
+COLUMN = str(Path(__file__).resolve().parents[2] / "examples" / "water_column.toml")
+
+
+def test_the_example_loads():
+    assert sph.load_case(COLUMN).fluid_blocks[0].max == (0.25, 0.5)
+
+
+@pytest.mark.parametrize("over, key, words", [
+    # a block entirely outside the 1 x 0.75 m tank
+    ({"fluid_blocks.0.min": [2.0, 2.0], "fluid_blocks.0.max": [2.5, 2.5]}, "fluid_blocks.0", "outside"),
+    # a block across the tank's right wall
+    ({"fluid_blocks.0.min": [0.8, 0.0], "fluid_blocks.0.max": [1.2, 0.5]}, "fluid_blocks.0", "across"),
+    # dx larger than the block: its one particle would lie outside it
+    ({"discretisation.dx": 2.0}, "fluid_blocks.0", "less than discretisation.dx"),
+    # two overlapping blocks
+    ({"fluid_blocks": [{"min": [0.0, 0.0], "max": [0.25, 0.5]}, {"min": [0.2, 0.0], "max": [0.4, 0.3]}]},
+     "fluid_blocks.1", "overlaps"),
+    # a plane wall whose normal points away from the fluid
+    ({"walls": [{"shape": "plane", "point": [0.0, 0.0], "normal": [0.0, -1.0]}]}, "walls.0.normal", "behind"),
+    # a plane wall through the block
+    ({"walls": [{"shape": "plane", "point": [0.0, 0.2], "normal": [0.0, 1.0]}]}, "fluid_blocks.0", "crosses"),
+    # a section the template does not read
+    ({"jet.speed": 20.0}, "jet", "read by the template jet_plate"),
+])
+def test_impossible_geometry_is_refused_with_its_key(over, key, words):
+    with pytest.raises(ConfigError) as e:
+        sph.load_case(COLUMN, over)
+    assert e.value.key == key and words in str(e.value), str(e.value)
+
+
+def test_blocks_that_meet_are_accepted():
+    sph.load_case(COLUMN, {"fluid_blocks": [{"min": [0.0, 0.0], "max": [0.2, 0.5]},
+                                            {"min": [0.2, 0.0], "max": [0.4, 0.3]}]})
+
+
+def test_a_foreign_section_on_the_jet_is_refused():
+    with pytest.raises(ConfigError) as e:
+        sph.load_case("jet-plate", {"dam_break.column_width": 1.0})
+    assert e.value.key == "dam_break"
+
+
+def test_the_command_line_exits_2_naming_the_key():
+    p = subprocess.run([sys.executable, "-m", "sphale", "run", COLUMN, "--set", "discretisation.dx=2.0"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "fluid_blocks.0" in (p.stderr + p.stdout)
