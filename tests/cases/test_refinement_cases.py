@@ -67,6 +67,27 @@ def test_refined_jet_runs_with_roles_and_reports_them():
     assert set(np.unique(f["role"][fluid]).tolist()) <= {SPH, HYBRID}
 
 
+@pytest.mark.parametrize("stepping", ["global", "per_level"])
+def test_two_nested_levels_run_on_the_jet(stepping):
+    """B/10 -> B/20 -> B/40 (nested half-space zones): both refined levels populated, every guard
+    and dormant mother finds donors (the dormant coarse mothers inside the level-2 zone take
+    the level-2 fluid: from level 1 alone 13 % of the updates missed), nobody through the
+    plate; per-level steps take a quarter of the global count. (Over so short a window the
+    material mass moves by a coarse row at each rebuild as rows change role: no balance here.)"""
+    over = {**JET, "time.t_end": 0.003, "refinement.levels": 2, "refinement.time_stepping": stepping,
+            "refinement.zones": [{"shape": "half_space", "point": [0.0, 0.06], "normal": [0.0, -1.0], "level": 1},
+                                 {"shape": "half_space", "point": [0.0, 0.03], "normal": [0.0, -1.0], "level": 2}]}
+    res = sph.run(sph.load_case("jet-plate", over))
+    s = res.summary
+    by = s["n_particles_by_level"]
+    assert len(by) == 3 and by[2] > by[1] > 0
+    assert s["wall_crossings"] == 0 and s["interpolation_misses"] <= 1e-3 * s["interpolations"]
+    assert res.fields["x"][1][res.fields["kind"] == FLUID].min() > 0.0
+    if stepping == "per_level":
+        dt0 = res.config.time.cfl * 2.0 * 0.003 / res.config.fluid.c0  # the coarse level's step
+        assert s["steps"] == pytest.approx(0.003 / dt0, abs=1)
+
+
 @pytest.mark.parametrize("integrator", ["rk3", "dts", "rk3-per-level"])
 def test_refined_jet_resumed_is_identical(tmp_path, integrator):
     """Refinement and de-refinement between the checkpoint and the end: resumed bit for bit."""

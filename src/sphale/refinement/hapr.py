@@ -397,7 +397,9 @@ class Hapr:
                 # donors: the other level's material particles only (never its hybrids or guards: a
                 # guard fed by interpolated particles closes an interpolation loop, which amplified
                 # noise until it blew up where the flow leaves a zone)
-                donors = np.flatnonzero((lv == ld) & (kind == FLUID) & (role == SPH)).astype(np.int64)
+                # dormant mothers deep in a nested zone: from whichever finer level is material there
+                on_ld = (lv > l) if dor else (lv == ld)
+                donors = np.flatnonzero(on_ld & (kind == FLUID) & (role == SPH)).astype(np.int64)
                 # the coarser of the two levels' kernels: a coarse guard gathers the fine donors of
                 # a coarse support (4x more than a fine one: a smoother, less noisy interpolation);
                 # dormant mothers, which only need to follow the flow, the donors' own (4x cheaper)
