@@ -4,6 +4,7 @@ Times the refinement's functions inside the steps of a refined jet (wrapping the
 timers, no change to the numerics) and prints each one's share of the step:
 
     python benchmarks/hapr_profile.py [--threads 1] [--dx 0.002] [--steps 300] [--refine-below 0.051]
+                                      [--per-level] [--inlet-height 0.36]
 """
 import argparse
 import time
@@ -38,17 +39,25 @@ def main():
     ap.add_argument("--dx", type=float, default=0.002, help="coarse spacing (m); B = 0.03 m")
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--refine-below", type=float, default=0.051, help="H_a (m)")
+    ap.add_argument("--per-level", action="store_true", help="refinement.time_stepping = per_level")
+    ap.add_argument("--inlet-height", type=float, default=None, help="jet.inlet_height (m): 0.36 for the tall jet")
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
     timed(hapr.Hapr, "refresh", "interpolation (refresh)")
     timed(hapr.Hapr, "adapt", "refine / de-refine (adapt)")
     timed(hapr.Hapr, "prepare", "cross-level gathers (prepare)")
     timed(hapr.Hapr, "assign_roles", "roles")
+    timed(hapr.Hapr, "regularise_dormant", "dormant mothers' shift")
     timed(solver_mod, "build_level_neighbours", "per-level neighbour lists")
     timed(solver_mod, "level_cell_order", "per-level cell sort")
     timed(solver_mod.Solver, "step", "step (total)")
-    cfg = sph.load_case("jet-plate", {"discretisation.dx": args.dx, "jet.refine_below": args.refine_below,
-                                      "output.vtk": False, "time.t_end": 1.0})
+    over = {"discretisation.dx": args.dx, "jet.refine_below": args.refine_below, "output.vtk": False,
+            "time.t_end": 1.0}
+    if args.per_level:
+        over["refinement.time_stepping"] = "per_level"
+    if args.inlet_height:
+        over["jet.inlet_height"] = args.inlet_height
+    cfg = sph.load_case("jet-plate", over)
     sim = Simulation(cfg)
     solver = sim.solver_cls(cfg, sim.case_module)
     state = solver.initial_state()

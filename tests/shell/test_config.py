@@ -179,20 +179,20 @@ def test_cli_cases_lists_one_line_each():
 
 
 def test_cli_show_prints_every_key_with_unit_and_origin(tmp_path):
-    r = sphale("show", "fake", "--set", "jet.speed=12", fake=True)
+    r = sphale("show", "fake", "--set", "time.cfl=0.2", fake=True)
     assert r.returncode == 0, r.stderr
     out = r.stdout
     assert "rho0 = 1000.0" in out and "[kg/m^3]" in out and "(default)" in out
     assert "dx = 0.1" in out and "(case file)" in out
-    assert "speed = 12" in out and "(--set)" in out
+    assert "cfl = 0.2" in out and "(--set)" in out
     assert "snapshot_every = 0.02" in out
     for key in ("fluid.c0", "scheme.riemann", "time.integrator", "dual_time.tol", "neighbours.skin",
-                "output.checkpoint_every_seconds", "jet.inlet_height"):
+                "output.checkpoint_every_seconds"):
         assert f"{key.split('.')[1]} =" in out, key
     # the output is itself a valid case file that loads to the same configuration
     p = write(tmp_path, out, "shown.toml")
-    assert tomllib.loads(out)["jet"]["speed"] == 12
-    assert load_case(p) == load_case("fake", ["jet.speed=12"])
+    assert tomllib.loads(out)["time"]["cfl"] == 0.2
+    assert load_case(p) == load_case("fake", ["time.cfl=0.2"])
 
 
 def test_set_none_is_a_value_where_the_schema_allows_it():
