@@ -93,7 +93,9 @@ def test_refined_jet_resumed_is_identical(tmp_path, integrator):
     """Refinement and de-refinement between the checkpoint and the end: resumed bit for bit."""
     over = {**JET_BOX, "time.integrator": integrator.removesuffix("-per-level")}
     if integrator == "dts":
-        over.update({"time.cfl": 1.0, "dual_time.physical": "bdf2"})
+        # the correction-free configuration of the test's first version: with the motion correction
+        # (the dual-time default now) HAPR-DTS halves many steps here and the test took 300 s
+        over.update({"time.cfl": 1.0, "dual_time.physical": "bdf2", "scheme.corrections": []})
     if integrator.endswith("per-level"):
         over.update({"refinement.time_stepping": "per_level", "time.t_end": 0.006})
     full = sph.run(sph.load_case("jet-plate", over), out_dir=tmp_path / "full")
