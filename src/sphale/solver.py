@@ -448,25 +448,16 @@ class Solver:
     def step_dual(self, state: State, dt: float) -> StepStatus:
         """One implicit step by dual time (see :mod:`sphale.time.dual`)."""
         pa = state.particles
-        due = self.needs_rebuild(pa)
-        if self.open_boundaries(state, due) or due:
-            self.rebuild(state)  # new order or particle set: BDF2 matches Psi^{n-1} by particle id
+        self._begin_step(state)  # new order or particle set: BDF2 matches Psi^{n-1} by particle id
         if getattr(self.work, "res", None) is None or self.work.res.size < pa.capacity:
             allocate_dual(self.work, self.dim, pa.capacity)
         self._update_primitives(pa)
         self.pairs = self.nl  # positions move by up to dt |v|: the whole Verlet list
         n_inner, ok = self._dual_advance(state, dt, 0)
-        self.guards_stale = True  # the dormant mothers, once a step
-        self.regularise_dormant(pa, dt)  # before the refresh: the step ends with fields at their positions
-        self.refresh_guards(pa, end_of_step=True)
-        state.t += dt
-        state.step += 1
         c = state.counters
         c["pseudo_iterations"] = c.get("pseudo_iterations", 0.0) + n_inner
         c["dts_not_converged"] = c.get("dts_not_converged", 0.0) + (0.0 if ok else 1.0)
-        on_step = getattr(self.case, "on_step", None)
-        if on_step is not None:
-            on_step(state, self)
+        self._end_step(state, dt)
         return StepStatus(ok=True, dt=dt, n_inner=n_inner)
 
     def _dual_advance(self, state: State, dt: float, depth: int):
@@ -518,9 +509,7 @@ class Solver:
         3. combine the rates with the weights b; 4. primitives; 5. case sampling.
         """
         pa = state.particles
-        due = self.needs_rebuild(pa)
-        if self.open_boundaries(state, due) or due:
-            self.rebuild(state)
+        self._begin_step(state)
         n = pa.n_real
         wk = self.work
         tab = self.tableau
@@ -534,16 +523,31 @@ class Solver:
                 self._combine(pa, tab.a[s], s, dt)
             self.rates(pa, s)
         self._combine(pa, tab.b, tab.stages, dt)
-        self.regularise_dormant(pa, dt)  # before the refresh: the step ends with fields at their positions
-        self.refresh_guards(pa, end_of_step=True)
         if self.bnd.inlets:
             state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, :n].sum(axis=1))
+        self._end_step(state, dt)
+        return StepStatus(ok=True, dt=dt)
+
+    def _begin_step(self, state: State) -> None:
+        """Inlets, wall safety net, outlets and (de-)refinement, then a rebuild when one is due
+        or the particle set changed."""
+        due = self.needs_rebuild(state.particles)
+        if self.open_boundaries(state, due) or due:
+            self.rebuild(state)
+
+    def _end_step(self, state: State, dt: float) -> None:
+        """HAPR's once-a-step work (the dormant mothers shifted, then every guard, hybrid and
+        dormant mother refreshed: the step ends with fields at their positions), the clock,
+        and the case's sampling."""
+        pa = state.particles
+        self.guards_stale = True
+        self.regularise_dormant(pa, dt)
+        self.refresh_guards(pa, end_of_step=True)
         state.t += dt
         state.step += 1
         on_step = getattr(self.case, "on_step", None)
         if on_step is not None:
             on_step(state, self)
-        return StepStatus(ok=True, dt=dt)
 
     # ------------------------------------------------------------------ checks and reports
     def diagnose(self, state: State) -> str | None:
@@ -669,9 +673,7 @@ class Solver:
         ends, as a global one does, with every guard, hybrid and dormant mother refreshed.
         """
         pa = state.particles
-        due = self.needs_rebuild(pa)
-        if self.open_boundaries(state, due) or due:
-            self.rebuild(state)
+        self._begin_step(state)
         self._update_primitives(pa)
         self.select_pairs(pa)
         try:
@@ -679,14 +681,7 @@ class Solver:
         finally:
             self.level_ctx = None
             self.pairs, self.blocks = self.nl, self.blocks_all
-        self.guards_stale = True
-        self.regularise_dormant(pa, dt)  # before the refresh: the step ends with fields at their positions
-        self.refresh_guards(pa, end_of_step=True)
-        state.t += dt
-        state.step += 1
-        on_step = getattr(self.case, "on_step", None)
-        if on_step is not None:
-            on_step(state, self)
+        self._end_step(state, dt)
         return StepStatus(ok=True, dt=dt)
 
     def _level_span(self, l):

@@ -245,14 +245,9 @@ class Hapr:
         dau = np.flatnonzero(pa.level[:n] == l)
         if dau.size == 0:
             return False
-        moth = np.flatnonzero(pa.level[:n] == l - 1)
         outside_c = np.ones(dau.size, dtype=bool)  # a daughter whose mother is gone counts as outside
-        if moth.size:
-            mgid = pa.gid[moth]
-            order = np.argsort(mgid)
-            pos = np.searchsorted(mgid[order], pa.parent[dau]).clip(0, moth.size - 1)
-            found = mgid[order][pos] == pa.parent[dau]
-            m_idx = moth[order][pos]
+        found, m_idx = _mothers_of(pa, dau, l)
+        if found.any():
             outside_c[found] = self.distance(l, pa.x[:, m_idx[found]]) >= self.creation_width(l)
         # only daughters outside Z_l go (guards, hybrids): inside it a daughter is material
         gone_d = outside_c & (self.distance(l, pa.x[:, dau]) > 0.0)
@@ -321,14 +316,10 @@ class Hapr:
         n = pa.n_real
         lv = pa.level[:n]
         dau = np.flatnonzero((lv == l) & (pa.role[:n] == ROLE_GUARD)).astype(np.int64)
-        moth = np.flatnonzero(lv == l - 1)
-        if dau.size == 0 or moth.size == 0:
+        found, m_idx = _mothers_of(pa, dau, l)
+        if dau.size == 0 or not found.any():
             return dau
-        mgid = pa.gid[moth]
-        order = np.argsort(mgid)
-        pos = np.searchsorted(mgid[order], pa.parent[dau]).clip(0, moth.size - 1)
-        found = mgid[order][pos] == pa.parent[dau]
-        d_m = self.distance(l, pa.x[:, moth[order][pos]])
+        d_m = self.distance(l, pa.x[:, m_idx])
         front = found & (d_m >= 0.0) & (d_m < self.creation_width(l))
         return dau[~front]
 
@@ -470,6 +461,19 @@ class Hapr:
             "n_hybrids": int(((kind == FLUID) & (pa.role[:n] == HYBRID)).sum()),
             "n_dormant": int((kind == DORMANT).sum()),
         }
+
+
+def _mothers_of(pa, dau, l):
+    """(found, index): for each daughter ``dau`` of level l, whether its mother (by gid, among
+    level l-1) is still there, and her index (meaningless where not found)."""
+    n = pa.n_real
+    moth = np.flatnonzero(pa.level[:n] == l - 1)
+    if moth.size == 0:
+        return np.zeros(dau.size, dtype=bool), np.zeros(dau.size, dtype=np.int64)
+    mgid = pa.gid[moth]
+    order = np.argsort(mgid)
+    pos = np.searchsorted(mgid[order], pa.parent[dau]).clip(0, moth.size - 1)
+    return mgid[order][pos] == pa.parent[dau], moth[order][pos]
 
 
 def material_mask(pa, inlet=False) -> np.ndarray:
