@@ -253,6 +253,12 @@ class Simulation:
         self.last_checkpoint = (int(state.step), float(state.t))
         self._last_ck_wall = time.monotonic()
 
+    def _notes(self) -> list[str]:
+        """What the case module adjusted in the user's input (its ``notes(cfg)``), said at the
+        start of the run and kept in summary.json ``notes``."""
+        fn = getattr(self.case_module, "notes", None)
+        return list(fn(self.cfg)) if fn is not None else []
+
     def _leg_wall(self) -> float:
         return time.monotonic() - self._t0
 
@@ -269,6 +275,9 @@ class Simulation:
                                "status": status}
         if message:
             out["message"] = message
+        notes = self._notes()
+        if notes:
+            out["notes"] = notes
         try:
             out.update(solver.summary(state))
         except Exception as e:  # a broken state must not hide the run's own report
@@ -348,6 +357,8 @@ class Simulation:
         self._say(f"[bold]sphale[/bold] {cfg.case.name}: {state.particles.n_real} particles, "
                   f"dim {cfg.case.dim}, t = {state.t:.6g} -> {t_end:.6g} s"
                   + (f", output {self.out_dir}" if self.out_dir else ""))
+        for line in self._notes():
+            self._say(f"  [bold]note[/bold]: {line}")
 
         # Main loop
         bar = _Bar(self, t_end) if not self.quiet else None

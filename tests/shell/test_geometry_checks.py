@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import sphale.api as sph
@@ -54,3 +55,24 @@ def test_the_command_line_exits_2_naming_the_key():
     p = subprocess.run([sys.executable, "-m", "sphale", "run", COLUMN, "--set", "discretisation.dx=2.0"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "fluid_blocks.0" in (p.stderr + p.stdout)
+
+
+def test_a_block_that_is_not_a_whole_number_of_dx_holds_all_its_water():
+    """water_column.toml: 0.25 m at dx = 0.02 is 12.5 dx; the lattice of old dropped half a row
+    (0.120 m^2 of the 0.125). The block is now filled exactly and the adjustment said."""
+    from sphale.cases import generic
+
+    cfg = sph.load_case(COLUMN)
+    pa = generic.make_particles(cfg)
+    n = pa.n_real
+    assert abs(pa.w[:n].sum() - 0.25 * 0.5) < 1e-12
+    x = pa.x[:, :n]
+    assert x[0].min() > 0.0 and x[0].max() < 0.25 and x[1].max() < 0.5  # inside the block
+    gaps = np.diff(np.unique(np.round(x[0], 12)))
+    assert np.allclose(gaps, 0.25 / 13)  # 13 columns, evenly spread
+    notes = generic.notes(cfg)
+    assert len(notes) == 1 and "fluid_blocks.0" in notes[0] and "axis 0" in notes[0]
+    # a whole number of dx: the plain lattice, nothing said
+    whole = sph.load_case(COLUMN, {"fluid_blocks.0.max": [0.24, 0.5]})
+    assert generic.notes(whole) == []
+    assert np.isclose(generic.make_particles(whole).w[0], 0.02**2)

@@ -15,7 +15,7 @@ from ..boundaries.inlet_outlet import InletBox
 from ..config.schema import ConfigError
 from ..particles.arrays import FLUID, INLET, ParticleArrays
 from ..physics.eos import tait_p
-from .lattice import lattice
+from .lattice import WHOLE_TOL
 
 NAME = "generic"
 DESCRIPTION = "a case built from [[fluid_blocks]], [[walls]], [[inlets]], [[outlets]], [domain], [periodic]"
@@ -96,11 +96,38 @@ def hydrostatic_pressure(cfg, x, top):
     return tait_p(rho, fl.rho0, fl.c0, fl.gamma, fl.p0), rho
 
 
-def block_particles(cfg, block):
-    """Positions, velocities, densities and pressures of one fluid block."""
+def block_spacing(cfg, block):
+    """Particles per axis and the spacing that fills the block exactly: n_k = L_k / dx rounded
+    (at least 1), spacing L_k / n_k. A block that is not a whole number of dx keeps its volume
+    (and its water) with a spacing slightly off dx, which :func:`notes` reports."""
     dx = float(cfg.discretisation.dx)
+    size = np.asarray(block.max, float) - np.asarray(block.min, float)
+    n = np.maximum(np.floor(size / dx + 0.5), 1).astype(np.int64)
+    return n, size / n
+
+
+def notes(cfg) -> list[str]:
+    """What the template adjusted in the user's geometry (printed at the start of a run, kept in
+    summary.json ``notes``)."""
+    dx = float(cfg.discretisation.dx)
+    out = []
+    for i, b in enumerate(cfg.fluid_blocks):
+        n, s = block_spacing(cfg, b)
+        off = np.flatnonzero(np.abs(s - dx) > WHOLE_TOL * dx)
+        if off.size:
+            axes = ", ".join(f"axis {k}: {n[k]} particles at {s[k]:.6g} m" for k in off)
+            out.append(f"fluid_blocks.{i} is not a whole number of dx = {dx:g} across; filled exactly "
+                       f"({axes}), so that it holds all its volume")
+    return out
+
+
+def block_particles(cfg, block):
+    """Positions, velocities, densities, pressures and the particle volume of one fluid block."""
     fl = cfg.fluid
-    x = lattice(block.min, block.max, dx)
+    n, s = block_spacing(cfg, block)
+    lo = np.asarray(block.min, float)
+    axes = [lo[k] + s[k] * (np.arange(n[k]) + 0.5) for k in range(lo.size)]
+    x = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")])
     v = np.repeat(np.asarray(block.velocity, float)[:, None], x.shape[1], axis=1)
     g = np.asarray(fl.gravity, float)
     if block.hydrostatic and np.any(g != 0):
@@ -110,7 +137,7 @@ def block_particles(cfg, block):
     else:
         rho = np.full(x.shape[1], fl.rho0)
         p = np.full(x.shape[1], fl.p0)
-    return x, v, rho, p
+    return x, v, rho, p, float(np.prod(s))
 
 
 def inlet_boxes(cfg):
@@ -125,8 +152,8 @@ def make_particles(cfg):
     parts = [block_particles(cfg, b) for b in cfg.fluid_blocks]
     n = sum(p[0].shape[1] for p in parts)
     pa = ParticleArrays.empty(dim, int(1.5 * n) + 256)
-    for x, v, rho, p in parts:
-        pa.add(x, v, dx**dim, rho, p, h, kind=FLUID)
+    for x, v, rho, p, w in parts:
+        pa.add(x, v, w, rho, p, h, kind=FLUID)
     for inlet in inlet_boxes(cfg):
         xb = inlet.rows(dx)
         vb = np.repeat(inlet.velocity[:, None], xb.shape[1], axis=1)
