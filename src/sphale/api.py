@@ -11,7 +11,8 @@ from pathlib import Path
 from typing import Callable
 
 from .cases import case_names, describe, get_case_module, register_case  # noqa: F401
-from .config.load import describe_config, load, load_case  # noqa: F401
+from .cases.loading import load, load_case  # noqa: F401
+from .config.load import describe_config  # noqa: F401
 from .config.schema import Config, ConfigError  # noqa: F401
 from .simulation import BlowUp, Interrupted, Progress, Result, Simulation  # noqa: F401
 

@@ -112,7 +112,8 @@ def _cmd_cases(args, solver_cls) -> int:
 
 
 def _cmd_show(args, solver_cls) -> int:
-    from .config.load import describe_config, load
+    from .cases.loading import load
+    from .config.load import describe_config
 
     sys.stdout.write(describe_config(load(args.case, args.overrides)))
     return EXIT_OK
@@ -120,13 +121,14 @@ def _cmd_show(args, solver_cls) -> int:
 
 def _cmd_plot(args, solver_cls) -> int:
     from .cases import get_case_module
-    from .config.schema import Config, ConfigError
+    from .cases.loading import config_from_toml
+    from .config.schema import ConfigError
 
     out = Path(args.dir)
     path = out / "config.toml"
     if not path.is_file():
         raise ConfigError(f"not a run folder: {out} (no config.toml)")
-    cfg = Config.from_toml(path.read_text())
+    cfg = config_from_toml(path.read_text())
     module = get_case_module(cfg.case.template)
     fn = getattr(module, "plot", None)
     if fn is None:

@@ -4,11 +4,13 @@ import shlex
 import shutil
 import subprocess
 import tomllib
+from pathlib import Path
 
 import pytest
 
 from conftest import ROOT, sphale
-from sphale.config.load import DEFAULTS_PATH, load, load_case, parse_value
+from sphale.cases.loading import load, load_case
+from sphale.config.load import DEFAULTS_PATH, parse_value
 from sphale.config.schema import Config, ConfigError, all_keys, defaults_toml, docs_table
 
 FAKE = ROOT / "tests" / "shell" / "fake.toml"
@@ -65,13 +67,80 @@ def test_config_is_frozen_and_round_trips():
     with pytest.raises(Exception):
         cfg.fluid.rho0 = 1.0
     assert Config.from_toml(cfg.to_toml()) == cfg
-    new = cfg.with_updates({"fluid.c0": 100.0, "jet.speed": 20.0})
-    assert new.fluid.c0 == 100.0 and new.jet.speed == 20.0 and new.jet.width == 0.03
-    assert cfg.fluid.c0 == 10.0 and cfg.jet is None
+    new = cfg.with_updates({"fluid.c0": 100.0})
+    assert new.fluid.c0 == 100.0 and cfg.fluid.c0 == 10.0
+    with pytest.raises(ConfigError, match="read by the template jet_plate"):
+        cfg.with_updates({"jet.speed": 20.0})  # a section this template would ignore
     flat = cfg.flat()
     assert flat["walls.0.max"] == (1.0, 1.0) and flat["discretisation.dx"] == 0.1
     with pytest.raises(ConfigError, match="h_over_dx"):
         cfg.with_updates({"discretisation.h_over_dx": 9.0})
+
+
+def test_with_updates_on_a_loaded_case_derives_again():
+    """The API's with_updates on what load_case resolved behaves as --set: the jet's derived
+    sound speed, averaging window and end time follow the new speed (they stayed at the old
+    speed's values, and the window began at t_end); explicit values are kept."""
+    cfg = load_case("jet-plate")
+    new = cfg.with_updates({"jet.speed": 20.0})
+    same = load_case("jet-plate", {"jet.speed": 20.0})
+    assert new == same and new.fluid.c0 == 200.0
+    assert new.jet.average_from == pytest.approx(10 * 0.03 / 20) and new.jet.average_from < new.time.t_end
+    kept = load_case("jet-plate", {"fluid.c0": 150.0}).with_updates({"jet.speed": 20.0})
+    assert kept.fluid.c0 == 150.0
+    # a configuration read back from a run is not derived again (it is what the run used)
+    back = Config.from_toml(cfg.to_toml()).with_updates({"jet.speed": 20.0})
+    assert back.fluid.c0 == cfg.fluid.c0
+
+
+def test_a_user_template_declares_its_own_section(tmp_path, monkeypatch):
+    """A template outside the package brings the schema of its section (SECTION, SCHEMA):
+    the case file may hold it, bad values in it are refused with the key, `show` lists it, and
+    a run's config.toml reads back."""
+    pkg = tmp_path / "mytpl"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "bucket.py").write_text('''
+from sphale.config.schema import F, Section
+from sphale.cases import generic
+
+SECTION = "bucket"
+
+
+class BucketSection(Section):
+    radius: float = F(0.1, "m", "bucket radius", gt=0)
+    blades: int = F(20, "", "number of buckets", ge=1)
+
+
+SCHEMA = BucketSection
+
+
+def resolve(cfg):
+    return generic.resolve(cfg)
+
+
+make_particles = generic.make_particles
+boundaries = generic.boundaries
+''')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    case = tmp_path / "pelton.toml"
+    case.write_text((Path(__file__).resolve().parents[1] / "data" / "still_water.toml").read_text()
+                    .replace('template = "generic"', 'template = "mytpl.bucket"') + "\n[bucket]\nradius = 0.25\n")
+    cfg = load_case(str(case))
+    assert cfg.bucket.radius == 0.25 and cfg.bucket.blades == 20
+    assert Config.from_toml(cfg.to_toml()) == cfg
+    with pytest.raises(ConfigError) as e:
+        load_case(str(case), {"bucket.radius": -1.0})
+    assert e.value.key == "bucket.radius"
+    with pytest.raises(ConfigError) as e:
+        load_case(str(case), {"bucket.radiu": 1.0})
+    assert "bucket.radius" in str(e.value)  # the nearest valid key
+    from sphale.config.load import describe_config
+    assert "radius = 0.25" in describe_config(load(str(case)))
+    # another template refuses the section
+    with pytest.raises(ConfigError) as e:
+        load_case("jet-plate", {"bucket.radius": 1.0})
+    assert e.value.key == "bucket"
 
 
 # ---------------------------------------------------------------- error messages (API)

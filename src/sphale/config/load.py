@@ -5,19 +5,22 @@ Layers, last wins::
     config/defaults.toml  ->  case TOML  ->  overrides (--set KEY=VALUE)
         ->  schema validation (before any compute)  ->  case module resolve(cfg)  ->  finish
 
+This module has the layers that need no template (:func:`layered`, :func:`finish`, the
+presentation of ``sphale show``); finding a case and its template's derivations are one layer
+up, in :mod:`sphale.cases.loading`.
+
 Values are merged as nested dicts: tables merge key by key, arrays (including arrays of
 tables) are replaced whole. Every key remembers the layer that set it, so error messages
 say where a bad value came from.
 """
 from __future__ import annotations
 
-import difflib
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-from .schema import Config, ConfigError, set_dotted, validate
+from .schema import Config, ConfigError, set_dotted
 
 DEFAULTS_PATH = Path(__file__).resolve().with_name("defaults.toml")
 
@@ -123,7 +126,8 @@ def _flat_keys(data: Any, prefix: str = "") -> Iterable[str]:
         yield prefix.rstrip(".")
 
 
-def _source_lookup(sources: dict[str, str]):
+def source_lookup(sources: dict[str, str]):
+    """``source_of(key)``: the label of the layer that set ``key`` (or a table above it)."""
     def source_of(key: str) -> str:
         parts = key.split(".")
         for n in range(len(parts), 0, -1):
@@ -136,110 +140,25 @@ def _source_lookup(sources: dict[str, str]):
 
 
 # ---------------------------------------------------------------------------
-# Finding a case
+# Layering
 # ---------------------------------------------------------------------------
-def find_case(name_or_path: str | Path) -> tuple[Path, str]:
-    """(case file, default case name) for a built-in/registered case name or a TOML path."""
-    from ..cases import builtin_toml_path, case_names
+def layered(layer: dict, label: str, overrides=None) -> tuple[dict, dict[str, str]]:
+    """``defaults.toml``, then a case file's ``layer`` (a nested dict, its keys remembered as
+    coming from ``label``), then the ``overrides``: (merged raw dict, dotted key -> layer label).
 
-    s = str(name_or_path)
-    if s in case_names():
-        return builtin_toml_path(s), s
-    path = Path(s)
-    if path.is_file():
-        return path, path.stem
-    if path.suffix == ".toml" or "/" in s or path.exists():
-        raise ConfigError(f"case file not found: {s}")
-    names = case_names()
-    near = difflib.get_close_matches(s, names, n=1, cutoff=0.5)
-    hint = f"; did you mean '{near[0]}'?" if near else ""
-    raise ConfigError(f"unknown case '{s}'{hint} (built-in cases: {', '.join(names) or 'none'}; "
-                      "or give the path of a .toml case file)")
-
-
-# ---------------------------------------------------------------------------
-# Loading
-# ---------------------------------------------------------------------------
-def load(name_or_path: str | Path | None = None, overrides=None, *, data: dict | None = None,
-         resolve: bool = True) -> Loaded:
-    """Run every layer. ``data`` replaces the case file by an in-memory dict."""
+    Validation and the template's derivations come next (:func:`sphale.cases.loading.load`,
+    which knows the templates)."""
     sources: dict[str, str] = {}
     raw = read_toml(DEFAULTS_PATH)
     for k in _flat_keys(raw):
         sources[k] = "defaults"
-
-    path = None
-    default_name = "unnamed"
-    builtin_module = None
-    if data is None:
-        path, default_name = find_case(name_or_path)
-        from ..cases import BUILTIN
-
-        builtin_module = BUILTIN.get(str(name_or_path))
-        if builtin_module is not None and not path.exists():
-            layer = {}  # a built-in case whose TOML is not written yet: module defaults only
-        else:
-            layer = read_toml(path)
-        label = f"in {path}"
-    else:
-        layer = data
-        label = "in the case dict"
-    layer = dict(layer)
-    case = layer.get("case", {})
-    if isinstance(case, dict):
-        case = dict(case)
-        case.setdefault("name", default_name)
-        if builtin_module is not None:
-            case.setdefault("template", builtin_module)
-        layer["case"] = case
     for k in _flat_keys(layer):
         sources[k] = label
     raw = deep_merge(raw, layer)
-
     for key, value in parse_overrides(overrides).items():
         set_dotted(raw, key, value)
         sources[key] = "from --set"
-
-    source_of = _source_lookup(sources)
-    validated = validate(raw, source_of)
-    cfg = resolve_config(validated, source_of) if resolve else validated
-    return Loaded(config=cfg, validated=validated, sources=sources, path=path)
-
-
-def resolve_config(cfg: Config, source_of=None) -> Config:
-    """The case module's ``resolve(cfg)`` (derived values), then :func:`finish`."""
-    from ..cases import get_case_module
-
-    from ..cases import TEMPLATE_SECTIONS
-
-    module = get_case_module(cfg.case.template)
-    section = template_section(module)
-    for other in sorted(set(TEMPLATE_SECTIONS.values()) - {section}):
-        if getattr(cfg, other, None) is not None:
-            readers = sorted(t for t, sec in TEMPLATE_SECTIONS.items() if sec == other)
-            raise ConfigError(f"section [{other}] is read by the template {' / '.join(readers)} only; this case's "
-                              f"template is '{cfg.case.template}', which would ignore it: remove it (or set "
-                              f"case.template)", other)
-    if section is not None and getattr(cfg, section, None) is None:
-        cfg = cfg.with_updates({section: {}})  # the template's section, all defaults
-    fn = getattr(module, "resolve", None)
-    if fn is not None:
-        out = fn(cfg)
-        if not isinstance(out, Config):
-            raise TypeError(f"{module.__name__}.resolve(cfg) must return a Config, got "
-                            f"{type(out).__name__}")
-        cfg = out
-    return finish(cfg)
-
-
-def template_section(module) -> str | None:
-    """The config section a template module reads: its ``SECTION`` attribute, or by name."""
-    from ..cases import TEMPLATE_SECTIONS
-
-    sec = getattr(module, "SECTION", None)
-    if sec is None:
-        sec = TEMPLATE_SECTIONS.get(module.__name__.rsplit(".", 1)[-1])
-    return sec
+    return raw, sources
 
 
 _REQUIRED = {
@@ -312,11 +231,6 @@ def check_refinement(cfg: Config) -> None:
             raise ConfigError(f"bad value for refinement.zones.{i}: a level-{lv} zone must lie inside the "
                               f"level-{lv - 1} zones, at least {margin:.4g} m from their boundary (its "
                               "creation band plus the hybrid band of the level below)", f"refinement.zones.{i}")
-
-
-def load_case(name_or_path: str | Path, overrides: dict | list[str] | None = None) -> Config:
-    """The resolved configuration of a built-in case name or a case TOML path."""
-    return load(name_or_path, overrides).config
 
 
 # ---------------------------------------------------------------------------

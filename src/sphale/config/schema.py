@@ -17,7 +17,7 @@ import typing
 from typing import Annotated, Any, Iterator, Literal, Optional, Union
 
 from annotated_types import Ge, Gt, Le, Lt
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 from pydantic.fields import FieldInfo
 
 
@@ -449,12 +449,37 @@ class Config(Section):
                               "level below)", "refinement.levels")
 
     # -- API ---------------------------------------------------------------
+    # the configuration before the template's derivations (set by the loader on what it resolved)
+    _base: Any = PrivateAttr(default=None)
+
+    def __eq__(self, other):  # the values only, not what they were derived from
+        if not isinstance(other, BaseModel):
+            return NotImplemented
+        return type(self) is type(other) and self.__dict__ == other.__dict__
+
+    def __hash__(self):
+        return super().__hash__()
+
     def with_updates(self, updates: dict) -> "Config":
-        """A validated copy with dotted keys replaced: ``cfg.with_updates({"fluid.c0": 100.0})``."""
+        """A validated copy with dotted keys replaced: ``cfg.with_updates({"fluid.c0": 100.0})``.
+
+        On a configuration the loader resolved (``sphale.api.load_case``), the updates apply to
+        what the case file and overrides gave and the template derives again, as ``--set``
+        would: ``with_updates({"jet.speed": 20})`` also gets c0 = 10 U and the averaging window
+        of the new speed. Elsewhere (inside a template's ``resolve``, a configuration read back
+        from a run) the keys are replaced as they are."""
+        if self._base is not None and _RESOLVER is not None:
+            return _RESOLVER(self._base.with_updates(updates))
         data = self.model_dump()
         for key, value in updates.items():
             set_dotted(data, key, value)
         return validate(data)
+
+    def derived_from(self, base: "Config") -> "Config":
+        """This configuration, remembering ``base`` as what it was derived from (the loader)."""
+        out = self.model_copy()
+        out._base = base
+        return out
 
     def to_dict(self) -> dict:
         """Plain nested dict, ``None`` values left out (TOML has no null)."""
@@ -589,7 +614,7 @@ def _variants(ann) -> list[type[BaseModel]]:
 def model_at(path: tuple, want: str | None = None) -> type[BaseModel] | None:
     """The model class of the table at a loc path (``('walls', 0)`` -> the wall variant that
     has field ``want``, or that the union tag in the path names)."""
-    model: type[BaseModel] | None = Config
+    model: type[BaseModel] | None = config_model()
     parts = [p for p in path if not isinstance(p, int)]
     i = 0
     while i < len(parts):
@@ -624,8 +649,10 @@ def field_at(path: tuple) -> tuple[type[BaseModel] | None, FieldInfo | None]:
     return parent, parent.model_fields.get(path[-1])
 
 
-def all_keys(model: type[BaseModel] = Config, prefix: str = "") -> list[str]:
+def all_keys(model: type[BaseModel] | None = None, prefix: str = "") -> list[str]:
     """Every dotted key of the schema (array tables as ``walls.0.start``)."""
+    if model is None:
+        model = config_model()
     out = []
     for name, info in model.model_fields.items():
         vs = _variants(info.annotation)
@@ -719,10 +746,59 @@ def format_error(err: dict, source_of=None) -> str:
     return f"bad value for {key} = {value!r}{src}: {msg[0].lower() + msg[1:]}{rule}"
 
 
+# ---------------------------------------------------------------------------
+# Sections of user templates
+# ---------------------------------------------------------------------------
+#: sections declared by template modules outside the package: name -> model (register_section)
+_EXTRA_SECTIONS: dict[str, type[Section]] = {}
+_EXTENDED: dict[tuple, type[Config]] = {}
+
+
+#: the loader's resolve step (sphale.cases.loading installs it: this layer knows no template)
+_RESOLVER = None
+
+
+def set_resolver(fn) -> None:
+    """Install the function that derives a validated configuration (``resolve_config``)."""
+    global _RESOLVER
+    _RESOLVER = fn
+
+
+def register_section(name: str, model: type[Section]) -> None:
+    """Let the case file hold a section ``[name]`` validated by ``model`` (a :class:`Section`
+    subclass, its fields made with :func:`F`). A template module does this by defining
+    ``SECTION = "name"`` and ``SCHEMA = model``; the loader registers them when it imports the
+    template, before it validates the case file."""
+    if not (isinstance(model, type) and issubclass(model, Section)):
+        raise TypeError(f"the schema of section [{name}] must be a subclass of sphale.config.schema.Section")
+    if not name.isidentifier():
+        raise ConfigError(f"bad section name '{name}': must be a Python identifier")
+    if name in Config.model_fields:
+        raise ConfigError(f"section [{name}] is a section of sphale itself: a template cannot redeclare it")
+    old = _EXTRA_SECTIONS.get(name)
+    if old is not None and old is not model and old.model_json_schema() != model.model_json_schema():
+        raise ConfigError(f"section [{name}] is already declared by another schema ({old.__module__}.{old.__name__})")
+    _EXTRA_SECTIONS[name] = model
+
+
+def config_model() -> type[Config]:
+    """:class:`Config` with the registered template sections (optional, absent by default)."""
+    if not _EXTRA_SECTIONS:
+        return Config
+    key = tuple(sorted((n, id(m)) for n, m in _EXTRA_SECTIONS.items()))
+    model = _EXTENDED.get(key)
+    if model is None:
+        from pydantic import create_model
+
+        fields = {n: (Optional[m], None) for n, m in _EXTRA_SECTIONS.items()}
+        model = _EXTENDED[key] = create_model("Config", __base__=Config, **fields)
+    return model
+
+
 def validate(data: dict, source_of=None) -> Config:
     """``Config.model_validate`` with every error turned into one :class:`ConfigError`."""
     try:
-        return Config.model_validate(data)
+        return config_model().model_validate(data)
     except ValidationError as e:
         lines = [format_error(err, source_of) for err in e.errors()]
         first = e.errors()[0]

@@ -1,0 +1,156 @@
+"""Loading a case: find its file, import its template, validate, derive (``sphale run CASE``).
+
+The layers, last wins (the template-free ones are in :mod:`sphale.config.load`)::
+
+    config/defaults.toml  ->  case TOML  ->  overrides (--set KEY=VALUE)
+        ->  the template imported (its own section's schema registered)
+        ->  schema validation (before any compute)  ->  the template's resolve(cfg)  ->  finish
+
+A resolved configuration remembers what it was before the template's derivations: its
+:meth:`~sphale.config.schema.Config.with_updates` applies the updates there and derives again,
+so ``cfg.with_updates({"jet.speed": 20})`` gets the c0 and averaging window of a 20 m/s jet.
+"""
+from __future__ import annotations
+
+import difflib
+from pathlib import Path
+
+from ..config.load import Loaded, finish, layered, source_lookup
+from ..config.schema import Config, ConfigError, register_section, set_resolver, validate
+from . import BUILTIN, TEMPLATE_SECTIONS, builtin_toml_path, case_names, get_case_module
+
+#: sections read by templates outside the package: section -> template (load_template)
+_USER_SECTIONS: dict[str, str] = {}
+
+
+def find_case(name_or_path: str | Path) -> tuple[Path, str]:
+    """(case file, default case name) for a built-in/registered case name or a TOML path."""
+    s = str(name_or_path)
+    if s in case_names():
+        return builtin_toml_path(s), s
+    path = Path(s)
+    if path.is_file():
+        return path, path.stem
+    if path.suffix == ".toml" or "/" in s or path.exists():
+        raise ConfigError(f"case file not found: {s}")
+    names = case_names()
+    near = difflib.get_close_matches(s, names, n=1, cutoff=0.5)
+    hint = f"; did you mean '{near[0]}'?" if near else ""
+    raise ConfigError(f"unknown case '{s}'{hint} (built-in cases: {', '.join(names) or 'none'}; "
+                      "or give the path of a .toml case file)")
+
+
+def load_template(template: str):
+    """Import the module of ``case.template`` and register the schema of its own section
+    (``SECTION = "pelton"``, ``SCHEMA = PeltonSection``), so that the case file may hold it."""
+    module = get_case_module(template)
+    schema = getattr(module, "SCHEMA", None)
+    if schema is not None:
+        section = getattr(module, "SECTION", None)
+        if not section:
+            raise ConfigError(f"template '{template}' declares SCHEMA but no SECTION (the section's name)",
+                              "case.template")
+        if section not in Config.model_fields:
+            register_section(section, schema)
+            _USER_SECTIONS[section] = template
+    return module
+
+
+def load(name_or_path: str | Path | None = None, overrides=None, *, data: dict | None = None,
+         resolve: bool = True) -> Loaded:
+    """Run every layer. ``data`` replaces the case file by an in-memory dict."""
+    path = None
+    default_name = "unnamed"
+    builtin_module = None
+    if data is None:
+        path, default_name = find_case(name_or_path)
+        builtin_module = BUILTIN.get(str(name_or_path))
+        if builtin_module is not None and not path.exists():
+            layer = {}  # a built-in case whose TOML is not written yet: module defaults only
+        else:
+            from ..config.load import read_toml
+
+            layer = read_toml(path)
+        label = f"in {path}"
+    else:
+        layer = data
+        label = "in the case dict"
+    layer = dict(layer)
+    case = layer.get("case", {})
+    if isinstance(case, dict):
+        case = dict(case)
+        case.setdefault("name", default_name)
+        if builtin_module is not None:
+            case.setdefault("template", builtin_module)
+        layer["case"] = case
+    raw, sources = layered(layer, label, overrides)
+    template = raw.get("case", {}).get("template") if isinstance(raw.get("case"), dict) else None
+    if isinstance(template, str):
+        load_template(template)  # before validation: the template may bring a section of its own
+    source_of = source_lookup(sources)
+    validated = validate(raw, source_of)
+    cfg = resolve_config(validated, source_of) if resolve else validated
+    return Loaded(config=cfg, validated=validated, sources=sources, path=path)
+
+
+def section_readers() -> dict[str, list[str]]:
+    """Each template section -> the templates that read it."""
+    out: dict[str, list[str]] = {}
+    for t, sec in TEMPLATE_SECTIONS.items():
+        out.setdefault(sec, []).append(t)
+    for sec, t in _USER_SECTIONS.items():
+        out.setdefault(sec, []).append(t)
+    return out
+
+
+def resolve_config(cfg: Config, source_of=None) -> Config:
+    """The case module's ``resolve(cfg)`` (derived values), then :func:`finish`.
+
+    The result remembers ``cfg`` (:meth:`Config.with_updates` derives again from there)."""
+    module = load_template(cfg.case.template)
+    section = template_section(module)
+    for other, readers in sorted(section_readers().items()):
+        if other != section and getattr(cfg, other, None) is not None:
+            raise ConfigError(f"section [{other}] is read by the template {' / '.join(sorted(readers))} only; this "
+                              f"case's template is '{cfg.case.template}', which would ignore it: remove it (or "
+                              "set case.template)", other)
+    base = cfg
+    if section is not None and getattr(cfg, section, None) is None:
+        cfg = cfg.with_updates({section: {}})  # the template's section, all defaults
+    fn = getattr(module, "resolve", None)
+    if fn is not None:
+        out = fn(cfg)
+        if not isinstance(out, Config):
+            raise TypeError(f"{module.__name__}.resolve(cfg) must return a Config, got "
+                            f"{type(out).__name__}")
+        cfg = out
+    cfg = finish(cfg)
+    return cfg.derived_from(base)
+
+
+def template_section(module) -> str | None:
+    """The config section a template module reads: its ``SECTION`` attribute, or by name."""
+    sec = getattr(module, "SECTION", None)
+    if sec is None:
+        sec = TEMPLATE_SECTIONS.get(module.__name__.rsplit(".", 1)[-1])
+    return sec
+
+
+def config_from_toml(text: str) -> Config:
+    """A resolved configuration written by a run (config.toml, a checkpoint), its template
+    imported first (a user template's section is then known). Not derived again: it is what
+    the run used."""
+    import tomllib
+
+    template = tomllib.loads(text).get("case", {}).get("template")
+    if isinstance(template, str):
+        load_template(template)
+    return Config.from_toml(text)
+
+
+def load_case(name_or_path: str | Path, overrides: dict | list[str] | None = None) -> Config:
+    """The resolved configuration of a built-in case name or a case TOML path."""
+    return load(name_or_path, overrides).config
+
+
+set_resolver(resolve_config)
