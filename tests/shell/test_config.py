@@ -10,7 +10,7 @@ import pytest
 
 from conftest import ROOT, sphale
 from sphale.cases.loading import load, load_case
-from sphale.config.load import DEFAULTS_PATH, parse_value
+from sphale.config.load import DEFAULTS_PATH, describe_config, parse_value
 from sphale.config.schema import Config, ConfigError, all_keys, defaults_toml, docs_table
 
 FAKE = ROOT / "tests" / "shell" / "fake.toml"
@@ -262,6 +262,21 @@ def test_cli_show_prints_every_key_with_unit_and_origin(tmp_path):
     p = write(tmp_path, out, "shown.toml")
     assert tomllib.loads(out)["time"]["cfl"] == 0.2
     assert load_case(p) == load_case("fake", ["time.cfl=0.2"])
+
+
+@pytest.mark.parametrize("case, change", [
+    ("jet-plate", {"jet.width": 0.06}),
+    ("jet-plate", {"jet.speed": 20.0, "jet.refine_below": 0.05}),
+    ("taylor-green", {"taylor_green.n": 20}),
+    ("dam-break", {"dam_break.column_height": 0.3}),
+])
+def test_a_saved_show_file_derives_again(tmp_path, case, change):
+    """`sphale show CASE > my.toml`, then a change in my.toml, gives what --set gives on the
+    built-in case: the derived keys (inlet height, plate length, dx, c0, the averaging window)
+    are commented out in the saved file, not frozen at the old values."""
+    p = write(tmp_path, describe_config(load(case)), "saved.toml")
+    assert load_case(p) == load_case(case)
+    assert load_case(p, change) == load_case(case, change)
 
 
 def test_set_none_is_a_value_where_the_schema_allows_it():

@@ -64,6 +64,10 @@ def front(pa, dx):
     return float(x[bed].max()) if bed.any() else float("nan")
 
 
+#: the files write_outputs makes (a new run in the same folder removes them first)
+OUTPUTS = ("front.csv", "front.png")
+
+
 def init_case_state(state, solver):
     return {"front_t": np.zeros(0), "front_x": np.zeros(0)}
 
@@ -84,14 +88,33 @@ def _dimensionless(state, solver):
     return cs["front_t"] * math.sqrt(2.0 * G / a), cs["front_x"] / a
 
 
+#: the column's aspect ratio n^2 = height / width of the Martin & Moyce (1952) series we compare with
+REFERENCE_N2 = 2.0
+
+
+def has_reference(cfg) -> bool:
+    """The measured front is for n^2 = 2: other columns get no reference values."""
+    d = cfg.dam_break
+    return abs(d.column_height / d.column_width - REFERENCE_N2) <= 1e-6 * REFERENCE_N2
+
+
+def notes(cfg) -> list[str]:
+    if has_reference(cfg):
+        return []
+    d = cfg.dam_break
+    return [f"the Martin & Moyce (1952) front is for a column of n^2 = height/width = {REFERENCE_N2:g}; this one "
+            f"has n^2 = {d.column_height / d.column_width:.4g}: the front is recorded, with no reference"]
+
+
 def summary(state, solver):
-    t_ref, z_ref = read_reference()
     tt, zz = _dimensionless(state, solver)
     out = generic.summary(state, solver)
+    ref = read_reference() if has_reference(solver.cfg) else None
     for t_probe in (1.0, 1.5, 2.0, 2.5):
         if tt.size and tt[-1] >= t_probe:
             out[f"front_Z_at_T{t_probe}"] = float(np.interp(t_probe, tt, zz))
-            out[f"front_Z_ref_at_T{t_probe}"] = float(np.interp(t_probe, t_ref, z_ref))
+            if ref is not None:
+                out[f"front_Z_ref_at_T{t_probe}"] = float(np.interp(t_probe, *ref))
     return out
 
 
@@ -107,21 +130,30 @@ def write_outputs(state, solver, out_dir):
         wr.writerow(["T", "Z"])
         for row in zip(tt, zz):
             wr.writerow([f"{v:.6g}" for v in row])
-    plot(out_dir)
+    plot(out_dir, reference=has_reference(solver.cfg))
 
 
-def plot(out_dir):
-    """front.png: surge front against Martin & Moyce (1952)."""
+def plot(out_dir, reference=None):
+    """front.png: surge front against Martin & Moyce (1952) (for a column of n^2 = 2 only)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = np.genfromtxt(Path(out_dir) / "front.csv", delimiter=",", names=True)
-    t_ref, z_ref = read_reference()
+    path = Path(out_dir) / "front.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is written when the run ends: this run has not finished "
+                                f"(sphale resume {out_dir})")
+    if reference is None:
+        from .loading import config_from_toml
+
+        reference = has_reference(config_from_toml((Path(out_dir) / "config.toml").read_text()))
+    data = np.genfromtxt(path, delimiter=",", names=True)
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(np.atleast_1d(data["T"]), np.atleast_1d(data["Z"]), label="sphale")
-    ax.plot(t_ref, z_ref, "ko", mfc="none", label="Martin & Moyce (1952)")
+    if reference:
+        t_ref, z_ref = read_reference()
+        ax.plot(t_ref, z_ref, "ko", mfc="none", label="Martin & Moyce (1952)")
     ax.set_xlabel("T = t sqrt(2g/a)")
     ax.set_ylabel("Z = front / a")
     ax.grid(alpha=0.3)

@@ -85,6 +85,7 @@ N_DEFAULT = 50
 
 PROFILE_FILE = "gresho_profile.csv"
 PLOT_FILE = "gresho_profile.png"
+OUTPUTS = (PROFILE_FILE, PLOT_FILE)  # a new run in the same folder removes them first
 
 
 def resolve(cfg):

@@ -187,6 +187,10 @@ def _probes(cfg):
     return s, tangent[:, None] * s[None, :]
 
 
+#: the files write_outputs makes (a new run in the same folder removes them first)
+OUTPUTS = ("plate_cp.csv", "cp.png")
+
+
 def init_case_state(state, solver):
     s, _ = _probes(solver.cfg)
     z = np.zeros

@@ -68,6 +68,7 @@ N_DEFAULT = 200
 
 PROFILE_FILE = "riemann_profile.csv"
 PLOT_FILE = "riemann_profile.png"
+OUTPUTS = (PROFILE_FILE, PLOT_FILE)  # a new run in the same folder removes them first
 
 
 # ---------------------------------------------------------------------------

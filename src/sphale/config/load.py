@@ -240,13 +240,16 @@ def describe_config(loaded: Loaded) -> str:
     """The resolved configuration as commented TOML: every key with its value, unit,
     meaning and origin (default, case file, --set, derived by the template).
 
-    Unset keys are shown commented out. The output is itself a valid case file.
+    The output is itself a valid case file. Unset keys are shown commented out, and so are the
+    derived ones, with their value: loading the file derives them again from what it sets, so
+    that editing it (a new ``jet.width``) gives what ``--set`` gives on the original case. A
+    table whose every key is derived (a refinement zone the template adds) is commented whole.
     """
     from .schema import _toml_value, allowed, unit_of, walk
 
     cfg = loaded.config
     before = loaded.validated.flat()
-    rows: list[tuple[str, str, str]] = []  # (header or "", assignment, comment)
+    groups: list[list] = []  # [header, [(assignment, comment, commented, derived), ...]]
     current = None
     for key, value, info in walk(cfg):
         parts = key.split(".")
@@ -260,11 +263,12 @@ def describe_config(loaded: Loaded) -> str:
             header = f"[{parts[0]}]"
             section = parts[0]
         if section != current:
-            rows.append((header, "", ""))
+            groups.append([header, []])
             current = section
         leaf = parts[-1]
-        if key not in before or before.get(key) != value:
-            origin = "derived"
+        derived = key not in before or before.get(key) != value
+        if derived:
+            origin = "derived again when this file loads; uncomment to fix it"
         else:  # keys no layer names explicitly are schema defaults
             src = loaded.sources.get(key)
             origin = ("default" if src in (None, "defaults") else
@@ -277,16 +281,19 @@ def describe_config(loaded: Loaded) -> str:
             comment += f"; {rule}"
         comment += f" ({origin})"
         if value is None:
-            rows.append(("", f"# {leaf} = (unset)", comment))
+            groups[-1][1].append((f"# {leaf} = (unset)", comment, True, derived))
+        elif derived:
+            groups[-1][1].append((f"# {leaf} = {_toml_value(value)}", comment, True, True))
         else:
-            rows.append(("", f"{leaf} = {_toml_value(value)}", comment))
-    width = min(max((len(a) for h, a, c in rows if a), default=20), 40)
-    out = [f"# {cfg.case.name}: resolved configuration (template '{cfg.case.template}')"]
+            groups[-1][1].append((f"{leaf} = {_toml_value(value)}", comment, False, False))
+    width = min(max((len(r[0]) for _, rows in groups for r in rows), default=20), 40)
+    out = [f"# {cfg.case.name}: resolved configuration (template '{cfg.case.template}')",
+           "# keys marked 'derived' are commented out: the template derives them again on loading"]
     if loaded.path is not None:
         out.append(f"# case file: {loaded.path}")
-    for header, assign, comment in rows:
-        if header:
-            out += ["", header]
-        else:
+    for header, rows in groups:
+        whole = rows and all(r[2] for r in rows) and any(r[3] for r in rows)
+        out += ["", f"# {header}  (derived by the template)" if whole else header]
+        for assign, comment, _, _ in rows:
             out.append(f"{assign:<{width}}  # {comment}")
     return "\n".join(out) + "\n"

@@ -297,10 +297,11 @@ class HydrostaticSection(Section):
 
 
 class DamBreakSection(Section):
-    column_width: float = F(1.2, "m", "water column width", gt=0)
-    column_height: float = F(0.6, "m", "water column height", gt=0)
-    tank_width: float = F(3.22, "m", "tank width", gt=0)
-    tank_height: float = F(1.8, "m", "tank height", gt=0)
+    column_width: float = F(1.0, "m", "water column width a (the Martin & Moyce front is compared "
+                            "for height / width = 2 only)", gt=0)
+    column_height: float = F(2.0, "m", "water column height", gt=0)
+    tank_width: float = F(4.0, "m", "tank width", gt=0)
+    tank_height: float = F(4.0, "m", "tank height", gt=0)
 
 
 # ---------------------------------------------------------------------------
