@@ -19,6 +19,7 @@ from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .config.schema import ConfigError
 from .fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, _restrict_correction,
                              _update_sph_ale_rates, batched_supported, flux_columns)
+from .fluxes.viscous import _add_viscous_rates, _interact_viscous_pairs, viscous_columns, viscous_dt
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import (build_level_neighbours, build_neighbours, cell_order, level_cell_order, level_ranges,
                          max_displacement, plan_blocks, rows_subset)
@@ -135,6 +136,9 @@ class Solver:
         if fl.gravity is not None:
             g[:] = np.asarray(fl.gravity, float)
         self.gravity = g
+        # kinematic viscosity: nu = 0 (the default) runs no viscous pass at all (fluxes/viscous.py)
+        self.nu = float(getattr(fl, "viscosity", 0.0) or 0.0)
+        self.ghost_gv = None  # viscous velocity matrices of the ghosts (no-slip walls), from make_ghosts
         sc = cfg.scheme
         self.kid = int(KERNEL_NAMES[cfg.discretisation.kernel])
         self.rs_id = int(RIEMANN_NAMES[sc.riemann])
@@ -153,6 +157,12 @@ class Solver:
         self.tableau = SCHEMES["euler" if self.dual else cfg.time.integrator]
         self.cfl = float(cfg.time.cfl)
         self.bnd: Boundaries = case.boundaries(cfg)
+        # the hydrostatic offset of the wall ghosts, g.(x_g - x_s), along the non-periodic axes only:
+        # along a periodic axis (a body force driving a channel flow) there is no hydrostatic
+        # pressure, and the periodic shift of an image's mirror would count as a height
+        self.ghost_gravity = self.gravity.copy()
+        if self.bnd.periodic is not None:
+            self.ghost_gravity[np.asarray(self.bnd.periodic.axes, bool)] = 0.0
         guarded = [wl for wl in self.bnd.walls if wl.enforce]
         self.wall_guard = bool(guarded) and self.motion_id == 0
         self.wall_geo = wall_arrays(guarded)
@@ -245,9 +255,10 @@ class Solver:
                 r_lv[l] = KAPPA * float(pa.h[a:b].max()) + self.hapr.skin[l]
             r_g = r_lv[pa.level[:n]]
         try:
-            make_ghosts(pa, self.bnd, r_g)
+            gv = make_ghosts(pa, self.bnd, r_g)
         except PeriodicTooShort as e:
             raise ConfigError(str(e), "periodic") from None
+        self.ghost_gv = gv
         self._sync_ghosts(pa)
         # half Verlet list: each real-real pair once (j > i), every real-ghost pair; the
         # pair-symmetric loops skip the skin pairs with a distance test
@@ -343,7 +354,7 @@ class Solver:
 
     def _sync_ghosts(self, pa):
         _update_ghosts(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.gb, pa.kind, pa.x, pa.v, pa.v0, pa.w, pa.rho,
-                       pa.p, pa.h, self.gravity, self.rho0, self.c0, self.gamma, self.p0)
+                       pa.p, pa.h, self.ghost_gravity, self.rho0, self.c0, self.gamma, self.p0)
 
     def gradients(self, pa):
         """Renormalised gradients, b and the Shepard sums (pair-symmetric, then per particle)."""
@@ -354,7 +365,7 @@ class Solver:
                                   self.pairs.idx, bl.start, bl.off, buf)
         _update_gradients(pa.n_real, self.kid, pa.h, pa.w, self.det_min, bl.start, bl.off, bl.first, buf,
                           wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.shepard_nb, wk.det_m)
-        _update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, self.gravity, self.rho0,
+        _update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, self.ghost_gravity, self.rho0,
                                 self.c0, self.gamma, wk.grad_rho, wk.grad_v)
 
     def rates(self, pa, s: int) -> None:
@@ -396,18 +407,38 @@ class Solver:
                                     self.p0, self.eta, buf)
         _update_sph_ale_rates(pa.n_real, pa.kind, pa.w, pa.rho, pa.v0, self.gravity, bl.start, bl.off, bl.first,
                               buf, k["w"][s, 0], k["m"][s, 0], k["mv"][s], wk.m_in[s], k["x"][s])
+        if self.nu > 0.0:
+            self.viscous_rates(pa, k["mv"][s])
         if self.hapr is not None and self.hapr.hybrids.size:
             k["w"][s, 0, self.hapr.hybrids] = 0.0  # hybrids keep their volume (refinement/hapr.py)
+
+    def viscous_rates(self, pa, dmv) -> None:
+        """The laminar viscous term (``fluid.viscosity`` > 0) added to the momentum rates ``dmv``
+        (fluxes/viscous.py): one more pair-symmetric pass over the same pairs and blocks."""
+        bl = self.blocks
+        buf = self.work.buffer(bl.n_rows, viscous_columns(self.dim))
+        gv = self.ghost_gv
+        no_slip = gv is not None
+        if gv is None:
+            gv = np.zeros((self.dim, self.dim, 0))
+        _interact_viscous_pairs(pa.n_real, self.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.kind, pa.src, gv,
+                                no_slip, self.pairs.ptr, self.pairs.idx, bl.start, bl.off, buf)
+        _add_viscous_rates(pa.n_real, pa.kind, pa.w, self.nu, bl.start, bl.off, bl.first, buf, dmv)
 
     # ------------------------------------------------------------------ stepping
     def stable_dt(self, state: State) -> float:
         """dt = K_CFL min_i h_i / c0 (acoustic CFL of the method); with per-level time stepping
-        the coarse level's step, min_i 2^level_i h_i (the finer levels sub-cycle it)."""
+        the coarse level's step, min_i 2^level_i h_i (the finer levels sub-cycle it). With a
+        viscosity, also dt <= 0.125 min_i h_i^2 / nu (the viscous limit, fluxes/viscous.py)."""
         pa = state.particles
         if self.per_level:
             n = pa.n_real
             return self.cfl * float((pa.h[:n] * np.exp2(pa.level[:n])).min()) / self.c0
-        return self.cfl * float(pa.real("h").min()) / self.c0
+        h_min = float(pa.real("h").min())
+        dt = self.cfl * h_min / self.c0
+        if self.nu > 0.0:
+            dt = min(dt, viscous_dt(h_min, self.nu))
+        return dt
 
     def _fields(self, pa):
         return {"x": pa.x, "w": pa.w[None, :], "m": pa.m[None, :], "mv": pa.mv}

@@ -1,4 +1,4 @@
-r"""Ghost particles: periodic images and free-slip mirror walls.
+r"""Ghost particles: periodic images and mirror walls.
 
 Each ghost g is an affine image of a real particle s = src[g]:
 
@@ -9,6 +9,11 @@ with A_g = I for a periodic image and a reflection ``I - 2 n n^T`` for a mirror
 wall. Images of images give the corners of boxes (both periodic and walled).
 A mirror ghost under gravity carries the hydrostatic offset
 :math:`p_g = p_s + \rho_s\, g\cdot(x_g - x_s)`, so that a still fluid stays still.
+
+For the viscous term (``fluxes/viscous.py``) a ghost carries the velocity
+:math:`v^\nu_g = B_g v_s`, with B_g composed as A_g but with ``-I`` in place of the
+reflection for a no-slip wall (a wall at rest: tangential and normal velocity reversed, so
+that v interpolates to 0 on the wall); B_g = A_g where every wall on the way is free-slip.
 
 Which particles get ghosts is decided from ``x_ref`` (positions at the last
 neighbour build), which makes the ghost set, like the neighbour list, a
@@ -27,12 +32,15 @@ class PeriodicTooShort(ValueError):
     """A periodic box shorter than the ghost band: one image per side would truncate supports."""
 
 
-def make_ghosts(pa, bnd, r_g) -> None:
+def make_ghosts(pa, bnd, r_g):
     """(Re)build the ghost block ``[n_real, n_real + n_ghost)`` of ``pa``.
 
     Selection uses ``x_ref``; the ghost ``x_ref`` is the image of the source ``x_ref``.
     ``r_g``: the ghost band (support radius plus skin), one value or one per real particle
     (refined levels have narrower bands). Dormant particles get no ghost.
+
+    Returns the viscous velocity matrices B_g of the ghosts, ``(dim, dim, n_ghost)``, when a
+    wall is no-slip (module docstring), else None (the viscous term then reads ``v``).
     """
     dim = pa.dim
     n = pa.n_real
@@ -44,11 +52,15 @@ def make_ghosts(pa, bnd, r_g) -> None:
     a_mat = np.broadcast_to(np.eye(dim)[:, :, None], (dim, dim, n)).copy()
     b_vec = np.zeros((dim, n))
     is_wall = np.zeros(n, dtype=bool)
+    no_slip = any(getattr(wl, "no_slip", False) for wl in bnd.walls)
+    v_mat = a_mat.copy() if no_slip else None
     n_first = n
     n = pa.n_real
 
-    def append(sel, a_new, b_new, pos_new, wall):
-        nonlocal src, pos, a_mat, b_vec, is_wall
+    def append(sel, a_new, b_new, pos_new, wall, v_new=None):
+        nonlocal src, pos, a_mat, b_vec, is_wall, v_mat
+        if v_mat is not None:
+            v_mat = np.concatenate([v_mat, a_new if v_new is None else v_new], axis=2)
         src = np.concatenate([src, src[sel]])
         pos = np.concatenate([pos, pos_new], axis=1)
         a_mat = np.concatenate([a_mat, a_new], axis=2)
@@ -70,7 +82,8 @@ def make_ghosts(pa, bnd, r_g) -> None:
                 sel = np.flatnonzero(side)
                 shift_vec = np.zeros((dim, 1))
                 shift_vec[k] = shift
-                append(sel, a_mat[:, :, sel], b_vec[:, sel] + shift_vec, pos[:, sel] + shift_vec, is_wall[sel])
+                append(sel, a_mat[:, :, sel], b_vec[:, sel] + shift_vec, pos[:, sel] + shift_vec, is_wall[sel],
+                       None if v_mat is None else v_mat[:, :, sel])
 
     for wall in bnd.walls:
         d = wall.signed_distance(pos)
@@ -82,7 +95,10 @@ def make_ghosts(pa, bnd, r_g) -> None:
         a_new = np.einsum("ab,bcn->acn", refl, a_mat[:, :, sel])
         b_new = refl @ b_vec[:, sel] + off[:, None]
         pos_new = refl @ pos[:, sel] + off[:, None]
-        append(sel, a_new, b_new, pos_new, np.ones(sel.size, dtype=bool))
+        v_new = None
+        if v_mat is not None:
+            v_new = -v_mat[:, :, sel] if wall.no_slip else np.einsum("ab,bcn->acn", refl, v_mat[:, :, sel])
+        append(sel, a_new, b_new, pos_new, np.ones(sel.size, dtype=bool), v_new)
 
     n_ghost = src.size - n_first
     pa.n_ghost = 0
@@ -96,6 +112,7 @@ def make_ghosts(pa, bnd, r_g) -> None:
     pa.kind[g] = np.where(is_wall[n_first:], GHOST_WALL, GHOST_PERIODIC)
     pa.gid[g] = pa.gid[pa.src[g]]
     pa.level[g] = pa.level[pa.src[g]]
+    return None if v_mat is None else np.ascontiguousarray(v_mat[:, :, n_first:])
 
 
 @pnjit

@@ -1,5 +1,8 @@
-"""Free-slip mirror walls: planes, segments and box tanks, their arrays for compiled loops, and
-the limiter that keeps the ALE transport velocity from pushing particles into a wall."""
+"""Mirror walls: planes, segments and box tanks, their arrays for compiled loops, and the limiter
+that keeps the ALE transport velocity from pushing particles into a wall.
+
+Every wall is a free-slip mirror for the Riemann (pressure) fluxes; a ``no_slip`` wall differs in
+the viscous term only, where its ghosts carry -v (a wall at rest: ``ghosts.make_ghosts``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -12,7 +15,7 @@ from ..particles.arrays import FLUID
 
 @dataclass(frozen=True)
 class MirrorWall:
-    """Free-slip wall: the plane through ``point`` with unit ``normal`` pointing into the fluid.
+    """Mirror wall: the plane through ``point`` with unit ``normal`` pointing into the fluid.
 
     For a finite segment (2D) or rectangle, ``tangent`` and ``length`` bound the
     part of the plane that mirrors: only particles whose projection
@@ -25,6 +28,8 @@ class MirrorWall:
     length: float = np.inf
     #: push back fluid particles found just behind the wall (off for two-sided segments)
     enforce: bool = True
+    #: viscous term: ghosts carry -v (no-slip wall at rest) instead of the mirrored velocity
+    no_slip: bool = False
 
     def signed_distance(self, x):
         return np.einsum("k,kn->n", self.normal, x - self.point[:, None])
@@ -36,7 +41,7 @@ class MirrorWall:
         return (t >= -r) & (t <= self.length + r)
 
 
-def segment_wall(start, end, fluid_side=None) -> list[MirrorWall]:
+def segment_wall(start, end, fluid_side=None, no_slip=False) -> list[MirrorWall]:
     """A 2D wall segment. Fluid on both sides unless ``fluid_side`` (a point) picks one."""
     start = np.asarray(start, float)
     end = np.asarray(end, float)
@@ -49,11 +54,11 @@ def segment_wall(start, end, fluid_side=None) -> list[MirrorWall]:
     if fluid_side is not None:
         if np.dot(np.asarray(fluid_side, float) - start, n) < 0:
             n = -n
-        return [MirrorWall(start, n, t, length)]
-    return [MirrorWall(start, n, t, length, False), MirrorWall(start, -n, t, length, False)]
+        return [MirrorWall(start, n, t, length, no_slip=no_slip)]
+    return [MirrorWall(start, n, t, length, False, no_slip), MirrorWall(start, -n, t, length, False, no_slip)]
 
 
-def box_walls(lo, hi) -> list[MirrorWall]:
+def box_walls(lo, hi, no_slip=False) -> list[MirrorWall]:
     """The faces of a closed box tank, fluid inside."""
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
@@ -61,8 +66,8 @@ def box_walls(lo, hi) -> list[MirrorWall]:
     for k in range(lo.size):
         e = np.zeros(lo.size)
         e[k] = 1.0
-        walls.append(MirrorWall(lo.copy(), e))
-        walls.append(MirrorWall(hi.copy(), -e))
+        walls.append(MirrorWall(lo.copy(), e, no_slip=no_slip))
+        walls.append(MirrorWall(hi.copy(), -e, no_slip=no_slip))
     return walls
 
 

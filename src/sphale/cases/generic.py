@@ -1,7 +1,7 @@
 """The generic template: a case built only from the generic sections of the case file.
 
 ``[[fluid_blocks]]`` boxes of fluid (optionally hydrostatic under gravity),
-``[[walls]]`` (segment, box tank, plane), ``[[inlets]]``, ``[[outlets]]``,
+``[[walls]]`` (segment, box tank, plane; free-slip, or no-slip in the viscous term), ``[[inlets]]``, ``[[outlets]]``,
 ``[domain]`` and ``[periodic]``. ``fluid.c0``, ``discretisation.dx`` and
 ``time.t_end`` must be given.
 """
@@ -164,13 +164,14 @@ def make_particles(cfg):
 def boundaries(cfg):
     walls = []
     for w in cfg.walls:
+        no_slip = w.slip == "no_slip"
         if w.shape == "segment":
-            walls += segment_wall(w.start, w.end)
+            walls += segment_wall(w.start, w.end, no_slip=no_slip)
         elif w.shape == "box":
-            walls += box_walls(w.min, w.max)
+            walls += box_walls(w.min, w.max, no_slip=no_slip)
         else:
             nrm = np.asarray(w.normal, float)
-            walls.append(MirrorWall(np.asarray(w.point, float), nrm / np.linalg.norm(nrm)))
+            walls.append(MirrorWall(np.asarray(w.point, float), nrm / np.linalg.norm(nrm), no_slip=no_slip))
     periodic = None
     if cfg.periodic is not None:
         periodic = PeriodicBox(np.asarray(cfg.periodic.min, float), np.asarray(cfg.periodic.max, float),

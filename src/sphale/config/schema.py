@@ -68,6 +68,9 @@ class FluidSection(Section):
                             "(e.g. 10 x jet speed); generic cases must give it", gt=0)
     p0: float = F(0.0, "Pa", "background pressure in the Tait equation")
     gravity: Optional[Vec] = F(None, "m/s^2", "gravity vector, dim components (default zeros)")
+    viscosity: float = F(0.0, "m^2/s", "kinematic viscosity nu of the laminar viscous term (Morris et al. "
+                         "1997; 0: inviscid, the validated method, no viscous pass); adds the step limit "
+                         "dt <= 0.125 h^2/nu; explicit Runge-Kutta only, no refinement", ge=0)
 
 
 class DiscretisationSection(Section):
@@ -158,22 +161,31 @@ class FluidBlock(Section):
 
 
 class SegmentWall(Section):
-    shape: Literal["segment"] = F("segment", "", "2D free-slip mirror wall of any orientation, "
+    shape: Literal["segment"] = F("segment", "", "2D mirror wall of any orientation, "
                                   "fluid on either side")
     start: Vec = F(..., "m", "segment start (2D)")
     end: Vec = F(..., "m", "segment end (2D)")
+    slip: Literal["free", "no_slip"] = F("free", "", "wall condition of the viscous term: 'free' (free-slip "
+                                         "mirror) or 'no_slip' (ghosts carry -v in the viscous term: a wall "
+                                         "at rest; needs fluid.viscosity > 0)")
 
 
 class BoxWall(Section):
     shape: Literal["box"] = F("box", "", "closed tank, fluid inside")
     min: Vec = F(..., "m", "lower corner")
     max: Vec = F(..., "m", "upper corner")
+    slip: Literal["free", "no_slip"] = F("free", "", "wall condition of the viscous term: 'free' (free-slip "
+                                         "mirror) or 'no_slip' (ghosts carry -v in the viscous term: a wall "
+                                         "at rest; needs fluid.viscosity > 0)")
 
 
 class PlaneWall(Section):
     shape: Literal["plane"] = F("plane", "", "infinite plane wall")
     point: Vec = F(..., "m", "a point of the plane")
     normal: Vec = F(..., "", "normal pointing into the fluid")
+    slip: Literal["free", "no_slip"] = F("free", "", "wall condition of the viscous term: 'free' (free-slip "
+                                         "mirror) or 'no_slip' (ghosts carry -v in the viscous term: a wall "
+                                         "at rest; needs fluid.viscosity > 0)")
 
 
 Wall = Annotated[Union[SegmentWall, BoxWall, PlaneWall], Field(discriminator="shape")]
@@ -414,7 +426,28 @@ class Config(Section):
                                   f"needs {dim} booleans (case.dim = {dim})", "periodic.axes")
         if self.refinement is not None:
             self._check_zones(vec, box)
+        self._check_viscosity()
         return self
+
+    def _check_viscosity(self):
+        """fluid.viscosity > 0 with explicit Runge-Kutta and one resolution only; a no-slip wall
+        only with a viscosity (without one, the wall condition would change nothing)."""
+        nu = self.fluid.viscosity
+        if nu > 0.0 and self.time.integrator == "dts":
+            raise ConfigError(f"bad value for fluid.viscosity = {nu:g} with time.integrator = 'dts': the "
+                              "viscous term runs with the explicit integrators only (the dual-time pseudo-step "
+                              "has no viscous limit); use 'rk3', 'rk4' or 'euler'", "fluid.viscosity")
+        if nu > 0.0 and self.refinement is not None:
+            raise ConfigError(f"bad value for fluid.viscosity = {nu:g} with [refinement]: the viscous term "
+                              "is not validated across refinement levels; remove one of them",
+                              "fluid.viscosity")
+        if nu == 0.0:
+            for i, w in enumerate(self.walls):
+                if w.slip == "no_slip":
+                    raise ConfigError(f"bad value for walls.{i}.slip = 'no_slip' with fluid.viscosity = 0: "
+                                      "the wall condition acts through the viscous term only (an inviscid "
+                                      "wall is free-slip); set fluid.viscosity > 0 or slip = 'free'",
+                                      f"walls.{i}.slip")
 
     def _check_zones(self, vec, box):
         ref = self.refinement
@@ -906,7 +939,7 @@ SECTION_DOCS = {
     "neighbours": "Neighbour search.",
     "output": "Snapshots and checkpoints.",
     "fluid_blocks": "Generic template: boxes of fluid (array of tables, one [[fluid_blocks]] each).",
-    "walls": "Generic template: free-slip walls (array of tables; shape segment | box | plane).",
+    "walls": "Generic template: mirror walls (array of tables; shape segment | box | plane; slip free | no_slip).",
     "inlets": "Generic template: inflow buffers (array of tables).",
     "outlets": "Generic template: particle sinks (array of tables).",
     "domain": "Generic template: particles leaving this box are removed (optional).",
