@@ -10,6 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from .cases import case_names, describe, get_case_module, register_case  # noqa: F401
 from .cases.loading import load, load_case  # noqa: F401
 from .config.load import describe_config  # noqa: F401
@@ -17,7 +19,7 @@ from .config.schema import Config, ConfigError  # noqa: F401
 from .simulation import BlowUp, Interrupted, Progress, Result, Simulation  # noqa: F401
 
 __all__ = ["load_case", "run", "resume", "cases", "show", "register_case", "Config", "ConfigError",
-           "Result", "Progress", "BlowUp", "Interrupted", "Simulation"]
+           "Result", "Progress", "BlowUp", "Interrupted", "Simulation", "load_run", "RunData"]
 
 
 def cases() -> dict[str, str]:
@@ -70,3 +72,83 @@ def resume(out_dir: str | Path, overrides: dict | list[str] | None = None,
     """
     return Simulation.from_checkpoint(out_dir, overrides, solver_cls=solver_cls, progress=progress,
                                       quiet=quiet, threads=threads).run()
+
+
+class RunData:
+    """A run folder read back (:func:`load_run`).
+
+    Attributes
+    ----------
+    dir : Path
+    config : Config
+        The resolved configuration of the run (config.toml).
+    summary : dict
+        summary.json (empty if the run wrote none yet).
+    snapshots : list of (t, Path)
+        The particle snapshots of snapshots.pvd, in time order.
+    walls : Path or None
+        snapshots/walls.vtu (line cells in 2D, quads in 3D).
+    history, probes, gauges : dict of column name -> NumPy array, or None
+        history.csv (``t``, ``kinetic_energy``, ``max_speed``, ``n_particles``, ``mass``),
+        probes.csv (``t``, ``NAME_p``, ``NAME_vx``, ``NAME_vy``[, ``NAME_vz``]) and gauges.csv
+        (``t``, ``NAME_level``); None where the file is absent.
+
+    Layout: :meth:`snapshot` returns sphale's ``(dim, n)`` arrays for vectors (``x[0]`` are the
+    x coordinates), as ``Result.fields`` does; the VTU files, and meshio's ``point_data``, hold
+    ``(n, 3)`` arrays (z = 0 in 2D).
+    """
+
+    def __init__(self, out_dir: str | Path):
+        import json
+
+        from .io.tables import read_table
+        from .io.vtk import read_pvd
+        from .measure import GAUGES_FILE, HISTORY_FILE, PROBES_FILE
+        from .simulation import CONFIG_FILE, PVD_FILE, SUMMARY_FILE, WALLS_FILE
+
+        self.dir = Path(out_dir)
+        path = self.dir / CONFIG_FILE
+        if not path.is_file():
+            raise ConfigError(f"not a run folder: {self.dir} (no {CONFIG_FILE})")
+        self.config = Config.from_toml(path.read_text())
+        s = self.dir / SUMMARY_FILE
+        self.summary = json.loads(s.read_text()) if s.is_file() else {}
+        pvd = self.dir / PVD_FILE
+        self.snapshots = [(t, self.dir / f) for t, f in read_pvd(pvd)] if pvd.is_file() else []
+        self.walls = self.dir / WALLS_FILE if (self.dir / WALLS_FILE).is_file() else None
+        self.history = read_table(self.dir / HISTORY_FILE)
+        self.probes = read_table(self.dir / PROBES_FILE)
+        self.gauges = read_table(self.dir / GAUGES_FILE)
+
+    def snapshot(self, which: int | str | Path = -1) -> dict:
+        """One snapshot's fields as NumPy arrays: ``x`` and ``v`` ``(dim, n)``, ``p``, ``rho``,
+        ``w``, ``kind``, ``level``, ``role``, ``parent``, ``gid`` ``(n,)`` (the names of
+        ``Result.fields``). ``which``: an index into :attr:`snapshots` or a file path."""
+        import meshio
+
+        from .io.vtk import POINT_DATA
+
+        path = self.snapshots[which][1] if isinstance(which, int) else Path(which)
+        mesh = meshio.read(path)
+        dim = int(self.config.case.dim)
+        out = {"x": np.ascontiguousarray(mesh.points[:, :dim].T)}
+        for vtu_name, name in POINT_DATA.items():
+            arr = mesh.point_data.get(vtu_name)
+            if arr is not None:
+                out[name] = np.ascontiguousarray(arr[:, :dim].T) if arr.ndim == 2 else np.asarray(arr).copy()
+        return out
+
+    def __repr__(self):
+        return (f"RunData({str(self.dir)!r}: {self.summary.get('status', 'no summary')}, "
+                f"{len(self.snapshots)} snapshots)")
+
+
+def load_run(out_dir: str | Path) -> RunData:
+    """Read a run folder back: ``summary``, ``config``, ``snapshots`` [(t, path)],
+    ``snapshot(i)`` (fields in sphale's ``(dim, n)`` layout, not meshio's ``(n, 3)``),
+    ``history``, ``probes``, ``gauges`` (dicts of columns, or None). See :class:`RunData`.
+
+    >>> run = sph.load_run("runs/water-column")                        # doctest: +SKIP
+    >>> run.probes["bed_p"].max(), run.snapshot(-1)["v"].shape          # (dim, n)
+    """
+    return RunData(out_dir)

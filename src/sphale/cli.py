@@ -9,7 +9,7 @@
     sphale plot DIR
     sphale bench [--quick] [--json FILE]
 
-Exit codes: 0 success, 1 nothing to do (plot without a plot function), 2 a bad case file,
+Exit codes: 0 success, 1 nothing to do (plot: no figure could be drawn), 2 a bad case file,
 override or missing file, 3 blow-up (last good checkpoint kept), 130/143 interrupted by
 SIGINT/SIGTERM (checkpoint written).
 """
@@ -65,8 +65,9 @@ def _parser() -> argparse.ArgumentParser:
     q.add_argument("case", metavar="CASE")
     overrides(q)
 
-    q = sub.add_parser("plot", help="redraw the figures of a finished run",
-                       description="Redraw the run's figures with its case module's plot().")
+    q = sub.add_parser("plot", help="redraw the figures of a run",
+                       description="Redraw the run's figures: its case module's plot(), if any, and "
+                       "history.png, probes.png, gauges.png, forces.png from the run's CSV files.")
     q.add_argument("dir", metavar="DIR")
 
     q = sub.add_parser("bench", help="run the benchmark suite",
@@ -131,13 +132,25 @@ def _cmd_plot(args, solver_cls) -> int:
     cfg = config_from_toml(path.read_text())
     module = get_case_module(cfg.case.template)
     fn = getattr(module, "plot", None)
-    if fn is None:
-        print(f"case template '{cfg.case.template}' has no plot(): nothing to redraw "
-              f"(open {out / 'snapshots.pvd'} in ParaView)", file=sys.stderr)
-        return EXIT_NOTHING
     os.environ.setdefault("MPLBACKEND", "Agg")
-    fn(out)
-    print(f"figures redrawn in {out}", file=sys.stderr)
+    from .plots import plot_run
+
+    drawn = []
+    notes = []
+    if fn is not None:
+        try:
+            fn(out)
+            drawn.append(f"the case's figures ({cfg.case.template}.plot)")
+        except (OSError, ValueError, KeyError, IndexError) as e:  # an interrupted run lacks its files
+            notes.append(f"the case's plot() drew nothing: {type(e).__name__}: {e}")
+    written, missing = plot_run(out, expect_probes=bool(cfg.probes), expect_gauges=bool(cfg.gauges))
+    drawn += [p.name for p in written]
+    for line in notes + missing:
+        print(f"note: {line}", file=sys.stderr)
+    if not drawn:
+        print(f"nothing to plot in {out} (open {out / 'snapshots.pvd'} in ParaView)", file=sys.stderr)
+        return EXIT_NOTHING
+    print(f"figures in {out}: {', '.join(drawn)}", file=sys.stderr)
     return EXIT_OK
 
 

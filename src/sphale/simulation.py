@@ -19,8 +19,10 @@ Main loop, one iteration per step::
     3. step; a failed status, a diagnose() message or a NaN stops the run (BlowUp),
        the last good checkpoint is kept
     4. snapshot when t passes k * output.snapshot_every
-    5. checkpoint every output.checkpoint_every_steps steps or checkpoint_every_seconds
-    6. progress
+    5. history, probes and gauges when t passes k * output.probe_every (every step if unset;
+       ``sphale.measure``), their rows appended to the CSV files at each checkpoint
+    6. checkpoint every output.checkpoint_every_steps steps or checkpoint_every_seconds
+    7. progress
 
 Checkpoints are written at step boundaries only, so a resumed run continues bit for bit.
 """
@@ -50,6 +52,7 @@ SUMMARY_FILE = "summary.json"
 CHECKPOINT_FILE = "checkpoint.h5"
 SNAPSHOT_DIR = "snapshots"
 PVD_FILE = "snapshots.pvd"
+WALLS_FILE = f"{SNAPSHOT_DIR}/walls.vtu"
 
 # sections that may change when resuming (numerics and output, never the geometry)
 RESUME_SECTIONS = ("time", "output", "scheme", "dual_time")
@@ -160,6 +163,8 @@ class Simulation:
         self.steps_this_leg = 0
         self.particle_steps = 0.0
         self.last_checkpoint: tuple[int, float] | None = None  # (step, t)
+        self.meas = None  # Measurements (history, probes, gauges) of a run with an output folder
+        self.statics: list[str] = []  # files shown at every time of the pvd (the walls)
 
     # -- construction from a checkpoint -------------------------------------
     @classmethod
@@ -216,7 +221,9 @@ class Simulation:
             return
         self.out_dir.mkdir(parents=True, exist_ok=True)
         if fresh:  # stale files of an earlier run would mix with this one
-            for name in (CHECKPOINT_FILE, SUMMARY_FILE, PVD_FILE, CONFIG_FILE):
+            from .measure import FILES
+
+            for name in (CHECKPOINT_FILE, SUMMARY_FILE, PVD_FILE, CONFIG_FILE, *FILES):
                 self._p(name).unlink(missing_ok=True)
             shutil.rmtree(self._p(SNAPSHOT_DIR), ignore_errors=True)
         if self.cfg.output.vtk:
@@ -235,13 +242,30 @@ class Simulation:
         write_vtu(self._p(rel), state.particles)
         self.snapshots.append((float(state.t), rel))
         self.snap_index += 1
-        write_pvd(self._p(PVD_FILE), self.snapshots)
+        write_pvd(self._p(PVD_FILE), self.snapshots, self.statics)
+
+    def _write_walls(self, solver, state) -> None:
+        """snapshots/walls.vtu, once per run folder (a resumed run keeps the file of its start)."""
+        bnd = getattr(solver, "bnd", None)
+        if self.out_dir is None or not self.cfg.output.vtk or bnd is None or not bnd.walls:
+            return
+        from .io.vtk import wall_clip_box, write_walls
+
+        path = self._p(WALLS_FILE)
+        if path.is_file() or write_walls(path, bnd.walls, *wall_clip_box(bnd.walls, state.particles.real("x"),
+                                                                          bnd.domain)):
+            self.statics = [WALLS_FILE]
+
+    def _flush_measurements(self) -> None:
+        if self.meas is not None and self.out_dir is not None:
+            self.meas.flush(self.out_dir)
 
     def _checkpoint(self, state) -> None:
         if self.out_dir is None:
             return
         from .io.hdf5 import write_checkpoint
 
+        self._flush_measurements()  # first: the row counts the checkpoint stores are on disk
         sim = {
             "snapshots_json": [[t, f] for t, f in self.snapshots],
             "snap_index": int(self.snap_index),
@@ -249,6 +273,8 @@ class Simulation:
             "wall_seconds": float(self.wall_before + self._leg_wall()),
             "particle_steps": float(self.particle_steps_before + self.particle_steps),
         }
+        if self.meas is not None:
+            sim["measure_json"] = self.meas.state()
         write_checkpoint(self._p(CHECKPOINT_FILE), state, self.cfg.to_toml(), self.cfg.case.name, sim)
         self.last_checkpoint = (int(state.step), float(state.t))
         self._last_ck_wall = time.monotonic()
@@ -282,6 +308,8 @@ class Simulation:
             out.update(solver.summary(state))
         except Exception as e:  # a broken state must not hide the run's own report
             out["summary_error"] = f"{type(e).__name__}: {e}"
+        if self.meas is not None and self.meas.warnings():
+            out["warnings"] = list(out.get("warnings", [])) + self.meas.warnings()
         out.update({
             "t": float(state.t),
             "steps": int(state.step),
@@ -343,17 +371,28 @@ class Simulation:
 
         # Solver and initial state
         solver = self.solver_cls(cfg, self.case_module)
+        if self.out_dir is not None:
+            from .measure import Measurements
+
+            self.meas = Measurements(cfg, solver)
         if self._ck is None:
             self._prepare_out_dir(fresh=True)
             state = solver.initial_state()
             self._check_state(solver, state, "initial state")
+            self._write_walls(solver, state)
             self.snap_k = 0
             self._snapshot(state)
             self.snap_k = 1
+            if self.meas is not None:
+                self.meas.start(self.out_dir, fresh=True)
+                self.meas.sample(state)
             self._checkpoint(state)
         else:
             state = self._restore(solver)
             self._prepare_out_dir(fresh=False)
+            if self.meas is not None:  # rows written after the checkpoint are written again
+                self.meas.load(self._ck.simulation.get("measure_json"), float(state.t))
+                self.meas.start(self.out_dir, fresh=False)
         self._say(f"[bold]sphale[/bold] {cfg.case.name}: {state.particles.n_real} particles, "
                   f"dim {cfg.case.dim}, t = {state.t:.6g} -> {t_end:.6g} s"
                   + (f", output {self.out_dir}" if self.out_dir else ""))
@@ -396,6 +435,8 @@ class Simulation:
                 if state.t >= (self.snap_k - _EPS) * snap_every or state.t >= t_end:
                     self._snapshot(state)
                     self.snap_k = int(math.floor(state.t / snap_every + _EPS)) + 1
+                if self.meas is not None and self.meas.due(state.t, t_end):
+                    self.meas.sample(state)
 
                 now = time.monotonic()
                 if (ck_steps and state.step % ck_steps == 0) or (ck_secs and now - self._last_ck_wall >= ck_secs):
@@ -427,6 +468,8 @@ class Simulation:
         # Final outputs
         if self.snapshots and self.snapshots[-1][0] != state.t:
             self._snapshot(state)
+        if self.meas is not None and stop == "t_end" and self.meas.due(state.t, t_end):
+            self.meas.sample(state)
         self._checkpoint(state)
         if self.out_dir is not None:
             solver.write_case_outputs(state, self.out_dir)
@@ -457,11 +500,13 @@ class Simulation:
         self.wall_before = float(sim.get("wall_seconds", 0.0))
         self.particle_steps_before = float(sim.get("particle_steps", 0.0))
         self.last_checkpoint = (int(ck.step), float(ck.t))
+        if self.out_dir is not None and self.cfg.output.vtk:
+            self._write_walls(solver, state)
         if self.out_dir is not None and self.cfg.output.vtk and self.snapshots:
             from .io.vtk import write_pvd
 
             # snapshots written after the checkpoint are rewritten by this leg
-            write_pvd(self.out_dir / PVD_FILE, self.snapshots)
+            write_pvd(self.out_dir / PVD_FILE, self.snapshots, self.statics)
         return state
 
     # -- failure paths ----------------------------------------------------------
@@ -479,6 +524,7 @@ class Simulation:
             msg = f"blow-up at step {state.step}, t = {state.t:.6g} s: {msg}"
         ck_path = None
         lines = [msg]
+        self._flush_measurements()  # the rows up to the blow-up (a resume cuts them back)
         if self.out_dir is not None:
             if self.cfg.output.vtk:
                 try:  # the bad state, for inspection; not part of the series
@@ -606,7 +652,7 @@ def _final_message(summary, out_dir, stop, max_steps) -> str:
         lines.append(f"  note: {bad} of {summary.get('steps', 0)} dual-time steps ended without reaching "
                      "dual_time.tol (below the share that makes it a warning)")
     if out_dir is not None:
-        lines.append(f"  results in {out_dir}/ (summary.json, snapshots.pvd, checkpoint.h5)")
+        lines.append(f"  results in {out_dir}/ (summary.json, snapshots.pvd, history.csv, checkpoint.h5)")
     return "\n".join(lines)
 
 

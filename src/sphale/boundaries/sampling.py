@@ -63,3 +63,62 @@ def shepard_at(probes, x, w, phi, h, cand, kid, grad=None):
     hi = np.searchsorted(key, probes[ax] + reach, side="right").astype(np.int64)
     _interact_probes(probes, x, w, phi, h, cand, lo, hi, int(kid), g, grad is not None, out, wsum)
     return out, wsum
+
+
+@pnjit
+def _interact_points(points, x, w, h, p, v, cand, lo, hi, kid, out_p, out_v, wsum):
+    """Point k: Shepard p and v and the weight sum over the candidates ``cand[lo[k]:hi[k]]``."""
+    dim = points.shape[0]
+    for k in prange(points.shape[1]):
+        den = 0.0
+        num_p = 0.0
+        num_v = np.zeros(dim)
+        for c in range(lo[k], hi[k]):
+            j = cand[c]
+            r2 = 0.0
+            for a in range(dim):
+                d = points[a, k] - x[a, j]
+                r2 += d * d
+            wk = kernel_w(kid, r2**0.5, h[j], dim)
+            if wk == 0.0:
+                continue
+            wt = w[j] * wk
+            den += wt
+            num_p += wt * p[j]
+            for a in range(dim):
+                num_v[a] += wt * v[a, j]
+        wsum[k] = den
+        if den > 0.0:
+            out_p[k] = num_p / den
+            for a in range(dim):
+                out_v[a, k] = num_v[a] / den
+        else:
+            out_p[k] = np.nan
+            for a in range(dim):
+                out_v[a, k] = np.nan
+
+
+def sample_points(points, x, w, h, p, v, cand, kid):
+    r"""Shepard pressure and velocity at ``points`` (dim, n_point) from the particles ``cand``,
+    and the Shepard sum :math:`S(x_k) = \sum_j \omega_j W(x_k - x_j, h_j)` (the kernel-weighted
+    fluid fraction: 1 inside the fluid, 1/2 on a flat free surface, 0 beyond one support radius).
+
+    Returns (p (n_point,), v (dim, n_point), S (n_point,)); p and v are NaN where S = 0.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    n_point = points.shape[1]
+    out_p = np.empty(n_point)
+    out_v = np.empty((points.shape[0], n_point))
+    wsum = np.empty(n_point)
+    cand = np.asarray(cand, dtype=np.int64)
+    # candidates sorted along the points' longest extent, each point scanning its window
+    ax = int(np.argmax(np.ptp(points, axis=1))) if n_point > 1 else 0
+    key = x[ax, cand]
+    order = np.argsort(key, kind="stable")
+    cand = np.ascontiguousarray(cand[order])
+    key = key[order]
+    reach = KAPPA * float(h[cand].max()) if cand.size else 0.0
+    lo = np.searchsorted(key, points[ax] - reach, side="left").astype(np.int64)
+    hi = np.searchsorted(key, points[ax] + reach, side="right").astype(np.int64)
+    _interact_points(points, x, w, h, p, v, cand, lo, hi, int(kid), out_p, out_v, wsum)
+    return out_p, out_v, wsum

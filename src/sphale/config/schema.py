@@ -147,6 +147,8 @@ class OutputSection(Section):
     checkpoint_every_steps: int = F(200, "", "checkpoint every this many steps (0: off)", ge=0)
     checkpoint_every_seconds: float = F(60.0, "s (wall)", "checkpoint at least this often in "
                                         "wall-clock time (0: off)", ge=0)
+    probe_every: Optional[float] = F(None, "s", "sampling interval of probes.csv, gauges.csv and "
+                                     "history.csv in simulated time (unset: every step)", gt=0)
 
 
 # ---------------------------------------------------------------------------
@@ -214,6 +216,25 @@ class PeriodicSection(Section):
     min: Vec = F(..., "m", "lower corner of the periodic box")
     max: Vec = F(..., "m", "upper corner of the periodic box")
     axes: tuple[bool, ...] = F(..., "", "periodic or not, per axis")
+
+
+# ---------------------------------------------------------------------------
+# Measuring points (any template): probes.csv, gauges.csv (sphale.measure)
+# ---------------------------------------------------------------------------
+#: a probe or gauge name: a CSV column prefix that every tool reads as one word
+MEASURE_NAME = r"^[A-Za-z_][A-Za-z0-9_]*$"
+
+
+class Probe(Section):
+    name: str = F(..., "", "probe name (letters, digits, '_'): columns NAME_p, NAME_vx, NAME_vy "
+                  "(NAME_vz in 3D) of probes.csv")
+    point: Vec = F(..., "m", "probe position, dim components (inside the tank or domain)")
+
+
+class Gauge(Section):
+    name: str = F(..., "", "gauge name (letters, digits, '_'): column NAME_level of gauges.csv")
+    start: Vec = F(..., "m", "segment start: the level is measured from here (e.g. a point of the bed)")
+    end: Vec = F(..., "m", "segment end (beyond the highest surface expected, e.g. above it)")
 
 
 # ---------------------------------------------------------------------------
@@ -338,6 +359,9 @@ class Config(Section):
     periodic: Optional[PeriodicSection] = F(None, "", "[periodic]: periodic box")
     refinement: Optional[RefinementSection] = F(None, "", "[refinement]: HAPR adaptive particle "
                                                 "refinement (absent: one resolution)")
+    probes: tuple[Probe, ...] = F((), "", "[[probes]]: points where p and v are sampled (probes.csv)")
+    gauges: tuple[Gauge, ...] = F((), "", "[[gauges]]: segments along which the free-surface level "
+                                  "is measured (gauges.csv)")
     jet: Optional[JetSection] = None
     taylor_green: Optional[TaylorGreenSection] = None
     gresho: Optional[GreshoSection] = None
@@ -481,6 +505,61 @@ class Config(Section):
             raise ConfigError(f"bad value for refinement.levels = {ref.levels}: no zone of level "
                               f"{missing[0]} (each level needs a zone, nested in the zones of the "
                               "level below)", "refinement.levels")
+
+    @model_validator(mode="after")
+    def _measuring_points(self):
+        """Probe and gauge names unique and CSV-safe, their points of dim components and inside
+        the region the case defines: every box tank's inside (one of them), the fluid side of
+        every plane wall, the domain and the periodic box."""
+        import re
+
+        dim = self.case.dim
+        seen: dict[str, str] = {}
+        items = [("probes", i, m, ("point",)) for i, m in enumerate(self.probes)]
+        items += [("gauges", i, m, ("start", "end")) for i, m in enumerate(self.gauges)]
+        boxes = [(k, w.min, w.max) for k, w in enumerate(self.walls) if isinstance(w, BoxWall)]
+        planes = [(k, w.point, w.normal) for k, w in enumerate(self.walls) if isinstance(w, PlaneWall)]
+        regions = [("domain", s.min, s.max) for s in (self.domain,) if s is not None]
+        if self.periodic is not None:
+            regions.append(("periodic", self.periodic.min, self.periodic.max))
+        for sec, i, m, pts in items:
+            key = f"{sec}.{i}"
+            if not re.match(MEASURE_NAME, m.name) or m.name == "t":
+                raise ConfigError(f"bad value for {key}.name = {m.name!r}: a name is letters, digits and '_', "
+                                  "not starting with a digit, and not 't' (it heads CSV columns)", f"{key}.name")
+            if m.name in seen:
+                raise ConfigError(f"bad value for {key}.name = {m.name!r}: {seen[m.name]} has that name already "
+                                  "(probe and gauge names must be unique)", f"{key}.name")
+            seen[m.name] = key
+            for f in pts:
+                v = getattr(m, f)
+                fk = f"{key}.{f}"
+                if len(v) != dim or not all(math.isfinite(c) for c in v):
+                    raise ConfigError(f"bad value for {fk} = {list(v)!r}: needs {dim} finite components "
+                                      f"(case.dim = {dim})", fk)
+                if any(len(lo) != dim or len(hi) != dim for _, lo, hi in boxes + regions):
+                    continue  # the geometry check names the bad vector
+                tol = [1e-9 * max(abs(c), 1.0) for c in v]  # a point on a wall is inside
+                inside = [k for k, lo, hi in boxes
+                          if all(lo[a] - tol[a] <= v[a] <= hi[a] + tol[a] for a in range(dim))]
+                if boxes and not inside:
+                    k, lo, hi = boxes[0]
+                    raise ConfigError(f"bad value for {fk} = {list(v)!r}: outside the tank walls.{k} "
+                                      f"({list(lo)} to {list(hi)})", fk)
+                for name, lo, hi in regions:
+                    if not all(lo[a] - tol[a] <= v[a] <= hi[a] + tol[a] for a in range(dim)):
+                        raise ConfigError(f"bad value for {fk} = {list(v)!r}: outside [{name}] ({list(lo)} to "
+                                          f"{list(hi)})", fk)
+                for k, pt, nrm in planes:
+                    if len(pt) != dim or len(nrm) != dim or not any(nrm):
+                        continue
+                    d = sum((v[a] - pt[a]) * nrm[a] for a in range(dim)) / math.sqrt(sum(c * c for c in nrm))
+                    if d < -1e-9 * max(1.0, *map(abs, v)):
+                        raise ConfigError(f"bad value for {fk} = {list(v)!r}: behind the plane wall walls.{k} "
+                                          "(its normal points into the fluid)", fk)
+            if sec == "gauges" and tuple(m.start) == tuple(m.end):
+                raise ConfigError(f"bad value for {key}: start and end coincide", f"{key}.end")
+        return self
 
     # -- API ---------------------------------------------------------------
     # the configuration before the template's derivations (set by the loader on what it resolved)
@@ -951,6 +1030,8 @@ SECTION_DOCS = {
     "hydrostatic": "Template hydrostatic: water at rest in a tank.",
     "dam_break": "Template dam-break: a water column collapsing in a tank.",
     "refinement": "HAPR adaptive particle refinement: refined zones and their guard and hybrid bands.",
+    "probes": "Any template: pressure and velocity probes, sampled into probes.csv (array of tables).",
+    "gauges": "Any template: free-surface level gauges, sampled into gauges.csv (array of tables).",
 }
 
 # sections present in defaults.toml as live tables (the rest are commented examples)
@@ -989,6 +1070,8 @@ _EXAMPLE = {
     "domain": {"min": (-1.0, -1.0), "max": (4.0, 2.0)},
     "periodic": {"min": (0.0, 0.0), "max": (1.0, 1.0), "axes": (True, True)},
     "refinement.zones": {"shape": "half_space", "level": 1, "point": (0.0, 0.05), "normal": (0.0, -1.0)},
+    "probes": {"name": "bed", "point": (0.5, 0.05)},
+    "gauges": {"name": "mid", "start": (0.5, 0.0), "end": (0.5, 1.5)},
 }
 
 

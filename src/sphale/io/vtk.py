@@ -1,10 +1,17 @@
-"""VTK export: one ``.vtu`` of vertex cells per snapshot (meshio) and a ``.pvd`` time series.
+"""VTK export: one ``.vtu`` of vertex cells per snapshot (meshio), the walls in
+``snapshots/walls.vtu``, and a ``.pvd`` time series holding both.
 
-Open ``snapshots.pvd`` in ParaView; colour by ``pressure``; use a Threshold filter on
-``kind`` (0 fluid, 1 inlet buffer, 4 HAPR guard, 5 dormant mother) to separate the particle
-kinds, on ``level`` (0 coarse) and ``role`` (0 material SPH, 1 guard, 2 hybrid, 3 dormant) for
-the refinement; ``parent`` is the gid of a daughter's mother. Only real particles are
-written (no ghosts).
+Open ``snapshots.pvd`` in ParaView: each time step is a multiblock of two parts, part 0 the
+particles (vertex cells), part 1 the walls (the same file at every time: line cells in 2D, quads
+in 3D, or triangles where a plane cuts the clip box in another polygon; cell data ``normal``,
+pointing into the fluid, and ``wall``, the wall's index). Infinite walls (the faces of a box
+tank, plane walls) are clipped to the ``[domain]`` box if there is one, else to the bounding box
+of the initial particles and the walls' points. Colour the particles by ``pressure``; use a
+Threshold filter on ``kind`` (0 fluid, 1 inlet buffer, 4 HAPR guard, 5 dormant mother) to
+separate the particle kinds, on ``level`` (0 coarse) and ``role`` (0 material SPH, 1 guard,
+2 hybrid, 3 dormant) for the refinement; ``parent`` is the gid of a daughter's mother. Only real
+particles are written (no ghosts). Vectors are ``(n, 3)`` in the files (meshio's layout, z = 0
+in 2D), ``(dim, n)`` in sphale's arrays.
 """
 from __future__ import annotations
 
@@ -57,12 +64,15 @@ def write_vtu(path: str | Path, pa) -> None:
     os.replace(tmp, path)
 
 
-def write_pvd(path: str | Path, entries: list[tuple[float, str]]) -> None:
-    """A ParaView collection: ``entries`` are (time, file path relative to the .pvd)."""
+def write_pvd(path: str | Path, entries: list[tuple[float, str]], statics: list[str] = ()) -> None:
+    """A ParaView collection: ``entries`` are (time, file path relative to the .pvd), part 0;
+    each file of ``statics`` (the walls) is part 1, 2, ... at every time."""
     root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
     coll = ET.SubElement(root, "Collection")
     for t, file in entries:
         ET.SubElement(coll, "DataSet", timestep=repr(float(t)), group="", part="0", file=file)
+        for k, static in enumerate(statics, start=1):
+            ET.SubElement(coll, "DataSet", timestep=repr(float(t)), group="", part=str(k), file=static)
     ET.indent(root)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
@@ -70,7 +80,131 @@ def write_pvd(path: str | Path, entries: list[tuple[float, str]]) -> None:
     os.replace(tmp, path)
 
 
-def read_pvd(path: str | Path) -> list[tuple[float, str]]:
-    """The (time, file) entries of a .pvd written by :func:`write_pvd`."""
+def read_pvd(path: str | Path, part: int = 0) -> list[tuple[float, str]]:
+    """The (time, file) entries of one part of a .pvd written by :func:`write_pvd` (0: the
+    particles)."""
     root = ET.parse(path).getroot()
-    return [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
+    return [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")
+            if int(d.get("part", "0") or 0) == part]
+
+
+# ---------------------------------------------------------------------------
+# Walls
+# ---------------------------------------------------------------------------
+def wall_clip_box(walls, x, domain=None):
+    """(lo, hi) to clip infinite walls to: the domain box, else the bounding box of the points
+    ``x`` (dim, n) and the walls' points and finite ends."""
+    if domain is not None:
+        return np.asarray(domain[0], float), np.asarray(domain[1], float)
+    pts = [np.asarray(x, float)]
+    for wl in walls:
+        pts.append(wl.point[:, None])
+        if wl.tangent is not None and np.isfinite(wl.length):
+            pts.append((wl.point + wl.length * wl.tangent)[:, None])
+    allp = np.concatenate(pts, axis=1)
+    return allp.min(axis=1), allp.max(axis=1)
+
+
+def _clip_line(wl, lo, hi):
+    """2D: the wall's segment, or its infinite line cut to the box (Liang-Barsky); None if outside."""
+    t = wl.tangent if wl.tangent is not None else np.array([-wl.normal[1], wl.normal[0]])
+    s0, s1 = (0.0, float(wl.length)) if (wl.tangent is not None and np.isfinite(wl.length)) else (-np.inf, np.inf)
+    for a in range(2):
+        if abs(t[a]) < 1e-14:
+            if not lo[a] - 1e-12 <= wl.point[a] <= hi[a] + 1e-12:
+                return None
+            continue
+        u0, u1 = sorted(((lo[a] - wl.point[a]) / t[a], (hi[a] - wl.point[a]) / t[a]))
+        s0, s1 = max(s0, u0), min(s1, u1)
+    if not s1 > s0:
+        return None
+    return np.stack([wl.point + s0 * t, wl.point + s1 * t])
+
+
+def _clip_polygon(poly, nrm, off):
+    """Sutherland-Hodgman: the part of a convex polygon (k, 3) where nrm . x <= off."""
+    out = []
+    k = len(poly)
+    for i in range(k):
+        a, b = poly[i], poly[(i + 1) % k]
+        da, db = nrm @ a - off, nrm @ b - off
+        if da <= 0:
+            out.append(a)
+        if (da < 0 < db) or (db < 0 < da):
+            out.append(a + (b - a) * (da / (da - db)))
+    return np.array(out) if out else np.zeros((0, 3))
+
+
+def _clip_plane(wl, lo, hi):
+    """3D: the wall's plane (or strip, with a tangent) cut to the box: a convex polygon (k, 3)."""
+    nrm = wl.normal / np.linalg.norm(wl.normal)
+    e1 = np.cross(nrm, [1.0, 0.0, 0.0] if abs(nrm[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(nrm, e1)
+    centre = 0.5 * (lo + hi)
+    c = centre - nrm * (nrm @ (centre - wl.point))  # the box centre projected on the plane
+    big = 2.0 * float(np.linalg.norm(hi - lo)) + 1.0
+    poly = np.array([c + big * (sa * e1 + sb * e2) for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    for a in range(3):
+        e = np.zeros(3)
+        e[a] = 1.0
+        poly = _clip_polygon(poly, e, hi[a])
+        poly = _clip_polygon(poly, -e, -lo[a])
+    if wl.tangent is not None and np.isfinite(wl.length) and len(poly):
+        poly = _clip_polygon(poly, -wl.tangent, -(wl.tangent @ wl.point))
+        poly = _clip_polygon(poly, wl.tangent, wl.tangent @ wl.point + wl.length)
+    return poly if len(poly) >= 3 else None
+
+
+def walls_mesh(walls, lo, hi):
+    """A meshio Mesh of the walls clipped to the box [lo, hi]: line cells (2D), quads or
+    triangles (3D); a two-sided segment (two mirror walls) is one cell. None if no wall shows."""
+    import meshio
+
+    points, cells, normals, index, seen = [], {}, {}, {}, set()
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    for k, wl in enumerate(walls):
+        dim = wl.point.size
+        verts = _clip_line(wl, lo, hi) if dim == 2 else _clip_plane(wl, lo, hi)
+        if verts is None:
+            continue
+        key = tuple(sorted(tuple(np.round(v, 12)) for v in verts))
+        if key in seen:  # the second mirror of a two-sided segment
+            continue
+        seen.add(key)
+        v3 = np.zeros((len(verts), 3))
+        v3[:, :dim] = verts
+        base = sum(len(p) for p in points)
+        points.append(v3)
+        n3 = np.zeros(3)
+        n3[:dim] = wl.normal
+        if dim == 2:
+            groups = [("line", [base, base + 1])]
+        elif len(verts) == 4:
+            groups = [("quad", [base + i for i in range(4)])]
+        else:  # a fan of triangles
+            groups = [("triangle", [base, base + i, base + i + 1]) for i in range(1, len(verts) - 1)]
+        for typ, conn in groups:
+            cells.setdefault(typ, []).append(conn)
+            normals.setdefault(typ, []).append(n3)
+            index.setdefault(typ, []).append(k)
+    if not points:
+        return None
+    types = list(cells)
+    return meshio.Mesh(np.concatenate(points), [(t, np.array(cells[t], dtype=np.int64)) for t in types],
+                       cell_data={"normal": [np.array(normals[t]) for t in types],
+                                  "wall": [np.array(index[t], dtype=np.int64) for t in types]})
+
+
+def write_walls(path: str | Path, walls, lo, hi) -> bool:
+    """Write :func:`walls_mesh` to ``path`` (temp file, then renamed); False if no wall shows."""
+    import meshio
+
+    mesh = walls_mesh(walls, lo, hi)
+    if mesh is None:
+        return False
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp.vtu")
+    meshio.write(tmp, mesh, file_format="vtu", binary=True)
+    os.replace(tmp, path)
+    return True

@@ -1,0 +1,234 @@
+r"""What a run measures for any case: history.csv, probes.csv ([[probes]]) and gauges.csv
+([[gauges]]), sampled every ``output.probe_every`` seconds of simulated time (unset: every step).
+
+**history.csv** (every case): ``t``, ``kinetic_energy`` :math:`\sum_i \tfrac12 m_i |v_i|^2`,
+``max_speed`` :math:`\max_i |v_i|`, ``n_particles`` and ``mass`` :math:`\sum_i m_i`, over the
+material particles (those of summary.json's ``n_particles``: HAPR's guards, hybrids and dormant
+mothers left out, the inlet buffers in).
+
+**probes.csv**: ``t``, then ``NAME_p``, ``NAME_vx``, ``NAME_vy`` (``NAME_vz`` in 3D) per probe,
+the kernel-Shepard interpolation of the material fluid particles (all refinement levels),
+
+.. math:: \phi(x_k) = \frac{\sum_j \omega_j \phi_j W(x_k - x_j, h_j)}{\sum_j \omega_j W(x_k - x_j, h_j)},
+
+NaN where no fluid particle is within a support radius (counted: a run with such samples ends
+with a warning).
+
+**gauges.csv**: ``t``, then ``NAME_level`` per gauge: the free-surface position along the
+segment, in metres from ``start``. The Shepard sum :math:`S(x) = \sum_j \omega_j W(x - x_j, h_j)`
+(the kernel-weighted fluid fraction: 1 in the fluid, 1/2 on a flat free surface, 0 in the air)
+is sampled at points every dx/4 (of the finest level) along the segment; the level is the last
+point from ``start`` where S > 1/2, interpolated linearly to where S crosses 1/2 before the next
+point. No such point: 0 (dry); the end point itself above 1/2: the segment's length (submerged:
+counted, and the run warns). A solid wall at ``start`` does not matter (S = 1/2 there, above it
+inside the fluid): the rule looks for the last crossing, not the first.
+
+The rows are kept in memory and appended to the files at each checkpoint (and at the end of
+the run, or at a blow-up); a checkpoint stores how many rows each file had, and a resumed run cuts the files back to those
+rows before it continues, so the files have neither duplicated nor missing rows and are byte
+for byte those of a run that never stopped. The sampling only reads the state.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ._numba import njit
+from .boundaries.sampling import sample_points
+from .io.tables import append_rows, format_row, start_table, truncate_rows
+from .kernels import KERNEL_NAMES
+from .refinement.hapr import material_mask
+
+HISTORY_FILE = "history.csv"
+PROBES_FILE = "probes.csv"
+GAUGES_FILE = "gauges.csv"
+FILES = (HISTORY_FILE, PROBES_FILE, GAUGES_FILE)
+HISTORY_COLUMNS = ["t", "kinetic_energy", "max_speed", "n_particles", "mass"]
+
+#: Shepard sum above which a gauge point counts as inside the fluid (1/2 on a flat surface)
+WET = 0.5
+_EPS = 1e-9
+
+
+@njit
+def _history_sums(n, mask, m, v):
+    """Kinetic energy, maximum speed, count and mass of the particles ``mask`` selects.
+
+    Serial on purpose: the sums then do not depend on the thread count, and a run resumed
+    with other ``--threads`` writes the same rows."""
+    dim = v.shape[0]
+    ke = 0.0
+    v2max = 0.0
+    mass = 0.0
+    count = 0
+    for i in range(n):
+        if not mask[i]:
+            continue
+        v2 = 0.0
+        for a in range(dim):
+            v2 += v[a, i] * v[a, i]
+        ke += 0.5 * m[i] * v2
+        mass += m[i]
+        count += 1
+        if v2 > v2max:
+            v2max = v2
+    return ke, math.sqrt(v2max), count, mass
+
+
+def gauge_level(s, frac) -> tuple[float, int]:
+    """The level (m from start) of one gauge from its Shepard sums ``frac`` at the distances ``s``
+    (module docstring), and 0 (surface found), 1 (dry) or 2 (submerged to its end)."""
+    wet = np.flatnonzero(frac > WET)
+    if wet.size == 0:
+        return 0.0, 1
+    i = int(wet[-1])
+    if i == s.size - 1:
+        return float(s[-1]), 2
+    f0, f1 = float(frac[i]), float(frac[i + 1])
+    return float(s[i] + (f0 - WET) / (f0 - f1) * (s[i + 1] - s[i])), 0
+
+
+class Measurements:
+    """The sampling of one run (module docstring): what is due, the rows, the files."""
+
+    def __init__(self, cfg, solver):
+        dim = int(cfg.case.dim)
+        self.dim = dim
+        self.every = cfg.output.probe_every
+        self.kid = int(getattr(solver, "kid", KERNEL_NAMES[cfg.discretisation.kernel]))
+        self._material = getattr(solver, "material", None)
+        self.probe_names = [p.name for p in cfg.probes]
+        self.gauge_names = [g.name for g in cfg.gauges]
+        pts = [np.asarray(p.point, float).reshape(dim, 1) for p in cfg.probes]
+        levels = int(cfg.refinement.levels) if cfg.refinement is not None else 0
+        ds = float(cfg.discretisation.dx) / 2**levels / 4.0
+        self.gauge_s = []
+        for g in cfg.gauges:
+            a, b = np.asarray(g.start, float), np.asarray(g.end, float)
+            length = float(np.linalg.norm(b - a))
+            s = np.linspace(0.0, length, max(int(math.ceil(length / ds)), 2) + 1)
+            self.gauge_s.append(s)
+            pts.append(a[:, None] + (b - a)[:, None] * (s / length)[None, :])
+        self.points = np.concatenate(pts, axis=1) if pts else np.zeros((dim, 0))
+        comps = ("vx", "vy", "vz")[:dim]
+        self.columns = {HISTORY_FILE: list(HISTORY_COLUMNS)}
+        if self.probe_names:
+            self.columns[PROBES_FILE] = ["t"] + [f"{n}_{c}" for n in self.probe_names for c in ("p",) + comps]
+        if self.gauge_names:
+            self.columns[GAUGES_FILE] = ["t"] + [f"{n}_level" for n in self.gauge_names]
+        self.pending = {f: [] for f in self.columns}
+        # stored in checkpoints (state()/load())
+        self.written = {f: 0 for f in self.columns}
+        self.k = 0  # next sample at k * every
+        self.last_t = None
+        self.samples = 0
+        self.probe_dry = [0] * len(self.probe_names)
+        self.gauge_dry = [0] * len(self.gauge_names)
+        self.gauge_full = [0] * len(self.gauge_names)
+
+    # -- cadence ----------------------------------------------------------------
+    def due(self, t: float, t_end: float) -> bool:
+        if self.last_t is not None and t == self.last_t:
+            return False
+        return self.every is None or t >= (self.k - _EPS) * self.every or t >= t_end
+
+    def sample(self, state) -> None:
+        """One row of each file from the state at ``state.t`` (the state is only read)."""
+        pa = state.particles
+        n = pa.n_real
+        t = float(state.t)
+        mat = self._material(pa) if self._material is not None else material_mask(pa, inlet=True)
+        ke, vmax, count, mass = _history_sums(n, np.ascontiguousarray(mat), pa.m, pa.v)
+        self.pending[HISTORY_FILE].append(format_row([t, ke, vmax, int(count), mass]))
+        if self.points.shape[1]:
+            fluid = np.flatnonzero(material_mask(pa))
+            if fluid.size:
+                p, v, frac = sample_points(self.points, pa.x, pa.w, pa.h, pa.p, pa.v, fluid, self.kid)
+            else:
+                p, v, frac = (np.full(self.points.shape[1], np.nan), np.full(self.points.shape, np.nan),
+                              np.zeros(self.points.shape[1]))
+            np_ = len(self.probe_names)
+            if np_:
+                row = [t]
+                for k in range(np_):
+                    row += [p[k]] + [v[a, k] for a in range(self.dim)]
+                    self.probe_dry[k] += int(not frac[k] > 0.0)
+                self.pending[PROBES_FILE].append(format_row(row))
+            if self.gauge_names:
+                row = [t]
+                start = np_
+                for k, s in enumerate(self.gauge_s):
+                    level, flag = gauge_level(s, frac[start: start + s.size])
+                    start += s.size
+                    row.append(level)
+                    self.gauge_dry[k] += int(flag == 1)
+                    self.gauge_full[k] += int(flag == 2)
+                self.pending[GAUGES_FILE].append(format_row(row))
+        self.samples += 1
+        self.last_t = t
+        if self.every is not None:
+            self.k = int(math.floor(t / self.every + _EPS)) + 1
+
+    # -- files --------------------------------------------------------------------
+    def start(self, out_dir, fresh: bool) -> None:
+        """New files with their headers, or (resuming) the files cut back to the checkpoint's rows."""
+        out_dir = Path(out_dir)
+        for f, cols in self.columns.items():
+            if fresh:
+                start_table(out_dir / f, cols)
+                self.written[f] = 0
+            else:
+                self.written[f] = truncate_rows(out_dir / f, cols, self.written.get(f, 0))
+
+    def flush(self, out_dir) -> None:
+        """Append the rows sampled since the last flush."""
+        out_dir = Path(out_dir)
+        for f, lines in self.pending.items():
+            if lines:
+                append_rows(out_dir / f, lines)
+                self.written[f] += len(lines)
+                lines.clear()
+
+    # -- checkpoint state ---------------------------------------------------------------
+    def state(self) -> dict:
+        return {"k": self.k, "every": self.every, "last_t": self.last_t, "written": dict(self.written),
+                "samples": self.samples, "probe_dry": list(self.probe_dry), "gauge_dry": list(self.gauge_dry),
+                "gauge_full": list(self.gauge_full)}
+
+    def load(self, d: dict | None, t: float) -> None:
+        """The state a checkpoint stored (none in checkpoints older than the measurements: the
+        files then start again from the checkpoint's time)."""
+        if not d:
+            self.k = 0 if self.every is None else int(math.floor(t / self.every + _EPS)) + 1
+            self.last_t = t
+            return
+        self.last_t = d.get("last_t")
+        self.samples = int(d.get("samples", 0))
+        self.written.update({f: int(v) for f, v in d.get("written", {}).items() if f in self.written})
+        for name in ("probe_dry", "gauge_dry", "gauge_full"):
+            old = d.get(name, [])
+            if len(old) == len(getattr(self, name)):
+                setattr(self, name, [int(v) for v in old])
+        if d.get("every") == self.every:
+            self.k = int(d.get("k", 0))
+        elif self.every is not None:  # output.probe_every changed on resume: the new cadence from now
+            self.k = int(math.floor(t / self.every + _EPS)) + 1
+
+    # -- report ---------------------------------------------------------------------------
+    def warnings(self) -> list[str]:
+        """What the samples say a user must know (summary.json ``warnings``)."""
+        out = []
+        for name, dry in zip(self.probe_names, self.probe_dry):
+            if dry:
+                out.append(f"probe '{name}' had no fluid in reach in {dry} of {self.samples} samples "
+                           f"(NaN in probes.csv there)")
+        for name, dry, full in zip(self.gauge_names, self.gauge_dry, self.gauge_full):
+            if full:
+                out.append(f"gauge '{name}' was submerged to its end in {full} of {self.samples} samples "
+                           "(level = its length there): move its end above the surface")
+            if dry == self.samples and self.samples:
+                out.append(f"gauge '{name}' found no fluid along its segment in any of {self.samples} samples "
+                           "(level 0)")
+        return out
