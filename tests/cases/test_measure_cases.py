@@ -109,3 +109,20 @@ def test_resume_with_probes_gives_the_same_files(tmp_path):
         assert (full / name).read_bytes() == (part / name).read_bytes(), name
     a, b = read_checkpoint(full / "checkpoint.h5"), read_checkpoint(part / "checkpoint.h5")
     assert np.array_equal(a.particles["x"], b.particles["x"])
+
+
+def test_refined_tank_probes_read_the_material_particles_of_both_levels(tmp_path):
+    """HAPR: a refined box across the free surface. The probes and the gauge read the material
+    particles of both levels only (guards and dormant mothers counted too would put the level
+    0.012 m = dx/2 too high, where both levels overlap)."""
+    zone = {"shape": "box", "min": [0.1, 0.25], "max": [0.4, 0.7]}
+    cfg = sph.load_case("hydrostatic", {**TANK, "time.t_end": 0.1, "output.probe_every": 0.01,
+                                        "refinement.zones": [zone],
+                                        "probes": [{"name": "fine", "point": [0.25, 0.35]},
+                                                   {"name": "coarse", "point": [0.05, 0.1]}]})
+    res = sph.run(cfg, out_dir=tmp_path)
+    assert res.summary["status"] == "completed" and min(res.summary["n_particles_by_level"]) > 0
+    run = sph.load_run(tmp_path)
+    assert np.abs(run.probes["fine_p"] / (RHO * G * (H - 0.35)) - 1.0).max() < 0.02
+    assert np.abs(run.probes["coarse_p"] / (RHO * G * (H - 0.1)) - 1.0).max() < 0.02
+    assert np.abs(run.gauges["centre_level"] - H).max() < 0.25 * DX  # half the fine spacing
