@@ -12,7 +12,9 @@ the kernel-Shepard interpolation of the material fluid particles (all refinement
 .. math:: \phi(x_k) = \frac{\sum_j \omega_j \phi_j W(x_k - x_j, h_j)}{\sum_j \omega_j W(x_k - x_j, h_j)},
 
 NaN where no fluid particle is within a support radius (counted: a run with such samples ends
-with a warning).
+with a warning). In a periodic box the sums run over the periodic images of the point too
+(the fluid continues across the box's faces): numerators and denominators are summed over the
+point shifted by -L, 0, +L along each periodic axis.
 
 **gauges.csv**: ``t``, then ``NAME_level`` per gauge: the free-surface position along the
 segment, in metres from ``start``. The Shepard sum :math:`S(x) = \sum_j \omega_j W(x - x_j, h_j)`
@@ -112,6 +114,17 @@ class Measurements:
             self.gauge_s.append(s)
             pts.append(a[:, None] + (b - a)[:, None] * (s / length)[None, :])
         self.points = np.concatenate(pts, axis=1) if pts else np.zeros((dim, 0))
+        # periodic images of the points: shifts (dim, n_image), the unshifted one first
+        # (the case's periodic box: [periodic] or a template's own, e.g. taylor-green)
+        shifts = [np.zeros(dim)]
+        periodic = getattr(getattr(solver, "bnd", None), "periodic", None)
+        if periodic is not None:
+            for a, per in enumerate(periodic.axes):
+                if per:
+                    e = np.zeros(dim)
+                    e[a] = float(periodic.length[a])
+                    shifts = [s + k * e for s in shifts for k in (0.0, -1.0, 1.0)]
+        self.shifts = np.array(shifts).T
         comps = ("vx", "vy", "vz")[:dim]
         self.columns = {HISTORY_FILE: list(HISTORY_COLUMNS)}
         if self.probe_names:
@@ -143,12 +156,7 @@ class Measurements:
         ke, vmax, count, mass = _history_sums(n, np.ascontiguousarray(mat), pa.m, pa.v)
         self.pending[HISTORY_FILE].append(format_row([t, ke, vmax, int(count), mass]))
         if self.points.shape[1]:
-            fluid = np.flatnonzero(material_mask(pa))
-            if fluid.size:
-                p, v, frac = sample_points(self.points, pa.x, pa.w, pa.h, pa.p, pa.v, fluid, self.kid)
-            else:
-                p, v, frac = (np.full(self.points.shape[1], np.nan), np.full(self.points.shape, np.nan),
-                              np.zeros(self.points.shape[1]))
+            p, v, frac = self._sample_fluid(pa)
             np_ = len(self.probe_names)
             if np_:
                 row = [t]
@@ -170,6 +178,25 @@ class Measurements:
         self.last_t = t
         if self.every is not None:
             self.k = int(math.floor(t / self.every + _EPS)) + 1
+
+    def _sample_fluid(self, pa):
+        """Shepard p, v and sum S at the points from the material fluid particles (all levels),
+        summed over the points' periodic images."""
+        fluid = np.flatnonzero(material_mask(pa))
+        n_pt, n_im = self.points.shape[1], self.shifts.shape[1]
+        if not fluid.size:
+            return np.full(n_pt, np.nan), np.full(self.points.shape, np.nan), np.zeros(n_pt)
+        if n_im == 1:
+            return sample_points(self.points, pa.x, pa.w, pa.h, pa.p, pa.v, fluid, self.kid)
+        pts = (self.points[:, :, None] + self.shifts[:, None, :]).reshape(self.dim, n_pt * n_im)
+        p_i, v_i, s_i = sample_points(pts, pa.x, pa.w, pa.h, pa.p, pa.v, fluid, self.kid)
+        s_i = s_i.reshape(n_pt, n_im)
+        wet = s_i > 0.0
+        frac = s_i.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            p = np.where(wet, p_i.reshape(n_pt, n_im) * s_i, 0.0).sum(axis=1) / frac
+            v = np.where(wet[None], v_i.reshape(self.dim, n_pt, n_im) * s_i[None], 0.0).sum(axis=2) / frac[None]
+        return p, v, frac
 
     # -- files --------------------------------------------------------------------
     def start(self, out_dir, fresh: bool) -> None:

@@ -126,3 +126,19 @@ def test_refined_tank_probes_read_the_material_particles_of_both_levels(tmp_path
     assert np.abs(run.probes["fine_p"] / (RHO * G * (H - 0.35)) - 1.0).max() < 0.02
     assert np.abs(run.probes["coarse_p"] / (RHO * G * (H - 0.1)) - 1.0).max() < 0.02
     assert np.abs(run.gauges["centre_level"] - H).max() < 0.25 * DX  # half the fine spacing
+
+
+def test_a_probe_on_a_periodic_face_sums_over_the_images(tmp_path):
+    """Taylor-Green (a template's own periodic box): at t = 0, u = sin(2 pi x) cos(2 pi y) is odd
+    about x = 0 and x = 1/2, v even. A probe on the face x = 0 must see the fluid on both sides
+    (its periodic images): u = 0 there as at x = 1/2, v that of x = 1/2 with the opposite sign.
+    Without the images the one-sided sum would give u of the order of its amplitude."""
+    cfg = sph.load_case("taylor-green", {"taylor_green.n": 20, "time.max_steps": 1, "output.vtk": False,
+                                         "probes": [{"name": "face", "point": [0.0, 0.1]},
+                                                    {"name": "mid", "point": [0.5, 0.1]}]})
+    sph.run(cfg, out_dir=tmp_path)
+    pr = sph.load_run(tmp_path).probes
+    assert abs(pr["face_vx"][0]) < 1e-12 and abs(pr["mid_vx"][0]) < 1e-12
+    assert abs(pr["mid_vy"][0]) > 0.5
+    assert pr["face_vy"][0] == pytest.approx(-pr["mid_vy"][0], rel=1e-9)
+    assert pr["face_p"][0] == pytest.approx(pr["mid_p"][0], rel=1e-9)
