@@ -138,9 +138,11 @@ def column(tmp_path_factory):
 
 def test_plot_of_a_generic_case_draws_the_csv_files(column, tmp_path):
     res, out = column
+    (out / "forces.csv").write_text("t,Fx,Fy\n0.0,0.0,1.0\n0.01,0.5,1.5\n")  # as a case may write
     r = sphale("plot", out)
     assert r.returncode == 0, r.stderr
-    for name in ("history.png", "probes.png", "gauges.png"):
+    assert "history.png, probes.png, gauges.png, forces.png" in r.stderr
+    for name in ("history.png", "probes.png", "gauges.png", "forces.png"):
         assert (out / name).stat().st_size > 1000, name
     # a run folder with its files gone (an interrupted run): says what is missing, no traceback
     part = tmp_path / "part"
