@@ -175,6 +175,7 @@ class Simulation:
         time, output, scheme and dual_time. A run that stopped at ``time.max_steps``
         continues past it to ``time.t_end`` unless ``time.max_steps`` is overridden.
         """
+        from .cases.loading import config_from_toml
         from .config.load import parse_overrides
         from .io.hdf5 import read_checkpoint
 
@@ -185,7 +186,7 @@ class Simulation:
         if not path.is_file():
             raise ConfigError(f"no checkpoint in {out_dir} (expected {path})")
         ck = read_checkpoint(path)
-        cfg = Config.from_toml(ck.config_toml)
+        cfg = config_from_toml(ck.config_toml)
         upd = parse_overrides(overrides)
         bad = [k for k in upd if k.split(".", 1)[0] not in RESUME_SECTIONS]
         if bad:
@@ -219,11 +220,22 @@ class Simulation:
     def _prepare_out_dir(self, fresh: bool) -> None:
         if self.out_dir is None:
             return
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        if self.out_dir.exists() and not self.out_dir.is_dir():
+            raise ConfigError(f"bad output folder --out {self.out_dir}: it is a file; name a folder (it is "
+                              "created if needed)", "--out")
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            probe = self._p(".sphale-write-test")
+            probe.write_text("")
+            probe.unlink()
+        except OSError as e:
+            raise ConfigError(f"bad output folder --out {self.out_dir}: cannot write there ({e.strerror}); "
+                              "name a folder you can write to", "--out") from None
         if fresh:  # stale files of an earlier run would mix with this one
             from .measure import FILES
 
-            for name in (CHECKPOINT_FILE, SUMMARY_FILE, PVD_FILE, CONFIG_FILE, *FILES):
+            case_files = tuple(getattr(self.case_module, "OUTPUTS", ()))  # its CSVs and figures
+            for name in (CHECKPOINT_FILE, SUMMARY_FILE, PVD_FILE, CONFIG_FILE, *FILES, *case_files):
                 self._p(name).unlink(missing_ok=True)
             shutil.rmtree(self._p(SNAPSHOT_DIR), ignore_errors=True)
         if self.cfg.output.vtk:

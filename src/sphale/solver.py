@@ -8,6 +8,7 @@ so a run resumed from a checkpoint continues bit for bit.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -440,7 +441,8 @@ class Solver:
             dt = min(dt, viscous_dt(h_min, self.nu))
         return dt
 
-    def _fields(self, pa):
+    def conserved_fields(self, pa):
+        """The integrated fields (x, w, m, mv) as (components, capacity) views."""
         return {"x": pa.x, "w": pa.w[None, :], "m": pa.m[None, :], "mv": pa.mv}
 
     def _combine(self, pa, coefs, n_k, dt):
@@ -484,9 +486,13 @@ class Solver:
             allocate_dual(self.work, self.dim, pa.capacity)
         self._update_primitives(pa)
         self.pairs = self.nl  # positions move by up to dt |v|: the whole Verlet list
-        n_inner, ok = self._dual_advance(state, dt, 0)
+        n_inner, ok, diverged = self._dual_advance(state, dt, 0)
         c = state.counters
         c["pseudo_iterations"] = c.get("pseudo_iterations", 0.0) + n_inner
+        if diverged:
+            return StepStatus(ok=False, dt=dt, n_inner=n_inner,
+                              message=f"the dual-time pseudo-iterations diverged (residual not finite), also in "
+                                      f"sub-steps of dt/{2**DTS_MAX_HALVINGS}: lower time.cfl or dual_time.k_pseudo")
         c["dts_not_converged"] = c.get("dts_not_converged", 0.0) + (0.0 if ok else 1.0)
         self._end_step(state, dt)
         return StepStatus(ok=True, dt=dt, n_inner=n_inner)
@@ -495,20 +501,26 @@ class Solver:
         """The implicit step over dt; one whose iterations end far from converged (residual
         above FINAL_TOL of its first value: its last update is a pseudo-step, not the implicit
         step's solution) is redone from its start as two steps of dt/2, down to
-        dt / 2^DTS_MAX_HALVINGS (``dts_substeps`` counts them). Returns (iterations, converged)."""
+        dt / 2^DTS_MAX_HALVINGS (``dts_substeps`` counts them); so is one whose residual
+        became NaN or infinite (diverged). Returns (iterations, converged, diverged): diverged
+        when even the smallest sub-step did."""
         c = state.counters
         saved = self._dual_save(state) if depth < DTS_MAX_HALVINGS else None
         n_inner, res, ok = self.dual.step(self, state, dt)
+        if saved is None and not math.isfinite(res):
+            return n_inner, False, True
         if ok or res <= FINAL_TOL or saved is None:
             if self.bnd.inlets:
                 c["mass_in"] += self.dual.mass_increment(state, dt * float(self.work.m_in[0, : state.particles.n_real].sum()))
             c["dts_bdf2_steps"] = c.get("dts_bdf2_steps", 0.0) + (1.0 if self.dual._used_bdf2 else 0.0)
-            return n_inner, ok
+            return n_inner, ok, False
         self._dual_restore(state, saved)
         c["dts_substeps"] = c.get("dts_substeps", 0.0) + 2.0
-        n1, ok1 = self._dual_advance(state, 0.5 * dt, depth + 1)
-        n2, ok2 = self._dual_advance(state, 0.5 * dt, depth + 1)
-        return n_inner + n1 + n2, ok1 and ok2
+        n1, ok1, bad1 = self._dual_advance(state, 0.5 * dt, depth + 1)
+        if bad1:
+            return n_inner + n1, False, True
+        n2, ok2, bad2 = self._dual_advance(state, 0.5 * dt, depth + 1)
+        return n_inner + n1 + n2, ok1 and ok2, bad2
 
     def _dual_save(self, state: State) -> dict:
         """The state a dual-time step starts from (particles, BDF2 history), to redo it."""
@@ -544,7 +556,7 @@ class Solver:
         n = pa.n_real
         wk = self.work
         tab = self.tableau
-        fields = self._fields(pa)
+        fields = self.conserved_fields(pa)
         for name, arr in fields.items():
             wk.y0[name][:, :n] = arr[:, :n]
         self._update_primitives(pa)
@@ -748,7 +760,7 @@ class Solver:
         wk = self.work
         tab = self.tableau
         self.pairs, self.blocks = self.level_plans[l]
-        for name, arr in self._fields(pa).items():
+        for name, arr in self.conserved_fields(pa).items():
             wk.y0[name][:, :n] = arr[:, :n]
         self._sync_ghosts(pa)
         for s in range(tab.stages):

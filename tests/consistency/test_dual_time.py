@@ -176,3 +176,13 @@ def test_a_step_that_cannot_converge_is_redone_in_halves():
     finally:
         solver_mod.DTS_MAX_HALVINGS = old
     assert s0["dts_substeps"] == 0 and abs(s0["mass_drift"]) > 1e-5
+
+
+def test_a_diverging_step_fails_the_run():
+    """A step whose pseudo-iterations diverge (residual not finite), also when halved, is a
+    failed step (StepStatus.ok false): the run stops as a blow-up naming the cause, instead
+    of carrying NaN on. K_CFL 100 with k_pseudo 10: the first step (BDF1) converges, the
+    second (BDF2) diverges."""
+    with pytest.raises(sph.BlowUp, match="pseudo-iterations diverged") as e:
+        _run({"time.cfl": 100.0, "dual_time.k_pseudo": 10.0, "time.max_steps": 3, "time.t_end": 10.0})
+    assert e.value.step == 1

@@ -76,3 +76,44 @@ def test_a_block_that_is_not_a_whole_number_of_dx_holds_all_its_water():
     whole = sph.load_case(COLUMN, {"fluid_blocks.0.max": [0.24, 0.5]})
     assert generic.notes(whole) == []
     assert np.isclose(generic.make_particles(whole).w[0], 0.02**2)
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "sphale", *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_bad_output_folders_exit_2(tmp_path):
+    """--out naming a file, or a place that cannot be written: a message, exit 2, no traceback."""
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    for out in (f, f / "sub"):
+        p = _run("run", COLUMN, "--out", out, "--quiet", "--set", "time.max_steps=1")
+        assert p.returncode == 2, p.stderr
+        assert "--out" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_a_dam_break_template_file_has_the_builtin_geometry():
+    """`template = "dam_break"` with nothing else is the built-in case (a 1 x 2 column, n^2 = 2,
+    whose front Martin & Moyce measured); another column has no reference, and is told so."""
+    from sphale.cases import dam_break
+
+    mine = sph.load_case("dam-break", {"dam_break": {}})
+    assert mine.dam_break == sph.load_case("dam-break").dam_break
+    assert dam_break.has_reference(mine) and dam_break.notes(mine) == []
+    low = sph.load_case("dam-break", {"dam_break.column_height": 0.6, "dam_break.column_width": 1.2})
+    assert not dam_break.has_reference(low)
+    assert "n^2 = 0.5" in dam_break.notes(low)[0]
+
+
+def test_a_new_run_removes_the_case_outputs_of_the_last(tmp_path):
+    """front.csv and front.png of an earlier run in the same folder do not stay beside a new
+    run that will not write its own (one that blows up or is interrupted): the fresh folder
+    loses them with the other files of the earlier run; a user's own files stay."""
+    from sphale.simulation import Simulation
+
+    for name in ("front.csv", "front.png", "summary.json", "notes.txt"):
+        (tmp_path / name).write_text("old")
+    sim = Simulation(sph.load_case("dam-break"), tmp_path)
+    sim._prepare_out_dir(fresh=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.toml", "notes.txt", "snapshots"]

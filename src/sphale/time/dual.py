@@ -147,7 +147,7 @@ class DualTime:
         pa = state.particles
         n = pa.n_real
         wk = solver.work
-        fields = solver._fields(pa)
+        fields = solver.conserved_fields(pa)
         cs = state.case_state
         # BDF2 needs Psi^{n-1} at the same dt, matched by particle id: the order changes at
         # every rebuild and the inlet and outlets change the set; a particle born since the
@@ -198,6 +198,8 @@ class DualTime:
             r = sweep(0)  # residual of the current iterate
             m_iter += 1
             history.append(r)
+            if not math.isfinite(r):
+                break  # diverged: the caller redoes the step smaller, or reports the failure
             if r0 is None:
                 # first iterate Psi^n: its residual is the step's rate, the reference of the
                 # relative tolerance; an explicit predictor Psi^n + dt R(Psi^n) starts the
@@ -227,7 +229,7 @@ class DualTime:
             state.counters["dts_prev_dt"] = dt
             state.counters["dts_prev_valid"] = 1.0
         self._used_bdf2 = have_prev
-        ok = self.fixed is not None or r <= self.tol * r0 or r <= self.atol
+        ok = math.isfinite(r) and (self.fixed is not None or r <= self.tol * r0 or r <= self.atol)
         return m_iter, r / r0, ok
 
     def mass_increment(self, state, dt_rate):
