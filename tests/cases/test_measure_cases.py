@@ -68,7 +68,7 @@ def test_history_of_still_water(tank):
 def test_dam_break_wall_probe_peaks_after_the_front_arrives(tmp_path):
     """A probe on the far wall is dry until the surge front gets there; its pressure peak comes
     after the front (the case's own record, front.csv) reaches the wall: the impact."""
-    a, width, dx = 1.0, 4.0, 0.1
+    width, dx = 4.0, 0.1  # the tank of the built-in case, a coarse spacing (200 particles)
     cfg = sph.load_case("dam-break", {"discretisation.dx": dx, "time.t_end": 1.1, "output.vtk": False,
                                       "probes": [{"name": "far_wall", "point": [width, 2 * dx]}]})
     res = sph.run(cfg, out_dir=tmp_path)
