@@ -51,7 +51,7 @@ def main(argv=None):
     for _ in range(2):
         s.step(st, s.stable_dt(st))
     pa = st.particles
-    s._update_primitives(pa)
+    s.update_primitives(pa)
     s.rates(pa, 0)
     wk, bl = s.work, s.blocks
 
@@ -63,11 +63,11 @@ def main(argv=None):
                     fbuf=np.zeros((bl.n_rows, fx.flux_columns(s.dim)), dt))
 
     def grad(a):
-        gr._interact_gradients_pairs(pa.n_real, s.kid, KAPPA, a["x"], a["h"], a["w"], a["rho"], a["v"],
+        gr.interact_gradients_pairs(pa.n_real, s.kid, KAPPA, a["x"], a["h"], a["w"], a["rho"], a["v"],
                                      s.pairs.ptr, s.pairs.idx, bl.start, bl.off, a["gbuf"])
 
     def flux(a):
-        fx._interact_sph_ale_pairs(pa.n_real, s.kid, s.rs_id, s.lim_id, s.grad_corr, KAPPA, a["x"], a["h"], a["w"],
+        fx.interact_sph_ale_pairs(pa.n_real, s.kid, s.rs_id, s.lim_id, s.grad_corr, KAPPA, a["x"], a["h"], a["w"],
                                    a["rho"], a["v"], a["v0"], pa.kind, a["grad_rho"], a["grad_v"], a["b"], a["snb"],
                                    s.pairs.ptr, s.pairs.idx, bl.start, bl.off, s.rho0, s.c0, s.gamma, s.p0, s.eta,
                                    a["fbuf"])

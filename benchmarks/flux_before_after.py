@@ -1,7 +1,7 @@
 """Gradient and flux passes: the reference gather loops against the pair-symmetric loops.
 
 Both forms live in the code base (``_interact_gradients`` / ``_interact_sph_ale_reference``
-on a full list, ``_interact_gradients_pairs`` / ``_interact_sph_ale_pairs`` on the solver's
+on a full list, ``interact_gradients_pairs`` / ``interact_sph_ale_pairs`` on the solver's
 half list), so one process times them on the same state, round by round and thread count by
 thread count, under the same machine load::
 
@@ -25,9 +25,9 @@ import numpy as np
 import sphale.api as sph
 from sphale._numba import pnjit, prange
 from sphale.bench import _median, machine_speedup
-from sphale.boundaries.ghosts import _update_ghost_gradients
+from sphale.boundaries.ghosts import update_ghost_gradients
 from sphale.cases import get_case_module
-from sphale.fluxes.sph_ale import _interact_sph_ale_pairs, _update_sph_ale_rates
+from sphale.fluxes.sph_ale import interact_sph_ale_pairs, update_sph_ale_rates
 from sphale.kernels import KAPPA
 from sphale.neighbours import full_list
 from sphale.neighbours import NeighbourList
@@ -73,7 +73,7 @@ def measure(n_side, threads, rounds, case="taylor-green"):
     pa = st.particles
     dt = s.stable_dt(st)
     s.step(st, dt)
-    s._update_primitives(pa)
+    s.update_primitives(pa)
     s.select_pairs(pa)
     n, cap, dim = pa.n_real, pa.capacity, pa.dim
     n_int = count_interactions(s.pairs, pa.x, pa.h, KAPPA)
@@ -94,7 +94,7 @@ def measure(n_side, threads, rounds, case="taylor-green"):
     def grad_before():
         cl = state["cl"]
         _interact_gradients(n, s.kid, pa.x, pa.h, pa.w, pa.rho, pa.v, cl.ptr, cl.idx, s.det_min, gr, gv, b, sh, det)
-        _update_ghost_gradients(n, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, s.gravity, s.rho0, s.c0, s.gamma,
+        update_ghost_gradients(n, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, s.gravity, s.rho0, s.c0, s.gamma,
                                 gr, gv)
 
     def flux_before():
@@ -108,10 +108,10 @@ def measure(n_side, threads, rounds, case="taylor-green"):
 
     def flux_after():
         buf = wk.buffer(bl.n_rows, dim + 3)
-        _interact_sph_ale_pairs(n, s.kid, s.rs_id, s.lim_id, s.grad_corr, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v,
+        interact_sph_ale_pairs(n, s.kid, s.rs_id, s.lim_id, s.grad_corr, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v,
                                 pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b, wk.shepard_nb, s.pairs.ptr,
                                 s.pairs.idx, bl.start, bl.off, s.rho0, s.c0, s.gamma, s.p0, s.eta, buf)
-        _update_sph_ale_rates(n, pa.kind, pa.w, pa.rho, pa.v0, s.gravity, bl.start, bl.off, bl.first, buf,
+        update_sph_ale_rates(n, pa.kind, pa.w, pa.rho, pa.v0, s.gravity, bl.start, bl.off, bl.first, buf,
                               k["w"][0, 0], k["m"][0, 0], k["mv"][0], wk.m_in[0], k["x"][0])
 
     passes = {"close_list": close, "grad_before": grad_before, "flux_before": flux_before,

@@ -20,8 +20,8 @@ import sphale.solver as solver_module
 from sphale.cases import get_case_module
 from sphale.solver import Solver
 
-KERNELS = ["_update_ghosts", "_interact_gradients_pairs", "_update_gradients", "_update_ghost_gradients",
-           "_update_motion_correction", "_interact_sph_ale_pairs", "_update_sph_ale_rates"]
+KERNELS = ["update_ghosts", "interact_gradients_pairs", "update_gradients", "update_ghost_gradients",
+           "update_motion_correction", "interact_sph_ale_pairs", "update_sph_ale_rates"]
 
 
 def main(argv=None):
@@ -33,7 +33,7 @@ def main(argv=None):
     s = Solver(cfg, get_case_module(cfg.case.template))
     st = s.initial_state()
     s.rebuild(st)
-    s._update_primitives(st.particles)
+    s.update_primitives(st.particles)
     samples: dict[str, list[float]] = {}
 
     def timed(name, f):

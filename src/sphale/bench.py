@@ -175,7 +175,7 @@ def _worker_tg(spec: dict) -> list[dict]:
     n = pa.n_real
     dt = solver.stable_dt(state)
     solver.step(state, dt)  # first touch of every array
-    solver._update_primitives(pa)
+    solver.update_primitives(pa)
     solver.select_pairs(pa)
     n_int = count_interactions(solver.pairs, pa.x, pa.h, KAPPA)
     times = {(kind, t): ([], []) for kind in ("residual", "rk3") for t in threads}

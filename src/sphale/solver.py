@@ -14,26 +14,26 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .boundaries import Boundaries
-from .boundaries.ghosts import PeriodicTooShort, _update_ghost_gradients, _update_ghosts, make_ghosts
+from .boundaries.ghosts import PeriodicTooShort, update_ghost_gradients, update_ghosts, make_ghosts
 from .boundaries.walls import limit_wall_approach, wall_arrays
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .config.schema import ConfigError
-from .fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, _restrict_correction,
-                             _update_sph_ale_rates, batched_supported, flux_columns)
+from .fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction,
+                             update_sph_ale_rates, batched_supported, flux_columns)
 from .fluxes.viscous import _add_viscous_rates, _interact_viscous_pairs, viscous_columns, viscous_dt
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import (build_level_neighbours, build_neighbours, cell_order, level_cell_order, level_ranges,
                          max_displacement, plan_blocks, rows_subset)
 from .particles.arrays import DORMANT, FLUID, ParticleArrays
 from .physics.eos import tait_rho
-from .physics.motion import _add_motion_correction, _update_motion_correction
-from .physics.variables import MOTION_NAMES, _update_primitives
-from .reconstruction.gradients import _interact_gradients_pairs, _update_gradients, gradient_columns
+from .physics.motion import add_motion_correction, update_motion_correction
+from .physics.variables import MOTION_NAMES, update_primitives
+from .reconstruction.gradients import interact_gradients_pairs, update_gradients, gradient_columns
 from .reconstruction.limiters import LIMITER_NAMES
 from .refinement.hapr import Hapr, material_mask
 from .riemann.ids import RIEMANN_NAMES
 from .time.dual import FINAL_TOL, DualTime, allocate_dual
-from .time.explicit import SCHEMES, _combine
+from .time.explicit import SCHEMES, combine
 
 
 #: a refined run whose material mass balance or drift exceeds this reports a warning
@@ -192,7 +192,7 @@ class Solver:
         pa = self.case.make_particles(self.cfg)
         state = State(particles=pa, counters={"mass_out": 0.0, "mass_in": 0.0, "n_removed": 0.0,
                                               "wall_crossings": 0.0, "rebuilds": 0.0})
-        self._update_primitives(pa)
+        self.update_primitives(pa)
         if self.hapr is not None:
             self._check_zones(pa)
             state.counters.update({"refinements": 0.0, "derefinements": 0.0})
@@ -224,7 +224,7 @@ class Solver:
 
     def prepare(self, state: State) -> None:
         """After loading a checkpoint: ghosts and neighbour list from the stored ``x_ref``."""
-        self._update_primitives(state.particles)
+        self.update_primitives(state.particles)
         self._build(state.particles)
         self.guards_stale = False  # a step ends with its guards and hybrids refreshed
 
@@ -260,7 +260,7 @@ class Solver:
         except PeriodicTooShort as e:
             raise ConfigError(str(e), "periodic") from None
         self.ghost_gv = gv
-        self._sync_ghosts(pa)
+        self.sync_ghosts(pa)
         # half Verlet list: each real-real pair once (j > i), every real-ghost pair; the
         # pair-symmetric loops skip the skin pairs with a distance test
         if self.hapr is None:
@@ -338,7 +338,7 @@ class Solver:
         A per-step close-pair sub-list (tried, removed) cost more to
         build than the distance test that the pair loops apply to the skin pairs (RK3).
         """
-        self._sync_ghosts(pa)
+        self.sync_ghosts(pa)
         self.pairs = self.nl
 
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
@@ -349,12 +349,14 @@ class Solver:
                    for l, a, d, b in self.ranges)
 
     # ------------------------------------------------------------------ residual
-    def _update_primitives(self, pa):
-        _update_primitives(pa.n_real, pa.kind, pa.w, pa.m, pa.mv, pa.rho, pa.v, pa.v0, pa.p, self.motion_id,
+    def update_primitives(self, pa):
+        """rho, v, p (and the transport velocity v0) of the real particles from w, m, mv."""
+        update_primitives(pa.n_real, pa.kind, pa.w, pa.m, pa.mv, pa.rho, pa.v, pa.v0, pa.p, self.motion_id,
                            self.rho0, self.c0, self.gamma, self.p0)
 
-    def _sync_ghosts(self, pa):
-        _update_ghosts(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.gb, pa.kind, pa.x, pa.v, pa.v0, pa.w, pa.rho,
+    def sync_ghosts(self, pa):
+        """Ghost fields from their sources (after any change of the real particles' fields)."""
+        update_ghosts(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.gb, pa.kind, pa.x, pa.v, pa.v0, pa.w, pa.rho,
                        pa.p, pa.h, self.ghost_gravity, self.rho0, self.c0, self.gamma, self.p0)
 
     def gradients(self, pa):
@@ -362,11 +364,11 @@ class Solver:
         wk = self.work
         bl = self.blocks
         buf = wk.buffer(bl.n_rows, gradient_columns(self.dim))
-        _interact_gradients_pairs(pa.n_real, self.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, self.pairs.ptr,
+        interact_gradients_pairs(pa.n_real, self.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, self.pairs.ptr,
                                   self.pairs.idx, bl.start, bl.off, buf)
-        _update_gradients(pa.n_real, self.kid, pa.h, pa.w, self.det_min, bl.start, bl.off, bl.first, buf,
+        update_gradients(pa.n_real, self.kid, pa.h, pa.w, self.det_min, bl.start, bl.off, bl.first, buf,
                           wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.shepard_nb, wk.det_m)
-        _update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, self.ghost_gravity, self.rho0,
+        update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, self.ghost_gravity, self.rho0,
                                 self.c0, self.gamma, wk.grad_rho, wk.grad_v)
 
     def rates(self, pa, s: int) -> None:
@@ -378,35 +380,35 @@ class Solver:
         """
         wk = self.work
         self.refresh_guards(pa)
-        self._sync_ghosts(pa)
+        self.sync_ghosts(pa)
         self.gradients(pa)
         if self.motion_corr:
             if self.freeze_motion:
                 # dual time, motion correction frozen over the step: the value of the first iterate
-                _add_motion_correction(pa.n_real, pa.v0, wk.dv0)
+                add_motion_correction(pa.n_real, pa.v0, wk.dv0)
             else:
-                _update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
+                update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
                                           FULL_SUPPORT, self.dv0_max, wk.dv0)
         if self.wall_guard:
             limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self.wall_geo, 0.25 * self.dx,
                                 0.5 * self.dx)
         if self.motion_corr or self.wall_guard:
-            self._sync_ghosts(pa)
+            self.sync_ghosts(pa)
         if self.grad_corr:
-            _restrict_correction(pa.n_real, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
+            restrict_correction(pa.n_real, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
         k = wk.k
         bl = self.blocks
         buf = wk.buffer(bl.n_rows, flux_columns(self.dim))
         if self.batched:
-            _interact_sph_ale_batched(pa.n_real, self.kid, self.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho,
+            interact_sph_ale_batched(pa.n_real, self.kid, self.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho,
                                       pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, self.pairs.ptr, self.pairs.idx,
                                       bl.start, bl.off, self.rho0, self.c0, self.p0, self.eta, buf)
         else:
-            _interact_sph_ale_pairs(pa.n_real, self.kid, self.rs_id, self.lim_id, self.grad_corr, KAPPA, pa.x, pa.h,
+            interact_sph_ale_pairs(pa.n_real, self.kid, self.rs_id, self.lim_id, self.grad_corr, KAPPA, pa.x, pa.h,
                                     pa.w, pa.rho, pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b, wk.shepard_nb,
                                     self.pairs.ptr, self.pairs.idx, bl.start, bl.off, self.rho0, self.c0, self.gamma,
                                     self.p0, self.eta, buf)
-        _update_sph_ale_rates(pa.n_real, pa.kind, pa.w, pa.rho, pa.v0, self.gravity, bl.start, bl.off, bl.first,
+        update_sph_ale_rates(pa.n_real, pa.kind, pa.w, pa.rho, pa.v0, self.gravity, bl.start, bl.off, bl.first,
                               buf, k["w"][s, 0], k["m"][s, 0], k["mv"][s], wk.m_in[s], k["x"][s])
         if self.nu > 0.0:
             self.viscous_rates(pa, k["mv"][s])
@@ -450,7 +452,7 @@ class Solver:
         wk = self.work
         y0, k = wk.y0, wk.k
         self.guards_stale = True
-        _combine(pa.n_real, y0["x"], y0["w"], y0["m"], y0["mv"], k["x"], k["w"], k["m"], k["mv"], coefs, n_k, dt,
+        combine(pa.n_real, y0["x"], y0["w"], y0["m"], y0["mv"], k["x"], k["w"], k["m"], k["mv"], coefs, n_k, dt,
                  pa.x, pa.w[None, :], pa.m[None, :], pa.mv, pa.kind, pa.rho, pa.v, pa.v0, pa.p, self.motion_id,
                  self.rho0, self.c0, self.gamma, self.p0)
 
@@ -484,7 +486,7 @@ class Solver:
         self._begin_step(state)  # new order or particle set: BDF2 matches Psi^{n-1} by particle id
         if getattr(self.work, "res", None) is None or self.work.res.size < pa.capacity:
             allocate_dual(self.work, self.dim, pa.capacity)
-        self._update_primitives(pa)
+        self.update_primitives(pa)
         self.pairs = self.nl  # positions move by up to dt |v|: the whole Verlet list
         n_inner, ok, diverged = self._dual_advance(state, dt, 0)
         c = state.counters
@@ -559,7 +561,7 @@ class Solver:
         fields = self.conserved_fields(pa)
         for name, arr in fields.items():
             wk.y0[name][:, :n] = arr[:, :n]
-        self._update_primitives(pa)
+        self.update_primitives(pa)
         self.select_pairs(pa)
         for s in range(tab.stages):
             if s > 0:
@@ -717,7 +719,7 @@ class Solver:
         """
         pa = state.particles
         self._begin_step(state)
-        self._update_primitives(pa)
+        self.update_primitives(pa)
         self.select_pairs(pa)
         try:
             self._advance_level(state, 0, dt, None)
@@ -762,7 +764,7 @@ class Solver:
         self.pairs, self.blocks = self.level_plans[l]
         for name, arr in self.conserved_fields(pa).items():
             wk.y0[name][:, :n] = arr[:, :n]
-        self._sync_ghosts(pa)
+        self.sync_ghosts(pa)
         for s in range(tab.stages):
             if s > 0:
                 self._combine(pa, tab.a[s], s, dt)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import sphale.api as sph
-from sphale.boundaries.ghosts import _update_ghost_gradients
+from sphale.boundaries.ghosts import update_ghost_gradients
 from sphale.cases import get_case_module
 from reference import _interact_gradients, _interact_sph_ale_reference
 from sphale.fluxes.sph_ale import _slope, _tait_rho_near
@@ -46,7 +46,7 @@ def rel(a, b):
 def new_rates(solver, state):
     """The solver's rates of stage 0 at the current state (pair-symmetric loops)."""
     pa = state.particles
-    solver._update_primitives(pa)
+    solver.update_primitives(pa)
     solver.select_pairs(pa)
     solver.rates(pa, 0)
     n = pa.n_real
@@ -158,7 +158,7 @@ def test_gradients_equal_the_gather_loop(name, overrides):
         np.zeros(cap)
     _interact_gradients(n, solver.kid, pa.x, pa.h, pa.w, pa.rho, pa.v, full.ptr, full.idx, solver.det_min,
                         gr, gv, b, sh, det)
-    _update_ghost_gradients(n, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, solver.gravity, solver.rho0, solver.c0,
+    update_ghost_gradients(n, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, solver.gravity, solver.rho0, solver.c0,
                             solver.gamma, gr, gv)
     solver.gradients(pa)
     wk = solver.work
@@ -379,7 +379,7 @@ def test_batched_flux_loop_equals_the_scalar_loop(name, overrides, spread):
     """Given a state (with ``spread``: densities perturbed by up to 4 %, so that some pairs fail
     the two-step Halley test and take the exact rule), when the batched and the scalar flux
     loops sum the same pairs, then the block buffers agree to round-off."""
-    from sphale.fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, batched_supported,
+    from sphale.fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, batched_supported,
                                        flux_columns)
     solver, state = make(name, overrides, steps=2)
     pa = state.particles
@@ -388,16 +388,16 @@ def test_batched_flux_loop_equals_the_scalar_loop(name, overrides, spread):
         rng = np.random.default_rng(3)
         pa.rho[:n] *= 1.0 + spread * rng.uniform(-1.0, 1.0, n)
         pa.p[:n] = tait_p(pa.rho[:n], solver.rho0, solver.c0, solver.gamma, solver.p0)
-    solver._sync_ghosts(pa)
+    solver.sync_ghosts(pa)
     solver.gradients(pa)
     assert batched_supported(solver.kid, solver.rs_id, solver.lim_id, solver.gamma, solver.grad_corr)
     wk, bl = solver.work, solver.blocks
     bufs = [np.zeros((bl.n_rows, flux_columns(pa.dim))) for _ in range(2)]
-    _interact_sph_ale_pairs(n, solver.kid, solver.rs_id, solver.lim_id, False, KAPPA, pa.x, pa.h, pa.w, pa.rho,
+    interact_sph_ale_pairs(n, solver.kid, solver.rs_id, solver.lim_id, False, KAPPA, pa.x, pa.h, pa.w, pa.rho,
                             pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b, wk.shepard_nb, solver.pairs.ptr,
                             solver.pairs.idx, bl.start, bl.off, solver.rho0, solver.c0, solver.gamma, solver.p0,
                             solver.eta, bufs[0])
-    _interact_sph_ale_batched(n, solver.kid, solver.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.v0,
+    interact_sph_ale_batched(n, solver.kid, solver.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.v0,
                               pa.kind, wk.grad_rho, wk.grad_v, solver.pairs.ptr, solver.pairs.idx, bl.start, bl.off,
                               solver.rho0, solver.c0, solver.p0, solver.eta, bufs[1])
     scale = np.abs(bufs[0]).max(axis=0)

@@ -116,7 +116,7 @@ def make_ghosts(pa, bnd, r_g):
 
 
 @pnjit
-def _update_ghosts(n_real, n_ghost, src, ga, gb, kind, x, v, v0, w, rho, p, h, gravity,
+def update_ghosts(n_real, n_ghost, src, ga, gb, kind, x, v, v0, w, rho, p, h, gravity,
                    rho0, c0, gamma, p0):
     """Copy fields from the sources (positions and velocities transformed)."""
     dim = x.shape[0]
@@ -151,7 +151,7 @@ def _update_ghosts(n_real, n_ghost, src, ga, gb, kind, x, v, v0, w, rho, p, h, g
 
 
 @pnjit
-def _update_ghost_gradients(n_real, n_ghost, src, ga, kind, rho, gravity, rho0, c0, gamma, grad_rho, grad_v):
+def update_ghost_gradients(n_real, n_ghost, src, ga, kind, rho, gravity, rho0, c0, gamma, grad_rho, grad_v):
     r"""Ghost gradients: :math:`A\nabla\rho_s`, :math:`A\nabla v_s A^T`.
 
     Under gravity a wall mirror keeps the hydrostatic part :math:`\nabla\rho_h = \rho g / c^2`

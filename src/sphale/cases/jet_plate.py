@@ -31,8 +31,8 @@ from ..boundaries.inlet_outlet import InletBox
 from ..boundaries.sampling import shepard_at
 from ..config.schema import ConfigError
 from .._numba import njit
-from ..fluxes.sph_ale import (_interact_sph_ale_batched, _interact_sph_ale_pairs, _restrict_correction,
-                              _update_sph_ale_rates, flux_columns)
+from ..fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction,
+                              update_sph_ale_rates, flux_columns)
 from ..kernels import KAPPA
 from ..neighbours import NeighbourList, plan_blocks
 from ..particles.arrays import FLUID, GHOST_WALL, INLET
@@ -283,22 +283,22 @@ def plate_load(state, solver):
     own = solver.work
     solver.work = wk
     try:
-        solver._sync_ghosts(pa)
+        solver.sync_ghosts(pa)
         solver.gradients(pa)
         if solver.grad_corr:
-            _restrict_correction(n, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
+            restrict_correction(n, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
         buf = wk.buffer(bl.n_rows, flux_columns(solver.dim))
         if solver.batched:
-            _interact_sph_ale_batched(n, solver.kid, solver.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v,
+            interact_sph_ale_batched(n, solver.kid, solver.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v,
                                       pa.v0, pa.kind, wk.grad_rho, wk.grad_v, sub.ptr, sub.idx, bl.start, bl.off,
                                       solver.rho0, solver.c0, solver.p0, solver.eta, buf)
         else:
-            _interact_sph_ale_pairs(n, solver.kid, solver.rs_id, solver.lim_id, solver.grad_corr, KAPPA, pa.x,
+            interact_sph_ale_pairs(n, solver.kid, solver.rs_id, solver.lim_id, solver.grad_corr, KAPPA, pa.x,
                                     pa.h, pa.w, pa.rho, pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b,
                                     wk.shepard_nb, sub.ptr, sub.idx, bl.start, bl.off, solver.rho0, solver.c0,
                                     solver.gamma, solver.p0, solver.eta, buf)
         k = wk.k
-        _update_sph_ale_rates(n, pa.kind, pa.w, pa.rho, pa.v0, np.zeros(solver.dim), bl.start, bl.off, bl.first,
+        update_sph_ale_rates(n, pa.kind, pa.w, pa.rho, pa.v0, np.zeros(solver.dim), bl.start, bl.off, bl.first,
                               buf, k["w"][0, 0], k["m"][0, 0], k["mv"][0], wk.m_in[0], k["x"][0])
     finally:
         solver.work = own

@@ -245,7 +245,7 @@ def describe_config(loaded: Loaded) -> str:
     that editing it (a new ``jet.width``) gives what ``--set`` gives on the original case. A
     table whose every key is derived (a refinement zone the template adds) is commented whole.
     """
-    from .schema import _toml_value, allowed, unit_of, walk
+    from .schema import toml_value, allowed, unit_of, walk
 
     cfg = loaded.config
     before = loaded.validated.flat()
@@ -283,9 +283,9 @@ def describe_config(loaded: Loaded) -> str:
         if value is None:
             groups[-1][1].append((f"# {leaf} = (unset)", comment, True, derived))
         elif derived:
-            groups[-1][1].append((f"# {leaf} = {_toml_value(value)}", comment, True, True))
+            groups[-1][1].append((f"# {leaf} = {toml_value(value)}", comment, True, True))
         else:
-            groups[-1][1].append((f"{leaf} = {_toml_value(value)}", comment, False, False))
+            groups[-1][1].append((f"{leaf} = {toml_value(value)}", comment, False, False))
     width = min(max((len(r[0]) for _, rows in groups for r in rows), default=20), 40)
     out = [f"# {cfg.case.name}: resolved configuration (template '{cfg.case.template}')",
            "# keys marked 'derived' are commented out: the template derives them again on loading"]

@@ -980,7 +980,7 @@ def dump_toml(data: dict) -> str:
     lines: list[str] = []
     scalars = {k: v for k, v in data.items() if not isinstance(v, (dict, list, tuple))}
     for k, v in scalars.items():
-        lines.append(f"{k} = {_toml_value(v)}")
+        lines.append(f"{k} = {toml_value(v)}")
     for name, value in data.items():
         if isinstance(value, dict):
             lines += ["", f"[{name}]"]
@@ -991,15 +991,15 @@ def dump_toml(data: dict) -> str:
                 if isinstance(v, (list, tuple)) and v and all(isinstance(x, dict) for x in v):
                     nested.append((k, v))
                     continue
-                lines.append(f"{k} = {_toml_value(v)}")
+                lines.append(f"{k} = {toml_value(v)}")
             for k, items in nested:
                 for item in items:
                     lines += ["", f"[[{name}.{k}]]"]
-                    lines += [f"{kk} = {_toml_value(vv)}" for kk, vv in item.items()]
+                    lines += [f"{kk} = {toml_value(vv)}" for kk, vv in item.items()]
         elif isinstance(value, (list, tuple)) and value and all(isinstance(v, dict) for v in value):
             for item in value:
                 lines += ["", f"[[{name}]]"]
-                lines += [f"{k} = {_toml_value(v)}" for k, v in item.items()]
+                lines += [f"{k} = {toml_value(v)}" for k, v in item.items()]
         elif isinstance(value, (list, tuple)) and value:
             raise TypeError(f"top-level array {name} not supported")
     return "\n".join(lines).lstrip("\n") + "\n"
@@ -1038,13 +1038,13 @@ SECTION_DOCS = {
 _CORE = ("case", "fluid", "discretisation", "scheme", "time", "dual_time", "neighbours", "output")
 
 
-def _toml_value(v) -> str:
+def toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
         return json.dumps(v)
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, float):
         return repr(v)
     return str(v)
@@ -1107,7 +1107,7 @@ def defaults_toml() -> str:
                     example = _EXAMPLE.get(f"{name}.{fname}", {})
                     for k, fi in sub.model_fields.items():
                         out.append(f"# {k}: {_field_comment(fi)}")
-                        out.append(f"# {k} = {_toml_value(example[k]) if k in example else '(unset)'}")
+                        out.append(f"# {k} = {toml_value(example[k]) if k in example else '(unset)'}")
                     continue
                 out.append(f"# {fname}: {_field_comment(finfo)}")
                 if finfo.is_required():
@@ -1115,13 +1115,13 @@ def defaults_toml() -> str:
                     if example is None and name == "walls":
                         example = {"start": (0.0, 0.0), "end": (1.0, 0.0),
                                    "point": (0.0, 0.0), "normal": (0.0, 1.0)}.get(fname)
-                    val = _toml_value(example) if example is not None else "..."
+                    val = toml_value(example) if example is not None else "..."
                     out.append(f"# {fname} = {val}")
                 elif finfo.default is None:
                     example = _EXAMPLE.get(name, {}).get(fname)
-                    out.append(f"# {fname} = {_toml_value(example) if example else '(unset)'}")
+                    out.append(f"# {fname} = {toml_value(example) if example else '(unset)'}")
                 else:
-                    out.append(f"{c}{fname} = {_toml_value(finfo.default)}")
+                    out.append(f"{c}{fname} = {toml_value(finfo.default)}")
         out.append("")
     return "\n".join(out).rstrip() + "\n"
 
@@ -1150,7 +1150,7 @@ def docs_table() -> str:
                 elif finfo.default is None:
                     d = "unset"
                 else:
-                    d = "`" + _toml_value(finfo.default) + "`"
+                    d = "`" + toml_value(finfo.default) + "`"
                 if name == "walls" and fname == "shape":
                     d = f"`\"{finfo.default}\"`"
                 rule = allowed(finfo)

@@ -22,7 +22,7 @@ Three loops compute the same rates:
 
 * ``_interact_sph_ale_reference`` in ``tests/reference.py``, a gather over full
   neighbour rows that solves each pair's Riemann problem twice (the test reference);
-* :func:`_interact_sph_ale_pairs` + :func:`_update_sph_ale_rates` (the solver's): each
+* :func:`interact_sph_ale_pairs` + :func:`update_sph_ale_rates` (the solver's): each
   unordered pair of a *half* list is reconstructed and solved **once**; the interface
   state (rho_E, v_E, p_E) is combined with each particle's own kernel gradient, and the
   two contributions are summed into per-block buffers (``neighbours.plan_blocks``: no
@@ -37,7 +37,7 @@ Three loops compute the same rates:
   in 2D (plus a full list and an entry -> pair map), against the 1 kB per particle budget;
   the block buffers cost one row per particle plus short windows, and keep one parallel
   launch per pass;
-* :func:`_interact_sph_ale_batched`, the same pair sums in batches that the compiler
+* :func:`interact_sph_ale_batched`, the same pair sums in batches that the compiler
   vectorises, for the usual numerics (:func:`batched_supported`; 1.55x the scalar loop at
   N = 1e5, benchmarks/README.md), which the solver uses where it applies.
 
@@ -49,7 +49,7 @@ Kernel-gradient correction (docs/method.md, "Corrections"; ``grad_corr``):
     b_i = \sum_j \omega_j \nabla_i W_{ij}
 
 so that :math:`\sum_j \omega_j \widetilde{\nabla W}_{ij} = 0`, for particles with a full
-support only (:func:`_restrict_correction`): at a free surface :math:`b_i` is the truncated
+support only (:func:`restrict_correction`): at a free surface :math:`b_i` is the truncated
 support itself, through which a uniform pressure pushes the surface particle outwards (the
 weak free-surface condition p = 0); corrected away, the jet case loses its free surface
 (measured at dx = B/10: e_cp 9, mass balance 7e-2). The Riemann problem
@@ -68,7 +68,7 @@ import numpy as np
 
 from .._numba import njit, pnjit, prange
 from ..particles.arrays import FLUID, GHOST_WALL, INLET
-from ..physics.eos import _pow_ratio, tait_pc, tait_rho
+from ..physics.eos import pow_ratio, tait_pc, tait_rho
 from ..kernels.ids import KernelId
 from ..kernels.pair import kernel_pair
 from ..neighbours.blocks import block_totals, zero_rows
@@ -151,7 +151,7 @@ def _tait_rho_near(p, rho_guess, rho0, c0, gamma, p0):
         return tait_rho(p, rho0, c0, gamma, p0)
     y = rho_guess * (1.0 / rho0)
     for _ in range(4):
-        pw = _pow_ratio(y, 7.0)
+        pw = pow_ratio(y, 7.0)
         dy = y * (pw - arg) / (4.0 * pw + 3.0 * arg)
         if abs(dy) > 0.05 * y:
             break
@@ -175,7 +175,7 @@ def _add_flux_row(buf, row, dim, o_w, mass, q0, q1, q2, vol):
 
 
 @pnjit
-def _restrict_correction(n_real, shepard, shepard_nb, full_support):
+def restrict_correction(n_real, shepard, shepard_nb, full_support):
     """No kernel-gradient correction (S' = 0 reads as none) for particles without a full support."""
     for i in prange(n_real):
         if shepard[i] < full_support:
@@ -188,7 +188,7 @@ def flux_columns(dim):
 
 
 @pnjit
-def _interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, w, rho, v, v0, kind,
+def interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, w, rho, v, v0, kind,
                             grad_rho, grad_v, b, shepard_nb, ptr, idx, bstart, boff,
                             rho0, c0, gamma, p0, eta, buf):
     """Pair-symmetric SPH-ALE sums into the block buffers (module docstring).
@@ -367,9 +367,9 @@ def _interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, 
 
 
 @pnjit
-def _update_sph_ale_rates(n_real, kind, w, rho, v0, gravity, bstart, boff, bfirst, buf,
+def update_sph_ale_rates(n_real, kind, w, rho, v0, gravity, bstart, boff, bfirst, buf,
                           dw, dm, dmv, dm_in, dx):
-    """Sum the block buffers of :func:`_interact_sph_ale_pairs` into the rates of each particle.
+    """Sum the block buffers of :func:`interact_sph_ale_pairs` into the rates of each particle.
 
     dw = w_i S_w, dm = -2 w_i S_m, dmv = -2 w_i S_q + w_i rho_i g, dm_in = -2 w_i S_in and
     dx = v0 (the position rate); zero rates (dx = v0) for non-fluid particles.
@@ -401,7 +401,7 @@ def _update_sph_ale_rates(n_real, kind, w, rho, v0, gravity, bstart, boff, bfirs
 
 
 
-#: rows of the per-pair scratch of :func:`_interact_sph_ale_batched`: e (3), h_ij, rho_j, the
+#: rows of the per-pair scratch of :func:`interact_sph_ale_batched`: e (3), h_ij, rho_j, the
 #: slope grad rho_j . e, v_j (3), the slopes grad v_j . e (3), v0_j (3), wall flag
 _S_E, _S_H, _S_RHO, _S_SR, _S_V, _S_SV, _S_V0, _S_WALL, _S_ROWS = 0, 3, 4, 5, 6, 9, 12, 15, 16
 #: pairs per batch (a compile-time constant: see the scratch in the loop)
@@ -417,7 +417,7 @@ def _muscl_values(phi_i, phi_j, s_i, s_j):
 
 @njit(inline="always")
 def _batched_pair(kid, low_dissipation, exact, dim, sc, m, rhoi, gi, vi, v0i, gvi, rho0, c0, p0, eta):
-    """One pair term of :func:`_interact_sph_ale_batched` from the scratch column ``m``:
+    """One pair term of :func:`interact_sph_ale_batched` from the scratch column ``m``:
     (mass flux, momentum flux (3), volume term, flag). ``gi``, ``vi``, ``v0i``: tuples of 3,
     ``gvi``: 9 (row-major). ``exact=False``: two Halley steps and a flag when they may not
     suffice; ``exact=True``: :func:`_tait_rho_near` with its fallback (the flagged pairs)."""
@@ -505,16 +505,16 @@ def _batched_pair(kid, low_dissipation, exact, dim, sc, m, rhoi, gi, vi, v0i, gv
 
 
 def batched_supported(kid, rs_id, lim_id, gamma, grad_corr):
-    """Whether :func:`_interact_sph_ale_batched` covers these numerics (else the scalar loop)."""
+    """Whether :func:`interact_sph_ale_batched` covers these numerics (else the scalar loop)."""
     return (not grad_corr and lim_id == _MINMOD and rs_id in (_ACOUSTIC, _LOW_DISSIPATION)
             and gamma == 7.0 and kid in (_WENDLAND_C2, _CUBIC))
 
 
 @pnjit(error_model="numpy")
-def _interact_sph_ale_batched(n_real, kid, low_dissipation, kappa, x, h, w, rho, v, v0, kind,
+def interact_sph_ale_batched(n_real, kid, low_dissipation, kappa, x, h, w, rho, v, v0, kind,
                               grad_rho, grad_v, ptr, idx, bstart, boff,
                               rho0, c0, p0, eta, buf):
-    """:func:`_interact_sph_ale_pairs` for its common numerics, in batches the compiler vectorises.
+    """:func:`interact_sph_ale_pairs` for its common numerics, in batches the compiler vectorises.
 
     Same sums into the same buffers in the same order, for minmod, the acoustic or
     low-dissipation solver, gamma = 7 and no kernel-gradient correction

@@ -13,7 +13,7 @@ from .._numba import njit
 
 
 @njit
-def _pow_ratio(r, e):
+def pow_ratio(r, e):
     # r**e with multiplications for the usual exponents of water (gamma = 7: e = 7 and 3);
     # pow() costs several times a pair's whole flux arithmetic
     if e == 7.0:
@@ -29,13 +29,13 @@ def _pow_ratio(r, e):
 @njit
 def tait_p(rho, rho0, c0, gamma, p0):
     """Pressure p(rho)."""
-    return rho0 * c0 * c0 / gamma * (_pow_ratio(rho / rho0, gamma) - 1.0) + p0
+    return rho0 * c0 * c0 / gamma * (pow_ratio(rho / rho0, gamma) - 1.0) + p0
 
 
 @njit
 def tait_c(rho, rho0, c0, gamma):
     """Sound speed c(rho) = sqrt(dp/drho)."""
-    return c0 * _pow_ratio(rho / rho0, 0.5 * (gamma - 1.0))
+    return c0 * pow_ratio(rho / rho0, 0.5 * (gamma - 1.0))
 
 
 @njit(inline="always")

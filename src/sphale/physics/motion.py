@@ -16,7 +16,7 @@ from ..particles.arrays import FLUID
 
 
 @pnjit
-def _update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max, dv0):
+def update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max, dv0):
     """Add the correction to v0 (fresh from the motion model: v, or 0 when Eulerian); dv0 = it."""
     dim = v0.shape[0]
     for i in prange(n_real):
@@ -39,7 +39,7 @@ def _update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_su
 
 
 @pnjit
-def _add_motion_correction(n_real, v0, dv0):
+def add_motion_correction(n_real, v0, dv0):
     """v0 += dv0: a correction computed earlier (frozen over a dual-time step)."""
     dim = v0.shape[0]
     for i in prange(n_real):

@@ -16,7 +16,7 @@ Two loops compute the same thing:
 
 * ``_interact_gradients`` in ``tests/reference.py``, a gather over full neighbour rows
   (the test reference);
-* :func:`_interact_gradients_pairs` + :func:`_update_gradients`, the pair-symmetric form
+* :func:`interact_gradients_pairs` + :func:`update_gradients`, the pair-symmetric form
   used by the solver: each unordered pair of a *half* list (``neighbours.cell_list``) is
   evaluated once; both particles' sums are accumulated into per-block buffers
   (``neighbours.plan_blocks``: no atomics, no races, a fixed summation order whatever the
@@ -49,7 +49,7 @@ def gradient_columns(dim):
 
 
 @pnjit
-def _interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bstart, boff, buf):
+def interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bstart, boff, buf):
     """Pair-symmetric raw sums into the block buffers (module docstring).
 
     ``ptr, idx``: a half list; ``bstart, boff``: its ``PairBlocks``; ``buf``: (rows, columns).
@@ -222,9 +222,9 @@ def _interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bst
 
 
 @pnjit
-def _update_gradients(n_real, kid, h, w, det_min, bstart, boff, bfirst, buf,
+def update_gradients(n_real, kid, h, w, det_min, bstart, boff, bfirst, buf,
                       grad_rho, grad_v, b, shepard, shepard_nb, det_m):
-    """Sum the block buffers of :func:`_interact_gradients_pairs` and finish each particle:
+    """Sum the block buffers of :func:`interact_gradients_pairs` and finish each particle:
     L = M^-1 (identity where det M <= det_min), grad = L raw, S = S' + w_i W(0)."""
     dim = grad_rho.shape[0]
     nc = buf.shape[1]
