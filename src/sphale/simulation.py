@@ -264,6 +264,7 @@ class Simulation:
         from .io.vtk import wall_clip_box, write_walls
 
         path = self._p(WALLS_FILE)
+        path.parent.mkdir(parents=True, exist_ok=True)  # a resumed folder may have lost snapshots/
         if path.is_file() or write_walls(path, bnd.walls, *wall_clip_box(bnd.walls, state.particles.real("x"),
                                                                           bnd.domain)):
             self.statics = [WALLS_FILE]
