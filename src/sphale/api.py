@@ -101,6 +101,7 @@ class RunData:
     def __init__(self, out_dir: str | Path):
         import json
 
+        from .cases.loading import config_from_toml
         from .io.tables import read_table
         from .io.vtk import read_pvd
         from .measure import GAUGES_FILE, HISTORY_FILE, PROBES_FILE
@@ -110,7 +111,7 @@ class RunData:
         path = self.dir / CONFIG_FILE
         if not path.is_file():
             raise ConfigError(f"not a run folder: {self.dir} (no {CONFIG_FILE})")
-        self.config = Config.from_toml(path.read_text())
+        self.config = config_from_toml(path.read_text())  # a user template's section known
         s = self.dir / SUMMARY_FILE
         self.summary = json.loads(s.read_text()) if s.is_file() else {}
         pvd = self.dir / PVD_FILE
