@@ -65,3 +65,20 @@ def test_free_slip_walls_give_a_plug_flow():
     u = res.fields["v"][0]
     g = cfg.fluid.gravity[0]
     assert np.abs(u - g * 0.1).max() < 1e-6 * g * 0.1
+
+
+def test_poiseuille_resume_is_bit_for_bit(tmp_path):
+    """Stopped half-way and resumed: the no-slip ghosts' viscous velocities come from the stored
+    state (rebuilt with the ghosts), so the run continues bit for bit."""
+    from sphale.io.hdf5 import read_checkpoint
+
+    full, part = tmp_path / "full", tmp_path / "part"
+    cfg = sph.load_case(CASE, {"discretisation.dx": 1e-4, "time.t_end": 0.2, "output.vtk": False})
+    sph.run(cfg, out_dir=full)
+    a = read_checkpoint(full / "checkpoint.h5")
+    sph.run(cfg.with_updates({"time.max_steps": a.step // 2}), out_dir=part)
+    sph.resume(part)
+    b = read_checkpoint(part / "checkpoint.h5")
+    assert (b.step, b.t) == (a.step, a.t) and a.step > 20
+    for k in a.particles:
+        assert np.array_equal(a.particles[k], b.particles[k]), k

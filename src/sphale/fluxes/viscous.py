@@ -15,9 +15,15 @@ for a field with a full, regular support,
 :math:`2\sum_j \omega_j (v_i - v_j)\, x_{ij}\cdot\nabla_i W_{ij}/|x_{ij}|^2 \to \nabla^2 v_i`
 (the kernel gradient points from j to i, :math:`x_{ij}\cdot\nabla_i W_{ij} = r^2 W'(r)/r < 0`:
 for :math:`v = |x|^2/2` the sum is :math:`-\int r W'(r)\, dV = d`, the exact Laplacian;
-``tests/unit/test_viscous.py`` checks a quadratic field on a lattice). 0.01 h^2 keeps the
-denominator away from zero. The (j, i) term is the exact negative of the (i, j) term, so the
-pass conserves momentum to round-off.
+``tests/unit/test_viscous.py`` checks a quadratic field on a lattice: 0.1 % at h = 2 dx).
+The regularisation eta^2 of the denominator is 1e-4 h^2 here, not Morris' 0.01 h^2: it only
+keeps a near-coincident pair finite (a coincident one is skipped), and it scales every pair term
+by r^2/(r^2 + eta^2). With h = 2 dx (sphale's default; Morris had h close to dx) the neighbours
+lie at r = h/2 to 2 h, and 0.01 h^2 lowered the effective viscosity by about 1.3 %: the Poiseuille
+profile came out 1.35 % of u_max too fast at every resolution (N = 20 and 40 across), the Laplacian
+of a quadratic field 1.3 % low; with 1e-4 h^2, 0.84 % and 0.20 % (second order) and 0.1 %.
+The (j, i) term is the exact negative of the (i, j) term, so the pass conserves momentum to
+round-off.
 
 Walls: a wall ghost g of source s carries v_g = A_g v_s (``_update_ghosts``): the mirrored
 velocity, zero shear stress at the wall (free slip). A no-slip wall's ghosts carry
@@ -42,7 +48,7 @@ from ..kernels.pair import kernel_pair
 from ..neighbours.blocks import block_totals, zero_rows
 from ..particles.arrays import FLUID
 
-#: eta^2 / h^2 of the denominator |x_ij|^2 + eta^2 (Morris 1997)
+#: eta^2 / h^2 of the denominator |x_ij|^2 + eta^2 (Morris 1997 take 0.01: module docstring)
 ETA2_OVER_H2 = 1e-4
 
 #: the viscous step limit dt <= VISCOUS_DT_FACTOR h^2 / nu (Morris 1997)
