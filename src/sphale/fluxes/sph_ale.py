@@ -68,14 +68,14 @@ import numpy as np
 
 from .._numba import njit, pnjit, prange
 from ..particles.arrays import FLUID, GHOST_WALL, INLET
-from ..physics.eos import pow_ratio, tait_pc, tait_rho
+from ..physics.eos import halley7_step, tait_arg, tait_pc, tait_rho
 from ..kernels.ids import KernelId
 from ..kernels.pair import kernel_pair
 from ..neighbours.blocks import block_totals, zero_rows
 from ..reconstruction.limiters import LimiterId, limited_slope
 from ..riemann import riemann_solve
-from ..riemann.acoustic import acoustic_star
-from ..riemann.low_dissipation import low_dissipation_star
+from ..riemann.acoustic import acoustic_star, star_state
+from ..riemann.low_dissipation import dissipation_factor, low_dissipation_star
 from ..riemann.ids import RiemannId
 
 _MINMOD = int(LimiterId.MINMOD)
@@ -146,19 +146,43 @@ def _tait_rho_near(p, rho_guess, rho0, c0, gamma, p0):
     """
     if gamma != 7.0:
         return tait_rho(p, rho0, c0, gamma, p0)
-    arg = 1.0 + gamma * (p - p0) * (1.0 / (rho0 * c0 * c0))
+    arg = tait_arg(p, rho0, c0, gamma, p0)
     if arg < 0.5:
         return tait_rho(p, rho0, c0, gamma, p0)
     y = rho_guess * (1.0 / rho0)
     for _ in range(4):
-        pw = pow_ratio(y, 7.0)
-        dy = y * (pw - arg) / (4.0 * pw + 3.0 * arg)
+        dy = halley7_step(y, arg)
         if abs(dy) > 0.05 * y:
             break
         y -= dy
         if abs(dy) < 1e-6 * y:
             return rho0 * y
     return tait_rho(p, rho0, c0, gamma, p0)
+
+
+@njit(inline="always")
+def _interface_motion(dim, v0i0, v0i1, v0i2, v0j0, v0j1, v0j2, n0, n1, n2):
+    """(v0_ij . n, (v0_j - v0_i) . n): the interface moves with the pair midpoint (both loops)."""
+    v0n = 0.5 * (v0i0 + v0j0) * n0
+    dv0g = (v0j0 - v0i0) * n0
+    if dim > 1:
+        v0n += 0.5 * (v0i1 + v0j1) * n1
+        dv0g += (v0j1 - v0i1) * n1
+    if dim > 2:
+        v0n += 0.5 * (v0i2 + v0j2) * n2
+        dv0g += (v0j2 - v0i2) * n2
+    return v0n, dv0g
+
+
+@njit(inline="always")
+def _interface_velocity(u_s, v0n, n0, n1, n2, vl0, vl1, vl2, u_l, vr0, vr1, vr2, u_r):
+    """v_E = u* n + the tangential velocity of the side upwind of the moving interface (a
+    select: both loops)."""
+    up = u_s >= v0n
+    t0 = (vl0 - u_l * n0) if up else (vr0 - u_r * n0)
+    t1 = (vl1 - u_l * n1) if up else (vr1 - u_r * n1)
+    t2 = (vl2 - u_l * n2) if up else (vr2 - u_r * n2)
+    return u_s * n0 + t0, u_s * n1 + t1, u_s * n2 + t2
 
 
 @njit(inline="always")
@@ -279,27 +303,10 @@ def interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, w
                 rs_pair = 0 if kj == GHOST_WALL else rs_id
                 p_s, u_s = _riemann(rs_pair, rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, rho0, c0, gamma, p0, eta)
                 rho_e = _tait_rho_near(p_s, 0.5 * (rho_l + rho_r), rho0, c0, gamma, p0)
-                # interface moves with the pair midpoint
-                v0n = 0.5 * (v0[0, i] + v0[0, j]) * n0
-                dv0g = (v0[0, j] - v0[0, i]) * n0
-                if dim > 1:
-                    v0n += 0.5 * (v0[1, i] + v0[1, j]) * n1
-                    dv0g += (v0[1, j] - v0[1, i]) * n1
-                if dim > 2:
-                    v0n += 0.5 * (v0[2, i] + v0[2, j]) * n2
-                    dv0g += (v0[2, j] - v0[2, i]) * n2
-                # tangential velocity upwinded with respect to the moving interface
-                if u_s >= v0n:
-                    t0 = vl0 - u_l * n0
-                    t1 = vl1 - u_l * n1
-                    t2 = vl2 - u_l * n2
-                else:
-                    t0 = vr0 - u_r * n0
-                    t1 = vr1 - u_r * n1
-                    t2 = vr2 - u_r * n2
-                ve0 = u_s * n0 + t0
-                ve1 = u_s * n1 + t1
-                ve2 = u_s * n2 + t2
+                v0n, dv0g = _interface_motion(dim, v0[0, i], v0[1, i] if dim > 1 else 0.0,
+                                              v0[2, i] if dim > 2 else 0.0, v0[0, j], v0[1, j] if dim > 1 else 0.0,
+                                              v0[2, j] if dim > 2 else 0.0, n0, n1, n2)
+                ve0, ve1, ve2 = _interface_velocity(u_s, v0n, n0, n1, n2, vl0, vl1, vl2, u_l, vr0, vr1, vr2, u_r)
                 wall = kj == GHOST_WALL  # the interface is the wall itself: impermeable
                 if not grad_corr:
                     # i term; the j term is its exact negative (volume: the same)
@@ -442,66 +449,38 @@ def _batched_pair(kid, low_dissipation, exact, dim, sc, m, rhoi, gi, vi, v0i, gv
     if dim > 2:
         vl2, vr2 = _muscl_values(vi[2], sc[_S_V + 2, m], gvi[6] * e0 + gvi[7] * e1 + gvi[8] * e2,
                                  sc[_S_SV + 2, m])
-    # Tait, gamma = 7: tait_pc's operations (q^7 - 1 cancels: a reciprocal instead of the
-    # division changes p by 1e-14 relative, measured against the reference loop)
-    b_tait = rho0 * c0 * c0 / 7.0
-    ql = rho_l / rho0
-    q2 = ql * ql
-    p_l = b_tait * (q2 * q2 * q2 * ql - 1.0) + p0
-    c_l = c0 * (q2 * ql)
-    qr = rho_r / rho0
-    q2 = qr * qr
-    p_r = b_tait * (q2 * q2 * q2 * qr - 1.0) + p0
-    c_r = c0 * (q2 * qr)
+    # Tait, gamma = 7 (the constant folds tait_pc's branch away)
+    p_l, c_l = tait_pc(rho_l, rho0, c0, 7.0, p0)
+    p_r, c_r = tait_pc(rho_r, rho0, c0, 7.0, p0)
     u_l = vl0 * n0 + vl1 * n1 + vl2 * n2
     u_r = vr0 * n0 + vr1 * n1 + vr2 * n2
     # acoustic star state; low dissipation limits its jump term (a wall pair: the full one)
-    z_l = rho_l * c_l
-    z_r = rho_r * c_r
-    inv_z = 1.0 / (z_l + z_r)
-    du = u_l - u_r
     wall = sc[_S_WALL, m] != 0.0
     beta = 1.0
     if low_dissipation:
-        bl = eta * max(du, 0.0) / (0.5 * (c_l + c_r))
-        bl = bl if bl < 1.0 else 1.0
+        bl = dissipation_factor(u_l, u_r, c_l, c_r, eta)
         beta = 1.0 if wall else bl
-    u_s = 0.5 * (u_l + u_r) + 0.5 * (z_l - z_r) * inv_z * du + (p_l - p_r) * inv_z
-    p_s = 0.5 * (p_l + p_r) + 0.5 * (z_r - z_l) * inv_z * (p_l - p_r) + beta * (z_l * z_r * inv_z * du)
+    p_s, u_s = star_state(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, beta)
     # interface density rho(p*): two Halley steps on y^7 = arg from the mean (_tait_rho_near)
     bad = False
     if exact:
         rho_e = _tait_rho_near(p_s, 0.5 * (rho_l + rho_r), rho0, c0, 7.0, p0)
     else:
-        arg = 1.0 + 7.0 * (p_s - p0) * (1.0 / (rho0 * c0 * c0))
+        arg = tait_arg(p_s, rho0, c0, 7.0, p0)
         y = 0.5 * (rho_l + rho_r) * (1.0 / rho0)
-        pw = y * y
-        pw = pw * pw * pw * y
-        dy = y * (pw - arg) / (4.0 * pw + 3.0 * arg)
+        dy = halley7_step(y, arg)
         # the error after two steps is about 256 e0^9 (e0: the guess's): below 1e-17 for a first
         # step under 5e-3; larger steps (strong compressions), or near cavitation: the exact rule
         bad = abs(dy) > 5e-3 * y or arg < 0.5
         y -= dy
-        pw = y * y
-        pw = pw * pw * pw * y
-        y -= y * (pw - arg) / (4.0 * pw + 3.0 * arg)
+        y -= halley7_step(y, arg)
         rho_e = rho0 * y
-    # the interface moves with the pair midpoint; tangential velocity upwinded
-    v0n = 0.5 * (v0i[0] + sc[_S_V0, m]) * n0
-    dv0g = (sc[_S_V0, m] - v0i[0]) * n0
-    if dim > 1:
-        v0n += 0.5 * (v0i[1] + sc[_S_V0 + 1, m]) * n1
-        dv0g += (sc[_S_V0 + 1, m] - v0i[1]) * n1
-    if dim > 2:
-        v0n += 0.5 * (v0i[2] + sc[_S_V0 + 2, m]) * n2
-        dv0g += (sc[_S_V0 + 2, m] - v0i[2]) * n2
-    up = u_s >= v0n
-    t0 = (vl0 - u_l * n0) if up else (vr0 - u_r * n0)
-    t1 = (vl1 - u_l * n1) if up else (vr1 - u_r * n1)
-    t2 = (vl2 - u_l * n2) if up else (vr2 - u_r * n2)
+    v0n, dv0g = _interface_motion(dim, v0i[0], v0i[1], v0i[2], sc[_S_V0, m], sc[_S_V0 + 1, m], sc[_S_V0 + 2, m],
+                                  n0, n1, n2)
+    ve0, ve1, ve2 = _interface_velocity(u_s, v0n, n0, n1, n2, vl0, vl1, vl2, u_l, vr0, vr1, vr2, u_r)
     mflux = 0.0 if wall else rho_e * (u_s - v0n) * gn
-    return (mflux, (u_s * n0 + t0) * mflux + p_s * gn * n0, (u_s * n1 + t1) * mflux + p_s * gn * n1,
-            (u_s * n2 + t2) * mflux + p_s * gn * n2, dv0g * gn, bad)
+    return (mflux, ve0 * mflux + p_s * gn * n0, ve1 * mflux + p_s * gn * n1, ve2 * mflux + p_s * gn * n2,
+            dv0g * gn, bad)
 
 
 def batched_supported(kid, rs_id, lim_id, gamma, grad_corr):

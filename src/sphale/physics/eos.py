@@ -64,6 +64,21 @@ def tait_rho(p, rho0, c0, gamma, p0):
     return rho0 * arg ** (1.0 / gamma)
 
 
+@njit(inline="always")
+def tait_arg(p, rho0, c0, gamma, p0):
+    """a = (rho(p)/rho0)^gamma = 1 + gamma (p - p0)/(rho0 c0^2), the argument of rho(p)."""
+    return 1.0 + gamma * (p - p0) * (1.0 / (rho0 * c0 * c0))
+
+
+@njit(inline="always")
+def halley7_step(y, arg):
+    r"""The step of Halley's iteration on :math:`f(y) = y^7 - a` (rho(p)/rho0 for gamma = 7),
+    :math:`y \leftarrow y - y (y^7 - a)/(4 y^7 + 3 a)`: integer powers and one division;
+    returns the step (subtract it). Cubic: the error after a step is about ``4 e^3``."""
+    pw = pow_ratio(y, 7.0)
+    return y * (pw - arg) / (4.0 * pw + 3.0 * arg)
+
+
 def tait_rho_array(p, rho0, c0, gamma, p0):
     """NumPy version of :func:`tait_rho` for arrays (set-up code, not hot loops)."""
     arg = np.maximum(1.0 + gamma * (np.asarray(p, float) - p0) / (rho0 * c0 * c0), 1e-12)

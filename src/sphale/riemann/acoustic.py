@@ -56,14 +56,23 @@ def acoustic_solve(rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma):
 
 @njit(inline="always")
 def acoustic_star(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r):
-    """:func:`acoustic_solve` from states with their sound speeds (the flux loop has them).
+    """:func:`acoustic_solve` from states with their sound speeds (the flux loop has them)."""
+    return star_state(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, 1.0)
+
+
+@njit(inline="always")
+def star_state(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, beta):
+    """The acoustic star state with its dissipative pressure term scaled by ``beta`` (1: the
+    acoustic solver; the low-dissipation solver's limiter otherwise): the one formula of
+    both solvers and of both flux loops.
 
     One reciprocal of Z_L + Z_R; the mean-plus-jump form keeps the bitwise antisymmetry
-    (a sign flip is exact, Z_L + Z_R is the same sum both ways).
+    (a sign flip is exact, Z_L + Z_R is the same sum both ways); beta = 1.0 multiplies exactly.
     """
     z_l = rho_l * c_l
     z_r = rho_r * c_r
     inv_z = 1.0 / (z_l + z_r)
-    u_star = 0.5 * (u_l + u_r) + 0.5 * (z_l - z_r) * inv_z * (u_l - u_r) + (p_l - p_r) * inv_z
-    p_star = 0.5 * (p_l + p_r) + 0.5 * (z_r - z_l) * inv_z * (p_l - p_r) + z_l * z_r * inv_z * (u_l - u_r)
+    du = u_l - u_r  # > 0: compression
+    u_star = 0.5 * (u_l + u_r) + 0.5 * (z_l - z_r) * inv_z * du + (p_l - p_r) * inv_z
+    p_star = 0.5 * (p_l + p_r) + 0.5 * (z_r - z_l) * inv_z * (p_l - p_r) + beta * (z_l * z_r * inv_z * du)
     return p_star, u_star

@@ -21,6 +21,7 @@ https://doi.org/10.1016/j.jcp.2017.01.027
 """
 from .._numba import njit
 from ..physics.eos import tait_c
+from .acoustic import star_state
 
 
 @njit
@@ -52,13 +53,12 @@ def low_dissipation_solve(rho_l, u_l, p_l, rho_r, u_r, p_r, rho0, c0, gamma, eta
 @njit(inline="always")
 def low_dissipation_star(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, eta):
     """:func:`low_dissipation_solve` from states with their sound speeds (the flux loop has them)."""
-    z_l = rho_l * c_l
-    z_r = rho_r * c_r
-    inv_z = 1.0 / (z_l + z_r)
-    du = u_l - u_r  # > 0: compression
-    beta = eta * max(du, 0.0) / (0.5 * (c_l + c_r))
-    if beta > 1.0:
-        beta = 1.0
-    u_star = 0.5 * (u_l + u_r) + 0.5 * (z_l - z_r) * inv_z * du + (p_l - p_r) * inv_z
-    p_star = 0.5 * (p_l + p_r) + 0.5 * (z_r - z_l) * inv_z * (p_l - p_r) + beta * (z_l * z_r * inv_z * du)
-    return p_star, u_star
+    return star_state(rho_l, u_l, p_l, c_l, rho_r, u_r, p_r, c_r, dissipation_factor(u_l, u_r, c_l, c_r, eta))
+
+
+@njit(inline="always")
+def dissipation_factor(u_l, u_r, c_l, c_r, eta):
+    """beta = min(eta max(u_L - u_R, 0) / c_mean, 1), as a select (no branch: the batched flux
+    loop vectorises through it)."""
+    beta = eta * max(u_l - u_r, 0.0) / (0.5 * (c_l + c_r))
+    return beta if beta < 1.0 else 1.0
