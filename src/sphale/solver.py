@@ -20,7 +20,8 @@ from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .config.schema import ConfigError
 from .fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction,
                              update_sph_ale_rates, batched_supported, flux_columns)
-from .fluxes.viscous import _add_viscous_rates, _interact_viscous_pairs, viscous_columns, viscous_dt
+from .fluxes.viscous import (VISCOUS_DT_FACTOR, _add_viscous_rates, _interact_viscous_pairs, viscous_columns,
+                             viscous_dt)
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import (build_level_neighbours, build_neighbours, cell_order, level_cell_order, level_ranges,
                          max_displacement, plan_blocks, rows_subset)
@@ -432,11 +433,16 @@ class Solver:
     def stable_dt(self, state: State) -> float:
         """dt = K_CFL min_i h_i / c0 (acoustic CFL of the method); with per-level time stepping
         the coarse level's step, min_i 2^level_i h_i (the finer levels sub-cycle it). With a
-        viscosity, also dt <= 0.125 min_i h_i^2 / nu (the viscous limit, fluxes/viscous.py)."""
+        viscosity, also dt <= 0.125 min_i h_i^2 / nu (the viscous limit, fluxes/viscous.py); per
+        level, level l's step dt / 2^l within its own limit: dt <= 0.125 min_i 2^level_i h_i^2 / nu."""
         pa = state.particles
         if self.per_level:
             n = pa.n_real
-            return self.cfl * float((pa.h[:n] * np.exp2(pa.level[:n])).min()) / self.c0
+            scale = np.exp2(pa.level[:n])
+            dt = self.cfl * float((pa.h[:n] * scale).min()) / self.c0
+            if self.nu > 0.0:
+                dt = min(dt, VISCOUS_DT_FACTOR * float((pa.h[:n] ** 2 * scale).min()) / self.nu)
+            return dt
         h_min = float(pa.real("h").min())
         dt = self.cfl * h_min / self.c0
         if self.nu > 0.0:

@@ -112,9 +112,6 @@ def test_keys_refuse_what_the_viscous_term_does_not_support():
     with pytest.raises(sph.ConfigError, match="fluid.viscosity") as e:
         sph.load_case(POIS, {"time.integrator": "dts"})
     assert e.value.key == "fluid.viscosity"
-    with pytest.raises(sph.ConfigError, match="refinement") as e:
-        sph.load_case(POIS, {"refinement": {"zones": [{"shape": "box", "min": [0.0, 0.0], "max": [6e-4, 5e-4]}]}})
-    assert e.value.key == "fluid.viscosity"
     with pytest.raises(sph.ConfigError, match="fluid.viscosity"):
         sph.load_case(POIS, {"fluid.viscosity": -1.0})
     with pytest.raises(sph.ConfigError, match="slip"):

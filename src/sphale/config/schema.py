@@ -70,7 +70,7 @@ class FluidSection(Section):
     gravity: Optional[Vec] = F(None, "m/s^2", "gravity vector, dim components (default zeros)")
     viscosity: float = F(0.0, "m^2/s", "kinematic viscosity nu of the laminar viscous term (Morris et al. "
                          "1997; 0: inviscid, the validated method, no viscous pass); adds the step limit "
-                         "dt <= 0.125 h^2/nu; explicit Runge-Kutta only, no refinement", ge=0)
+                         "dt <= 0.125 h^2/nu; explicit integrators only (not dts)", ge=0)
 
 
 class DiscretisationSection(Section):
@@ -454,17 +454,13 @@ class Config(Section):
         return self
 
     def _check_viscosity(self):
-        """fluid.viscosity > 0 with explicit Runge-Kutta and one resolution only; a no-slip wall
-        only with a viscosity (without one, the wall condition would change nothing)."""
+        """fluid.viscosity > 0 with the explicit integrators only; a no-slip wall only with a
+        viscosity (without one, the wall condition would change nothing)."""
         nu = self.fluid.viscosity
         if nu > 0.0 and self.time.integrator == "dts":
             raise ConfigError(f"bad value for fluid.viscosity = {nu:g} with time.integrator = 'dts': the "
                               "viscous term runs with the explicit integrators only (the dual-time pseudo-step "
                               "has no viscous limit); use 'rk3', 'rk4' or 'euler'", "fluid.viscosity")
-        if nu > 0.0 and self.refinement is not None:
-            raise ConfigError(f"bad value for fluid.viscosity = {nu:g} with [refinement]: the viscous term "
-                              "is not validated across refinement levels; remove one of them",
-                              "fluid.viscosity")
         if nu == 0.0:
             for i, w in enumerate(self.walls):
                 if w.slip == "no_slip":
