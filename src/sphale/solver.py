@@ -20,7 +20,7 @@ from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .config.schema import ConfigError
 from .fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction,
                              update_sph_ale_rates, batched_supported, flux_columns)
-from .fluxes.viscous import (VISCOUS_DT_FACTOR, _add_viscous_rates, _interact_viscous_pairs, viscous_columns,
+from .fluxes.viscous import (VISCOUS_DT_FACTOR, add_viscous_rates, interact_viscous_pairs, viscous_columns,
                              viscous_dt)
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import (build_level_neighbours, build_neighbours, cell_order, level_cell_order, level_ranges,
@@ -177,6 +177,7 @@ class Solver:
         if cfg.refinement is not None:
             self.hapr = Hapr(cfg.refinement, self.dim, self.dx, self.h0, self.skin, self.kid, self.motion_id == 0,
                              (self.rho0, self.c0, self.gamma, self.p0))
+            self.hapr.walls = guarded
         # per-level time stepping: each level its own CFL step, the finer ones sub-cycled
         self.per_level = (self.hapr is not None and self.hapr.top > 0
                           and cfg.refinement.time_stepping == "per_level")
@@ -425,9 +426,9 @@ class Solver:
         no_slip = gv is not None
         if gv is None:
             gv = np.zeros((self.dim, self.dim, 0))
-        _interact_viscous_pairs(pa.n_real, self.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.kind, pa.src, gv,
+        interact_viscous_pairs(pa.n_real, self.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, pa.kind, pa.src, gv,
                                 no_slip, self.pairs.ptr, self.pairs.idx, bl.start, bl.off, buf)
-        _add_viscous_rates(pa.n_real, pa.kind, pa.w, self.nu, bl.start, bl.off, bl.first, buf, dmv)
+        add_viscous_rates(pa.n_real, pa.kind, pa.w, self.nu, bl.start, bl.off, bl.first, buf, dmv)
 
     # ------------------------------------------------------------------ stepping
     def stable_dt(self, state: State) -> float:
@@ -653,6 +654,7 @@ class Solver:
             out["interpolations"] = int(c.get("interpolations", 0.0))
             out["guard_wall_crossings"] = int(c.get("guard_wall_crossings", 0.0))
             out["dormant_wall_crossings"] = int(c.get("dormant_wall_crossings", 0.0))
+            out["daughters_off_walls"] = int(c.get("daughters_off_walls", 0.0))
         if self.dual is not None and state.step:
             out["pseudo_iterations_per_step"] = c.get("pseudo_iterations", 0.0) / state.step
             out["dts_steps_not_converged"] = int(c.get("dts_not_converged", 0.0))

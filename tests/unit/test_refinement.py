@@ -104,7 +104,7 @@ def test_zone_outside_the_flow_is_refused_before_compute():
     assert e.value.key == "refinement.zones.0"
 
 
-def test_jet_refine_below_adds_the_zone_once_and_show_prints_it():
+def test_jet_refine_below_adds_the_zone_once_and_show_prints_it(tmp_path):
     cfg = sph.load_case("jet-plate", {"discretisation.dx": 0.003, "jet.refine_below": 0.051})
     z = cfg.refinement.zones
     assert len(z) == 1 and z[0].shape == "half_space" and z[0].level == 1
@@ -114,11 +114,12 @@ def test_jet_refine_below_adds_the_zone_once_and_show_prints_it():
                                                                           cfg.model_dump()["refinement"]["zones"]]})
     assert len(again.refinement.zones) == 1
     text = sph.show("jet-plate", {"discretisation.dx": 0.003, "jet.refine_below": 0.051})
-    assert "[[refinement.zones]]" in text and 'shape = "half_space"' in text
-    import tomllib
-
-    back = tomllib.loads(text)  # `sphale show` output is a valid case file
-    assert back["refinement"]["zones"][0]["point"] == [0.0, 0.051]
+    # the zone is derived: shown commented out, derived again when the file loads
+    assert "# [[refinement.zones]]" in text and '# shape = "half_space"' in text
+    saved = tmp_path / "shown.toml"
+    saved.write_text(text)  # `sphale show` output is a valid case file
+    back = sph.load_case(str(saved))
+    assert back.refinement.zones == cfg.refinement.zones
 
 
 # ---------------------------------------------------------------------- neighbours per level

@@ -12,7 +12,7 @@ from sphale.boundaries import Boundaries, MirrorWall
 from sphale.boundaries.ghosts import make_ghosts
 from sphale.boundaries.walls import box_walls
 from sphale.cases import get_case_module
-from sphale.fluxes.viscous import _add_viscous_rates, _interact_viscous_pairs, viscous_columns
+from sphale.fluxes.viscous import add_viscous_rates, interact_viscous_pairs, viscous_columns
 from sphale.kernels import KAPPA, KERNEL_NAMES
 from sphale.neighbours import build_neighbours, plan_blocks
 from sphale.particles.arrays import FLUID, GHOST_WALL, ParticleArrays
@@ -30,10 +30,10 @@ def viscous_rate(x, v, w, rho, h, nu, kernel="wendland_c2"):
     bl = plan_blocks(nl)
     buf = np.zeros((bl.n_rows, viscous_columns(dim)))
     kind = np.full(n, FLUID, dtype=np.int8)
-    _interact_viscous_pairs(n, int(KERNEL_NAMES[kernel]), KAPPA, x, hh, w, rho, v, kind, np.zeros(n, np.int64),
+    interact_viscous_pairs(n, int(KERNEL_NAMES[kernel]), KAPPA, x, hh, w, rho, v, kind, np.zeros(n, np.int64),
                             np.zeros((dim, dim, 0)), False, nl.ptr, nl.idx, bl.start, bl.off, buf)
     dmv = np.zeros((dim, n))
-    _add_viscous_rates(n, kind, w, nu, bl.start, bl.off, bl.first, buf, dmv)
+    add_viscous_rates(n, kind, w, nu, bl.start, bl.off, bl.first, buf, dmv)
     return dmv
 
 

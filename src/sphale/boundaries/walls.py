@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._numba import pnjit, prange
-from ..particles.arrays import FLUID
+from ..particles.arrays import DORMANT, FLUID
 
 
 @dataclass(frozen=True)
@@ -104,12 +104,17 @@ def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, leng
     row, at dx_1/2 = d_min, could not approach the wall at all: the fluid reached it through
     mass fluxes only, the row compressed, and the plate's first fine row read 10 % of q too
     much pressure (the jet refined below 1.7 B: cp0 1.02, e_cp 0.018).
+
+    HAPR's dormant mothers (tracers carried by their level's interpolated transport velocity)
+    are held off the walls the same way: one that reached the wall (thousands of
+    ``dormant_wall_crossings`` on a refined jet) came back to life there when it left its zone,
+    and its new daughters, dx/4 around it, lay behind the wall.
     """
     dim = x.shape[0]
     m = point.shape[0]
     for i in prange(n_real):
-        if kind[i] != FLUID:
-            continue
+        if kind[i] != FLUID and kind[i] != DORMANT:
+            continue  # dormant mothers too: they become material again outside their zone
         scale = 1.0 / (1 << level[i])
         lo = d_min * scale
         hi = d_max * scale

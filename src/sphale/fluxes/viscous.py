@@ -36,7 +36,7 @@ eq. 12), which the solver's ``stable_dt`` adds.
 The loop is the pair-symmetric form of the flux pass (``fluxes/sph_ale.py``): each unordered
 pair of the half list once, the two contributions summed into the block buffers
 (``neighbours.plan_blocks``: no atomics, a fixed order whatever the thread count), then per
-particle (:func:`_add_viscous_rates`). Inlet buffer particles act on their fluid neighbours and
+particle (:func:`add_viscous_rates`). Inlet buffer particles act on their fluid neighbours and
 get no viscous rate, as in the flux pass.
 """
 import math
@@ -66,7 +66,7 @@ def viscous_dt(h_min, nu):
 
 
 @pnjit
-def _interact_viscous_pairs(n_real, kid, kappa, x, h, w, rho, v, kind, src, gv, no_slip, ptr, idx, bstart, boff,
+def interact_viscous_pairs(n_real, kid, kappa, x, h, w, rho, v, kind, src, gv, no_slip, ptr, idx, bstart, boff,
                             buf):
     r"""Pair-symmetric sums :math:`S_i = \sum_j \omega_j (\rho_i + \rho_j) F_{ij} (v_i - v_j)` into the
     block buffers, with :math:`F_{ij} = x_{ij}\cdot\nabla_i W_{ij} / (|x_{ij}|^2 + 0.01 h_{ij}^2)`.
@@ -150,8 +150,8 @@ def _interact_viscous_pairs(n_real, kid, kappa, x, h, w, rho, v, kind, src, gv, 
 
 
 @pnjit
-def _add_viscous_rates(n_real, kind, w, nu, bstart, boff, bfirst, buf, dmv):
-    r"""dmv_i += nu w_i S_i for the fluid particles (:func:`_interact_viscous_pairs`' sums)."""
+def add_viscous_rates(n_real, kind, w, nu, bstart, boff, bfirst, buf, dmv):
+    r"""dmv_i += nu w_i S_i for the fluid particles (:func:`interact_viscous_pairs`' sums)."""
     dim = dmv.shape[0]
     nc = buf.shape[1]
     for c in prange(bstart.shape[0] - 1):

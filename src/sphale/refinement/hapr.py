@@ -170,6 +170,7 @@ class Hapr:
         self.interpolations = 0  # target evaluations (the misses' denominator)
         self.hybrids = np.zeros(0, np.int64)
         self.skin_max = skin
+        self.walls = []  # the walls whose side the fluid keeps (set by the solver): daughters stay off them
 
     # ------------------------------------------------------------------ geometry
     def distance(self, level, x):
@@ -294,6 +295,7 @@ class Hapr:
         pattern = np.stack(np.meshgrid(*([np.array([-1.0, 1.0])] * dim), indexing="ij")).reshape(dim, -1)
         nd = pattern.shape[1]
         xd = (pa.x[:, new][:, :, None] + 0.25 * dxm * pattern[:, None, :]).reshape(dim, -1)
+        self._off_walls(xd, l, counters)
         wd = np.repeat(pa.w[new] / nd, nd)
         hd = np.repeat(pa.h[new] * 0.5, nd)
         parent = np.repeat(pa.gid[new], nd)
@@ -302,6 +304,22 @@ class Hapr:
                kind=GUARD, level=l, role=ROLE_GUARD, parent=parent)
         counters["refinements"] = counters.get("refinements", 0.0) + float(new.size)
         return True
+
+    def _off_walls(self, xd, l, counters) -> None:
+        """Daughters closer to a wall than the fine level's wall distance d_min = dx_l/4 (a
+        mother within dx_{l-1}/4 of the wall puts two of them behind it) are moved along the
+        wall normal to d_min: the box zone B/15 -> B/30 had 12 new daughters behind the plate
+        in 15 B/U, put back by the wall safety net and counted as fluid wall crossings."""
+        d_min = 0.25 * self.dx[l]
+        moved = 0
+        for wall in self.walls:
+            d = wall.signed_distance(xd)
+            near = (d < d_min) & (d > -self.dx[l - 1]) & wall.covers(xd, 0.0)
+            if near.any():
+                xd[:, near] += (d_min - d[near]) * wall.normal[:, None]
+                moved += int(near.sum())
+        if moved:
+            counters["daughters_off_walls"] = counters.get("daughters_off_walls", 0.0) + moved
 
     def _stale_daughters(self, pa, l):
         """Guard daughters of level l that a new mother may remove from its cell: those whose
