@@ -85,6 +85,10 @@ def test_taylor_green_3d_defaults_are_3d():
     cfg = sph.load_case("taylor-green-3d")
     assert cfg.case.dim == 3 and cfg.taylor_green.n == 16 and cfg.fluid.gravity == (0.0, 0.0, 0.0)
     assert cfg.time.t_end == pytest.approx(0.2) and cfg.fluid.c0 == pytest.approx(10.0)
+    # the 2D vortex's validated scheme, not the acoustic solver (KE(0.2)/KE0 0.118 -> 0.906 at n = 16)
+    two = sph.load_case("taylor-green")
+    assert (cfg.scheme.riemann, cfg.scheme.corrections, cfg.scheme.alpha) == \
+        (two.scheme.riemann, two.scheme.corrections, two.scheme.alpha) == ("low_dissipation", ("motion",), -1.0)
 
 
 def test_riemann_tube_derives_c0_and_t_end():

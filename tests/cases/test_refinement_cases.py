@@ -177,3 +177,17 @@ def test_a_refined_run_that_loses_mass_says_so(monkeypatch):
     assert abs(s["mass_balance"]) > 1e-9
     assert s["status"] == "completed_with_warnings"
     assert any(x.startswith("mass_balance") for x in s["warnings"])
+
+
+def test_refined_dual_time_converges_and_takes_its_validated_scheme():
+    """HAPR with dual time: the material particles' residual is what converges (the hybrids,
+    blended with the other level after each pseudo-step, keep a residual at the fixed point:
+    counted, they held all of it and no step converged, 350 evaluations per step over these 4
+    steps); no motion correction by default with refinement (with it the box jet blew up)."""
+    over = {**JET_BOX, "time.integrator": "dts", "time.max_steps": 4, "time.t_end": 1.0}
+    cfg = sph.load_case("jet-plate", over)
+    assert cfg.scheme.corrections == () and cfg.time.cfl == 1.0
+    s = sph.run(cfg).summary
+    assert s["n_hybrids"] > 0
+    assert s["dts_steps_not_converged"] == 0 and s["dts_substeps"] == 0
+    assert s["pseudo_iterations_per_step"] < 15  # measured 9.25 (max_iter is 50)

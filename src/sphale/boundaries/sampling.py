@@ -40,6 +40,22 @@ def _interact_probes(probes, x, w, phi, h, cand, lo, hi, kid, grad, use_grad, ou
         out[k] = num / den if den > 0.0 else np.nan
 
 
+def _windows(points, x, h, cand):
+    """The candidates sorted along the points' longest extent, and each point's window
+    [lo, hi) of those within one support radius along that axis (the jet at B/30: 32 of 960
+    candidates per probe)."""
+    cand = np.asarray(cand, dtype=np.int64)
+    ax = int(np.argmax(np.ptp(points, axis=1))) if points.shape[1] > 1 else 0
+    key = x[ax, cand]
+    order = np.argsort(key, kind="stable")
+    cand = np.ascontiguousarray(cand[order])
+    key = key[order]
+    reach = KAPPA * float(h[cand].max()) if cand.size else 0.0
+    lo = np.searchsorted(key, points[ax] - reach, side="left").astype(np.int64)
+    hi = np.searchsorted(key, points[ax] + reach, side="right").astype(np.int64)
+    return cand, lo, hi
+
+
 def shepard_at(probes, x, w, phi, h, cand, kid, grad=None):
     """Shepard-interpolated ``phi`` at ``probes`` (dim, n_probe) from the particles ``cand``.
 
@@ -50,17 +66,7 @@ def shepard_at(probes, x, w, phi, h, cand, kid, grad=None):
     wsum = np.empty(n_probe)
     g = grad if grad is not None else np.zeros((probes.shape[0], 1))
     probes = np.ascontiguousarray(probes, dtype=np.float64)
-    cand = np.asarray(cand, dtype=np.int64)
-    # candidates sorted along the probes' longest extent: each probe scans only those within
-    # one support radius along that axis (the jet at B/30: 32 of 960 candidates per probe)
-    ax = int(np.argmax(np.ptp(probes, axis=1))) if n_probe > 1 else 0
-    key = x[ax, cand]
-    order = np.argsort(key, kind="stable")
-    cand = np.ascontiguousarray(cand[order])
-    key = key[order]
-    reach = KAPPA * float(h[cand].max()) if cand.size else 0.0
-    lo = np.searchsorted(key, probes[ax] - reach, side="left").astype(np.int64)
-    hi = np.searchsorted(key, probes[ax] + reach, side="right").astype(np.int64)
+    cand, lo, hi = _windows(probes, x, h, cand)
     _interact_probes(probes, x, w, phi, h, cand, lo, hi, int(kid), g, grad is not None, out, wsum)
     return out, wsum
 
@@ -110,15 +116,6 @@ def sample_points(points, x, w, h, p, v, cand, kid):
     out_p = np.empty(n_point)
     out_v = np.empty((points.shape[0], n_point))
     wsum = np.empty(n_point)
-    cand = np.asarray(cand, dtype=np.int64)
-    # candidates sorted along the points' longest extent, each point scanning its window
-    ax = int(np.argmax(np.ptp(points, axis=1))) if n_point > 1 else 0
-    key = x[ax, cand]
-    order = np.argsort(key, kind="stable")
-    cand = np.ascontiguousarray(cand[order])
-    key = key[order]
-    reach = KAPPA * float(h[cand].max()) if cand.size else 0.0
-    lo = np.searchsorted(key, points[ax] - reach, side="left").astype(np.int64)
-    hi = np.searchsorted(key, points[ax] + reach, side="right").astype(np.int64)
+    cand, lo, hi = _windows(points, x, h, cand)
     _interact_points(points, x, w, h, p, v, cand, lo, hi, int(kid), out_p, out_v, wsum)
     return out_p, out_v, wsum

@@ -190,7 +190,11 @@ def finish(cfg: Config) -> Config:
     if cfg.time.cfl is None:
         cfg = cfg.with_updates({"time.cfl": DTS_CFL if dts else RK_CFL})
     if cfg.scheme.corrections is None:
-        cfg = cfg.with_updates({"scheme.corrections": ["motion"] if dts else []})
+        # with refinement, none: HAPR was validated without the motion correction, and with it
+        # the box-zone jet (B/10 -> B/20) blew up in the de-refined wall jets, with Runge-Kutta
+        # (5.4 B/U) and dual time (6 B/U) alike (docs/validation.md)
+        motion = dts and cfg.refinement is None
+        cfg = cfg.with_updates({"scheme.corrections": ["motion"] if motion else []})
     if cfg.refinement is not None:
         check_refinement(cfg)
     return cfg

@@ -88,7 +88,7 @@ class SchemeSection(Section):
     motion: Literal["lagrangian", "eulerian"] = F("lagrangian", "", "particle motion (ALE frame)")
     corrections: Optional[tuple[Literal["motion", "gradient"], ...]] = F(
         None, "", "corrections applied: subset of 'motion', 'gradient' (unset: none with Runge-Kutta, "
-                  "['motion'] with dual time, as validated)")
+                  "['motion'] with dual time, none with [refinement], as validated)")
     eta: float = F(3.0, "", "low-dissipation Riemann factor", ge=0)
     alpha: float = F(-0.05, "", "motion-correction coefficient")
 

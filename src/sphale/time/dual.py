@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from .._numba import njit, pnjit, prange
-from ..particles.arrays import FLUID
+from ..particles.arrays import FLUID, HYBRID
 from ..physics.variables import primitives_of
 
 #: largest stable pseudo-step, in units of h / (c0 + |v|), of the explicit pseudo-time update
@@ -157,7 +157,12 @@ class DualTime:
         for name, arr in fields.items():
             wk.y0[name][:, :n] = arr[:, :n]
         fl = pa.kind[:n] == FLUID
-        n_fluid = max(int(fl.sum()), 1)
+        # HAPR's hybrids are iterated with the fluid, then blended with the other level's
+        # interpolation: at the fixed point of that blended iteration their residual is
+        # (1 - chi)(Psi - Psi_interp)/(chi dtau), not zero, and it held all of the residual left
+        # (box jet B/10: every step unconverged). The norm is the material particles' residual.
+        hybrids = np.flatnonzero(fl & (pa.role[:n] == HYBRID))
+        n_fluid = max(int(fl.sum()) - hybrids.size, 1)
         y_nm1 = wk.y_prev
         if have_prev:
             prev_gid = cs["_dts_prev_gid"]
@@ -183,7 +188,10 @@ class DualTime:
                          pa.m[None, :], pa.mv, wk.y0["x"], wk.y0["w"], wk.y0["m"], wk.y0["mv"], y_nm1["x"],
                          y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"], k["mv"], pa.rho, pa.v,
                          pa.v0, pa.p, solver.motion_id, solver.rho0, solver.gamma, solver.p0, wk.res)
-            return math.sqrt(float(wk.res[:n].sum()) / n_fluid)
+            total = float(wk.res[:n].sum())
+            if hybrids.size:
+                total = max(total - float(wk.res[hybrids].sum()), 0.0)
+            return math.sqrt(total / n_fluid)
 
         # the explicit Euler predictor is stable up to about the acoustic CFL only
         predictor = self.predictor and self.fixed is None and dt * solver.c0 <= float(pa.real("h").min()) * 1.000001
@@ -225,7 +233,13 @@ class DualTime:
             # stored in the state so that a resumed run continues bit for bit
             for name in fields:
                 cs["_dts_prev_" + name] = wk.y0[name][:, :n].copy()
-            cs["_dts_prev_gid"] = pa.gid[:n].copy()
+            # only fluid particles carry a history: a HAPR guard or dormant mother of this step
+            # that is fluid at the next (a mother back outside its zone, a daughter become
+            # hybrid) had interpolated fields here, and (4 Psi^n - Psi^{n-1})/3 from them
+            # expanded such a mother to half its density (box jet B/10, blow-up at step 535)
+            prev_gid = pa.gid[:n].copy()
+            prev_gid[pa.kind[:n] != FLUID] = -1
+            cs["_dts_prev_gid"] = prev_gid
             state.counters["dts_prev_dt"] = dt
             state.counters["dts_prev_valid"] = 1.0
         self._used_bdf2 = have_prev
