@@ -263,3 +263,28 @@ def test_plain_apr_has_no_hybrids():
     _, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]},
                                       {"refinement.hybrid_width": 0.0})
     assert solver.hapr.census(state.particles)["n_hybrids"] == 0
+
+
+def test_no_daughter_is_created_behind_a_wall():
+    """A mother within dx/4 of the plate would put two of its daughters behind it (the box
+    zone's 12 fluid wall crossings); they are moved along the normal to the fine level's wall
+    distance dx_1/4, the other daughters stay on the Cartesian pattern."""
+    cfg = sph.load_case("jet-plate", {"discretisation.dx": 0.003, "refinement.zones": [
+        {"shape": "box", "min": [-0.06, -0.01], "max": [0.06, 0.045]}]})
+    from sphale.cases import get_case_module
+    solver = Solver(cfg, get_case_module(cfg.case.template))
+    hapr = solver.hapr
+    assert hapr.walls  # the plate, given by the solver
+    dx0 = 0.003
+    mother = np.array([0.01, 0.1 * dx0])  # 0.1 dx above the plate (y = 0)
+    pattern = np.array([[-1, -1, 1, 1], [-1, 1, -1, 1]], float)
+    xd = mother[:, None] + 0.25 * dx0 * pattern
+    counters = {}
+    hapr._off_walls(xd, 1, counters)
+    d_min = 0.25 * dx0 / 2
+    assert np.allclose(xd[1, [0, 2]], d_min) and np.allclose(xd[1, [1, 3]], mother[1] + 0.25 * dx0)
+    assert np.allclose(xd[0], mother[0] + 0.25 * dx0 * pattern[0]) and counters["daughters_off_walls"] == 2
+    far = mother[:, None] + np.array([[0.0], [0.05]]) + 0.25 * dx0 * pattern
+    before = far.copy()
+    hapr._off_walls(far, 1, counters)
+    assert np.array_equal(far, before) and counters["daughters_off_walls"] == 2
