@@ -188,10 +188,8 @@ class DualTime:
                          pa.m[None, :], pa.mv, wk.y0["x"], wk.y0["w"], wk.y0["m"], wk.y0["mv"], y_nm1["x"],
                          y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"], k["mv"], pa.rho, pa.v,
                          pa.v0, pa.p, solver.motion_id, solver.rho0, solver.gamma, solver.p0, wk.res)
-            total = float(wk.res[:n].sum())
-            if hybrids.size:
-                total = max(total - float(wk.res[hybrids].sum()), 0.0)
-            return math.sqrt(total / n_fluid)
+            wk.res[hybrids] = 0.0  # out of the norm (exact, where a difference of sums would cancel)
+            return math.sqrt(float(wk.res[:n].sum()) / n_fluid)
 
         # the explicit Euler predictor is stable up to about the acoustic CFL only
         predictor = self.predictor and self.fixed is None and dt * solver.c0 <= float(pa.real("h").min()) * 1.000001
