@@ -15,7 +15,7 @@ from ..boundaries.inlet_outlet import InletBox
 from ..config.schema import ConfigError
 from ..particles.arrays import FLUID, INLET, ParticleArrays
 from ..physics.eos import tait_p
-from .lattice import WHOLE_TOL
+from .lattice import WHOLE_TOL, cell_lattice
 
 NAME = "generic"
 DESCRIPTION = "a case built from [[fluid_blocks]], [[walls]], [[inlets]], [[outlets]], [domain], [periodic]"
@@ -125,9 +125,7 @@ def block_particles(cfg, block):
     """Positions, velocities, densities, pressures and the particle volume of one fluid block."""
     fl = cfg.fluid
     n, s = block_spacing(cfg, block)
-    lo = np.asarray(block.min, float)
-    axes = [lo[k] + s[k] * (np.arange(n[k]) + 0.5) for k in range(lo.size)]
-    x = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")])
+    x = cell_lattice(np.asarray(block.min, float), n, s)
     v = np.repeat(np.asarray(block.velocity, float)[:, None], x.shape[1], axis=1)
     g = np.asarray(fl.gravity, float)
     if block.hydrostatic and np.any(g != 0):

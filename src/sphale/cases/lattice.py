@@ -10,7 +10,14 @@ def lattice(lo, hi, dx):
     """Cell-centred Cartesian lattice filling the box [lo, hi]: (dim, n) positions."""
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
-    axes = [lo[k] + dx * (np.arange(max(int(round((hi[k] - lo[k]) / dx)), 1)) + 0.5) for k in range(lo.size)]
+    counts = [max(int(round((hi[k] - lo[k]) / dx)), 1) for k in range(lo.size)]
+    return cell_lattice(lo, counts, [dx] * lo.size)
+
+
+def cell_lattice(lo, counts, spacing):
+    """The cell centres lo_k + s_k (i + 1/2), i < n_k, of a Cartesian lattice with a count and a
+    spacing per axis: (dim, n) positions."""
+    axes = [lo[k] + spacing[k] * (np.arange(counts[k]) + 0.5) for k in range(len(counts))]
     grids = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grids])
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import difflib
 from pathlib import Path
 
-from ..config.load import Loaded, finish, layered, source_lookup
+from ..config.load import Loaded, finish, layered, read_toml, source_lookup
 from ..config.schema import Config, ConfigError, register_section, set_resolver, validate
 from . import BUILTIN, TEMPLATE_SECTIONS, builtin_toml_path, case_names, get_case_module
 
@@ -68,8 +68,6 @@ def load(name_or_path: str | Path | None = None, overrides=None, *, data: dict |
         if builtin_module is not None and not path.exists():
             layer = {}  # a built-in case whose TOML is not written yet: module defaults only
         else:
-            from ..config.load import read_toml
-
             layer = read_toml(path)
         label = f"in {path}"
     else:
@@ -142,10 +140,11 @@ def config_from_toml(text: str) -> Config:
     the run used."""
     import tomllib
 
-    template = tomllib.loads(text).get("case", {}).get("template")
+    data = tomllib.loads(text)  # parsed once: the template first, then the validation
+    template = data.get("case", {}).get("template")
     if isinstance(template, str):
         load_template(template)
-    return Config.from_toml(text)
+    return validate(data)
 
 
 def load_case(name_or_path: str | Path, overrides: dict | list[str] | None = None) -> Config:
