@@ -14,6 +14,7 @@ Override with ``NUMBA_THREADING_LAYER`` (``workqueue``, ``omp``, ``tbb``) and
 ``OMP_WAIT_POLICY``. GNU OpenMP is not fork-safe: a forked child (not fork + exec, as
 subprocess does) must not run parallel loops after the parent has.
 """
+import inspect
 import os
 
 import numba
@@ -37,9 +38,56 @@ def njit(*args, **kwargs):
     return _njit(*args, **kwargs)
 
 
-def pnjit(fn=None, **kwargs):
-    """``njit(parallel=True)``: for ``prange`` gather loops over particles."""
+#: a parallel loop shorter than this runs on the calling thread (:class:`SizedLoop`)
+SERIAL_BELOW = 10_000
+
+
+class SizedLoop:
+    """A short parallel loop runs on one thread: waking the others costs more than it saves.
+
+    Measured on the 2-core Intel VM (OpenMP, passive wait: the default here), dam break of
+    2,211 particles, per call on 1 / 2 threads: ghost update (~500 ghosts) 24 / 94 us,
+    gradient finish 61 / 129 us, stage combination 66 / 136 us: a parallel region costs
+    about 70 us of thread wake-up on this machine, and a small RK3 step has about 28 of them.
+    The loops of ``SERIAL_BELOW`` elements and more keep every thread (at N = 1e5 they
+    scale). Called from Python only (the dispatcher is ``.dispatcher``; results are bitwise
+    the same on any thread count, as for every loop here).
+    """
+
+    def __init__(self, dispatcher, size_arg):
+        self.dispatcher = dispatcher
+        self.size_arg = size_arg
+        self.__name__ = dispatcher.__name__
+        self.__doc__ = dispatcher.__doc__
+        self.__wrapped__ = dispatcher.py_func
+
+    def __call__(self, *args):
+        if args[self.size_arg] < SERIAL_BELOW:
+            threads = numba.get_num_threads()
+            if threads > 1:
+                numba.set_num_threads(1)
+                try:
+                    return self.dispatcher(*args)
+                finally:
+                    numba.set_num_threads(threads)
+        return self.dispatcher(*args)
+
+    def __getattr__(self, name):  # signatures, overloads, py_func, ... of the dispatcher
+        return getattr(self.dispatcher, name)
+
+
+def pnjit(fn=None, size_arg=None, **kwargs):
+    """``njit(parallel=True)``: for ``prange`` gather loops over particles.
+
+    ``size_arg``: the name of the argument that holds the loop's length; the loop then
+    runs on one thread below ``SERIAL_BELOW`` (:class:`SizedLoop`; Python callers only).
+    """
     kwargs.setdefault("parallel", True)
-    if fn is None:
-        return lambda f: njit(**kwargs)(f)
-    return njit(**kwargs)(fn)
+
+    def wrap(f):
+        d = njit(**kwargs)(f)
+        if size_arg is None:
+            return d
+        return SizedLoop(d, list(inspect.signature(f).parameters).index(size_arg))
+
+    return wrap if fn is None else wrap(fn)

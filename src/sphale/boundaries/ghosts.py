@@ -115,7 +115,7 @@ def make_ghosts(pa, bnd, r_g):
     return None if v_mat is None else np.ascontiguousarray(v_mat[:, :, n_first:])
 
 
-@pnjit
+@pnjit(size_arg="n_ghost")
 def update_ghosts(n_real, n_ghost, src, ga, gb, kind, x, v, v0, w, rho, p, h, gravity,
                    rho0, c0, gamma, p0):
     """Copy fields from the sources (positions and velocities transformed)."""
@@ -150,7 +150,7 @@ def update_ghosts(n_real, n_ghost, src, ga, gb, kind, x, v, v0, w, rho, p, h, gr
             p[g] = p[s]
 
 
-@pnjit
+@pnjit(size_arg="n_ghost")
 def update_ghost_gradients(n_real, n_ghost, src, ga, kind, rho, gravity, rho0, c0, gamma, grad_rho, grad_v):
     r"""Ghost gradients: :math:`A\nabla\rho_s`, :math:`A\nabla v_s A^T`.
 

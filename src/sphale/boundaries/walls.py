@@ -88,7 +88,7 @@ def wall_arrays(walls):
     return point, normal, tangent, length
 
 
-@pnjit
+@pnjit(size_arg="n_real")
 def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, length, d_min, d_max):
     r"""ALE transport velocity near walls: no approach closer than ``d_min``.
 

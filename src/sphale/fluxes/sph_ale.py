@@ -198,7 +198,7 @@ def _add_flux_row(buf, row, dim, o_w, mass, q0, q1, q2, vol):
     buf[row, o_w] += vol
 
 
-@pnjit
+@pnjit(size_arg="n_real")
 def restrict_correction(n_real, shepard, shepard_nb, full_support):
     """No kernel-gradient correction (S' = 0 reads as none) for particles without a full support."""
     for i in prange(n_real):
@@ -373,7 +373,7 @@ def interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, w
                 buf[row, o_in] += acc_m_in
 
 
-@pnjit
+@pnjit(size_arg="n_real")
 def update_sph_ale_rates(n_real, kind, w, rho, v0, gravity, bstart, boff, bfirst, buf,
                           dw, dm, dmv, dm_in, dx):
     """Sum the block buffers of :func:`interact_sph_ale_pairs` into the rates of each particle.

@@ -149,7 +149,7 @@ def interact_viscous_pairs(n_real, kid, kappa, x, h, w, rho, v, kind, src, gv, n
                     buf[row, 2] += acc2
 
 
-@pnjit
+@pnjit(size_arg="n_real")
 def add_viscous_rates(n_real, kind, w, nu, bstart, boff, bfirst, buf, dmv):
     r"""dmv_i += nu w_i S_i for the fluid particles (:func:`interact_viscous_pairs`' sums)."""
     dim = dmv.shape[0]

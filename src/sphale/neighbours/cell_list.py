@@ -452,7 +452,7 @@ def count_interactions(nl: NeighbourList, x, h, kappa) -> int:
     return int(counts.sum())
 
 
-@pnjit
+@pnjit(size_arg="n")
 def _max_displacement2(x, x_ref, n, parts):
     """max_i |x_i - x_ref,i|^2 over the first n particles (``parts``: one partial max per chunk)."""
     dim = x.shape[0]

@@ -15,7 +15,7 @@ from ..particles.arrays import FLUID
 
 
 
-@pnjit
+@pnjit(size_arg="n_real")
 def update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max, dv0):
     """Add the correction to v0 (fresh from the motion model: v, or 0 when Eulerian); dv0 = it."""
     dim = v0.shape[0]
@@ -38,7 +38,7 @@ def update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_sup
             v0[a, i] += dv0[a, i]
 
 
-@pnjit
+@pnjit(size_arg="n_real")
 def add_motion_correction(n_real, v0, dv0):
     """v0 += dv0: a correction computed earlier (frozen over a dual-time step)."""
     dim = v0.shape[0]

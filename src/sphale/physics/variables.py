@@ -23,7 +23,7 @@ def primitives_of(i, kind, w, m, mv, rho, v, v0, p, motion_id, rho0, c0, gamma, 
             v0[a, i] = v[a, i]
 
 
-@pnjit
+@pnjit(size_arg="n_real")
 def update_primitives(n_real, kind, w, m, mv, rho, v, v0, p, motion_id, rho0, c0, gamma, p0):
     """Primitives and transport velocity of every real particle (see :func:`primitives_of`)."""
     for i in prange(n_real):

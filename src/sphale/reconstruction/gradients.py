@@ -221,7 +221,7 @@ def interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bsta
                 buf[row, o_m + 5] += m22
 
 
-@pnjit
+@pnjit(size_arg="n_real")
 def update_gradients(n_real, kid, h, w, det_min, bstart, boff, bfirst, buf,
                       grad_rho, grad_v, b, shepard, shepard_nb, det_m):
     """Sum the block buffers of :func:`interact_gradients_pairs` and finish each particle:

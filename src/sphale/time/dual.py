@@ -72,7 +72,7 @@ def _update_field(i, mode, y, y_n, y_nm1, k, dtau, inv_dt_eff, bdf2, scale, acc)
     return acc
 
 
-@pnjit
+@pnjit(size_arg="n")
 def _pseudo_step(n, mode, kind, h, c0, k_pseudo, dt, bdf2, x, w, m, mv, x_n, w_n, m_n, mv_n, x_nm1, w_nm1, m_nm1,
                  mv_nm1, k_x, k_w, k_m, k_mv, rho, v, v0, p, motion_id, rho0, gamma, p0, res):
     """Residual (mode 0), pseudo-time iteration (1) or final update (2) of every real particle.

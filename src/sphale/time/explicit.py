@@ -58,7 +58,7 @@ def _axpy(i, y0, ks, coefs, n_k, dt, out):
         out[c, i] = y0[c, i] + dt * acc
 
 
-@pnjit
+@pnjit(size_arg="n")
 def combine(n, y0_x, y0_w, y0_m, y0_mv, k_x, k_w, k_m, k_mv, coefs, n_k, dt, x, w, m, mv,
              kind, rho, v, v0, p, motion_id, rho0, c0, gamma, p0):
     """Psi_i = Psi0_i + dt sum_{l < n_k} coefs[l] K_l,i for i < n, then the primitives of i.
