@@ -39,7 +39,7 @@ def njit(*args, **kwargs):
 
 
 #: a parallel loop shorter than this runs on the calling thread (:class:`SizedLoop`)
-SERIAL_BELOW = 10_000
+SERIAL_BELOW = int(os.environ.get("SPHALE_SERIAL_BELOW", "10000"))
 
 
 class SizedLoop:
@@ -63,17 +63,38 @@ class SizedLoop:
 
     def __call__(self, *args):
         if args[self.size_arg] < SERIAL_BELOW:
-            threads = numba.get_num_threads()
+            get, put = _thread_mask()
+            threads = get()
             if threads > 1:
-                numba.set_num_threads(1)
+                put(1)
                 try:
                     return self.dispatcher(*args)
                 finally:
-                    numba.set_num_threads(threads)
+                    put(threads)
         return self.dispatcher(*args)
 
     def __getattr__(self, name):  # signatures, overloads, py_func, ... of the dispatcher
         return getattr(self.dispatcher, name)
+
+
+_MASK = None
+
+
+def _thread_mask():
+    """(get, set) of Numba's thread mask of the calling thread: the unchecked functions behind
+    ``numba.get_num_threads`` / ``set_num_threads`` once the pool runs (3.6 -> 0.5 us a
+    call, ~25 calls a step), the public ones before that or if Numba renames them."""
+    global _MASK
+    if _MASK is not None:
+        return _MASK
+    from numba.np.ufunc import parallel
+
+    get = getattr(parallel, "_get_num_threads", None)
+    put = getattr(parallel, "_set_num_threads", None)
+    if not (getattr(parallel, "_is_initialized", False) and callable(get) and callable(put)):
+        return numba.get_num_threads, numba.set_num_threads
+    _MASK = (get, put)
+    return _MASK
 
 
 def pnjit(fn=None, size_arg=None, **kwargs):

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .boundaries import Boundaries
-from .boundaries.ghosts import PeriodicTooShort, update_ghost_gradients, update_ghosts, make_ghosts
+from .boundaries.ghosts import PeriodicTooShort, make_ghosts, update_ghost_gradients, update_ghost_v0, update_ghosts
 from .boundaries.walls import limit_wall_approach, wall_arrays
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .config.schema import ConfigError
@@ -339,8 +339,8 @@ class Solver:
 
         A per-step close-pair sub-list (tried, removed) cost more to
         build than the distance test that the pair loops apply to the skin pairs (RK3).
+        The ghosts follow their sources in :meth:`rates`, the first thing it does.
         """
-        self.sync_ghosts(pa)
         self.pairs = self.nl
 
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
@@ -394,8 +394,8 @@ class Solver:
         if self.wall_guard:
             limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self.wall_geo, 0.25 * self.dx,
                                 0.5 * self.dx)
-        if self.motion_corr or self.wall_guard:
-            self.sync_ghosts(pa)
+        if self.motion_corr or self.wall_guard:  # the ghosts' v0 from their sources' new v0
+            update_ghost_v0(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.v0)
         if self.grad_corr:
             restrict_correction(pa.n_real, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
         k = wk.k

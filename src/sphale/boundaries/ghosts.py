@@ -179,3 +179,17 @@ def update_ghost_gradients(n_real, n_ghost, src, ga, kind, rho, gravity, rho0, c
                     for d in range(dim):
                         acc += ga[a, c, g] * grad_v[c, d, s] * ga[b, d, g]
                 grad_v[a, b, g] = acc
+
+
+@pnjit(size_arg="n_ghost")
+def update_ghost_v0(n_real, n_ghost, src, ga, v0):
+    """Ghost transport velocities only, :math:`v_{0,g} = A_g v_{0,s}` (after the motion
+    correction or the wall limiter changed the sources' v0; the other fields are current)."""
+    dim = v0.shape[0]
+    for g in prange(n_real, n_real + n_ghost):
+        s = src[g]
+        for a in range(dim):
+            acc = 0.0
+            for b in range(dim):
+                acc += ga[a, b, g] * v0[b, s]
+            v0[a, g] = acc

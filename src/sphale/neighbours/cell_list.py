@@ -135,10 +135,21 @@ def _search(x, h, order, n_query, ccoord, start, ncell, rows, kappa, skin, count
 
 @pnjit
 def sort_rows(ptr, idx):
-    # neighbours in increasing index: a canonical order, independent of the cell layout
+    """Each row in increasing index: a canonical order, independent of the cell layout.
+
+    Insertion sort: the rows come out of the search in runs of the cell order, mostly
+    increasing already (dam break of 2,211 particles, 75,114 entries: 372 us against 640 us
+    for ``row.sort()``, one thread).
+    """
     for i in prange(ptr.shape[0] - 1):
-        row = idx[ptr[i] : ptr[i + 1]]
-        row.sort()
+        a = ptr[i]
+        for k in range(a + 1, ptr[i + 1]):
+            j = idx[k]
+            m = k - 1
+            while m >= a and idx[m] > j:
+                idx[m + 1] = idx[m]
+                m -= 1
+            idx[m + 1] = j
 
 
 def row_offsets(dim):

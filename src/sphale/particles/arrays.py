@@ -86,7 +86,7 @@ class ParticleArrays:
         return (cap,) if nc == 0 else (self.dim, cap) if nc == 1 else (self.dim, self.dim, cap)
 
     def __getattr__(self, name):
-        # only called for missing attributes: expose fields as pa.x, pa.rho, ...
+        # only called for missing attributes: fields added to ``data`` beyond FIELDS
         data = self.__dict__.get("data")
         if data is not None and name in data:
             return data[name]
@@ -187,3 +187,14 @@ class ParticleArrays:
         pa.next_gid = next_gid
         pa.data["v0"][:, :n_real] = pa.data["v"][:, :n_real]
         return pa
+
+
+def _field_property(name):
+    return property(lambda self: self.data[name], doc=f"the ``{name}`` field (``data[{name!r}]``)")
+
+
+# pa.x, pa.rho, ...: one property per field (the step reads ~200 of them; __getattr__,
+# the fallback, costs 4 times as much a read)
+for _name in FIELDS:
+    setattr(ParticleArrays, _name, _field_property(_name))
+del _name
