@@ -7,6 +7,8 @@ subprocess (``python -m sphale.bench --worker SPEC``) so that its peak memory is
   2 threads (``numba.set_num_threads`` inside the worker, thread counts interleaved round by
   round so that a change of machine load hits both): one residual evaluation
   (``Solver.rates``: ghosts, gradients, fluxes) and one full RK3 step, median of the rounds;
+* ``dam-break/rk3``: the dam break at dx = 0.03 (2,211 particles, the size users start with),
+  N-RK3 steps in rounds on each thread count, interleaved: how a small step scales;
 * ``jet-plate`` (N-RK3) to ``t_end = 30 B/U`` at ``dx = B/30`` (``--jet-n``), 2 threads, then the
   same jet refined (HAPR, level 1 below 1.7 B: ``jet-plate-hapr``):
   time to solution.
@@ -21,7 +23,8 @@ pairs (i, j) inside the kernel support summed per evaluation (``count_interactio
 residual sums each such pair term once, an RK3 step three times). Extra keys: the median
 ``cpu_seconds`` (process CPU time, all threads), ``ns_per_interaction`` (wall, times the
 thread count: the cost on one core), ``bytes_per_particle`` (peak RSS growth over the
-worker's warm start, divided by N), the load average and the threading layer.
+worker's warm start, divided by N), the load average, the threading layer, the CPU model
+(``cpu_model``) and the CPU LLVM tunes for (``llvm_cpu``).
 
 ``--quick`` (about a minute): 2D at N = 1e4 and 1e5, 3D at N = 1.5e4, the jet at dx = B/8
 to 3 B/U. ``--smoke`` (seconds, for the tests): 2D at N = 2500, 3D at N = 1000, 1 round,
@@ -94,6 +97,26 @@ def _layer() -> str:
         return str(numba.threading_layer())
     except ValueError:
         return str(numba.config.THREADING_LAYER)
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; ``platform.processor()`` elsewhere)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
+def _llvm_cpu() -> str:
+    """The CPU LLVM compiles for (its tuning: e.g. 256-bit vectors on Intel's AVX-512 parts)."""
+    import llvmlite.binding as ll
+
+    return str(ll.get_host_cpu_name())
 
 
 def _solver_for(case, n_side, extra=None):
@@ -208,8 +231,57 @@ def _worker_tg(spec: dict) -> list[dict]:
             "wall_seconds_all": walls, "load_average": [load0, load1], "threading_layer": _layer(),
             "riemann": solver.cfg.scheme.riemann, "corrections": list(solver.cfg.scheme.corrections),
             "n_blocks": solver.blocks.n_blocks, "machine_speedup": probe[t],
+            "cpu_model": cpu_model(), "llvm_cpu": _llvm_cpu(),
         })
     return out
+
+
+def _worker_small(spec: dict) -> list[dict]:
+    """A small case as users start with: the dam break at dx = 0.03 (2,211 particles and
+    ~500 mirror ghosts), N-RK3 steps in rounds of ``steps`` on each thread count, interleaved.
+
+    At this size the per-step costs that do not scale (the launch of each parallel region,
+    the per-particle passes that run on one thread, Python between the loops) weigh as much as
+    the pair loops: this is the record of how a small step scales.
+    """
+    import numba
+
+    import sphale.api as sph
+    from sphale.cases import get_case_module
+    from sphale.solver import Solver
+
+    threads = [t for t in spec["threads"] if t <= numba.config.NUMBA_NUM_THREADS]
+    load0 = _load()
+    cfg = sph.load_case("dam-break", {"discretisation.dx": 0.03, "time.t_end": 1e3, "output.vtk": False})
+    solver = Solver(cfg, get_case_module(cfg.case.template))
+    state = solver.initial_state()
+    solver.rebuild(state)
+    solver.update_primitives(state.particles)
+    dt = solver.stable_dt(state)
+    for t in threads:  # compiled loops from the cache, the threads started
+        numba.set_num_threads(t)
+        for _ in range(5):
+            solver.step(state, dt)
+    times = {t: ([], []) for t in threads}
+    for _ in range(spec["rounds"]):
+        for t in threads:
+            numba.set_num_threads(t)
+            w0, c0 = time.perf_counter(), time.process_time()
+            for _ in range(spec["steps"]):
+                solver.step(state, dt)
+            times[t][0].append((time.perf_counter() - w0) / spec["steps"])
+            times[t][1].append((time.process_time() - c0) / spec["steps"])
+    probe = machine_speedup(threads)
+    n = state.particles.n_real
+    return [{
+        "case": "dam-break/rk3", "dim": 2, "integrator": "rk3", "n_particles": n, "threads": t,
+        "steps": spec["rounds"] * spec["steps"], "wall_seconds": _median(walls),
+        "particle_steps_per_s": n / _median(walls), "pair_interactions_per_s": float("nan"),
+        "peak_rss_mb": _rss_mb(), "cpu_seconds": _median(cpus), "wall_seconds_all": walls,
+        "n_ghosts_last": state.particles.n_ghost, "load_average": [load0, _load()], "threading_layer": _layer(),
+        "n_blocks": solver.blocks.n_blocks, "machine_speedup": probe[t], "cpu_model": cpu_model(),
+        "llvm_cpu": _llvm_cpu(),
+    } for t, (walls, cpus) in times.items()]
 
 
 def _worker_jet(spec: dict) -> list[dict]:
@@ -326,21 +398,25 @@ def main(args) -> int:
     """Run the suite; print the table, write ``--json`` and the plot. Returns the exit code."""
     threads = sorted({int(t) for t in str(args.threads).split(",") if t.strip()})
     if args.smoke:
-        sizes, rounds, jet = SMOKE_TG, 1, (6.0, 3.0, 5)
+        sizes, rounds, jet, small = SMOKE_TG, 1, (6.0, 3.0, 5), (1, 3)
     elif args.quick:
-        sizes, rounds, jet = QUICK_TG, 3, (8.0, 3.0, None)
+        sizes, rounds, jet, small = QUICK_TG, 3, (8.0, 3.0, None), (5, 40)
     else:
-        sizes, rounds, jet = FULL_TG, 5, (30.0, 30.0, None)
+        sizes, rounds, jet, small = FULL_TG, 5, (30.0, 30.0, None), (9, 100)
     b_over_dx = args.jet_n or jet[0]
     t_end = args.jet_t_end or jet[1]
     records = []
     t0 = time.monotonic()
-    print(f"sphale bench: load average {_load():.2f}, {os.cpu_count()} CPUs, threads {threads}", file=sys.stderr)
+    print(f"sphale bench: {cpu_model()}, load average {_load():.2f}, {os.cpu_count()} CPUs, threads {threads}",
+          file=sys.stderr)
     for case, dim, n_side in sizes:
         k = args.rounds or (rounds if n_side ** dim < 5e5 and dim == 2 else min(rounds, 3))
         spec = {"kind": "tg", "case": case, "dim": dim, "n_side": n_side, "threads": threads, "rounds": k}
         print(f"  {case} N = {n_side ** dim:.3g} ...", file=sys.stderr, flush=True)
         records += _run_worker(spec)
+    if small:
+        print(f"  dam-break dx = 0.03 ({small[0]} x {small[1]} steps) ...", file=sys.stderr, flush=True)
+        records += _run_worker({"kind": "small", "threads": threads, "rounds": small[0], "steps": small[1]})
     if not args.no_jet:
         print(f"  jet-plate dx = B/{b_over_dx:g} to {t_end:g} B/U ...", file=sys.stderr, flush=True)
         records += _run_worker({"kind": "jet", "b_over_dx": b_over_dx, "t_end_b_over_u": t_end,
@@ -368,7 +444,7 @@ def main(args) -> int:
 
 def _worker_main(spec_json: str) -> None:
     spec = json.loads(spec_json)
-    fn = _worker_tg if spec["kind"] == "tg" else _worker_jet
+    fn = {"tg": _worker_tg, "small": _worker_small, "jet": _worker_jet}[spec["kind"]]
     print(json.dumps(fn(spec), default=float))
 
 

@@ -23,14 +23,16 @@ def test_bench_smoke_writes_records_and_plot(tmp_path):
     assert (tmp_path / "bench_cost_vs_n.png").stat().st_size > 1000
     cases = {r["case"] for r in records}
     assert {"taylor-green/residual", "taylor-green/rk3", "taylor-green-3d/residual", "taylor-green-3d/rk3",
-            "jet-plate/time-to-solution", "jet-plate-hapr/time-to-solution"} <= cases
+            "jet-plate/time-to-solution", "jet-plate-hapr/time-to-solution", "dam-break/rk3"} <= cases
     hapr = next(r for r in records if r["case"] == "jet-plate-hapr/time-to-solution")
     assert len(hapr["n_particles_by_level"]) == 2 and hapr["n_guards"] > 0
     for r in records:
         assert set(KEYS) <= set(r), r
         assert r["wall_seconds"] > 0 and r["n_particles"] > 0 and r["steps"] >= 1
-        if r["case"].startswith("taylor-green"):
+        if r["case"].startswith(("taylor-green", "dam-break")):
             assert r["threads"] in (1, 2)
-            for k in ("particle_steps_per_s", "pair_interactions_per_s", "peak_rss_mb"):
+            assert r["cpu_model"] and r["llvm_cpu"]  # the CPU the figures belong to
+            for k in ("particle_steps_per_s", "peak_rss_mb") + (("pair_interactions_per_s",)
+                                                                if r["case"].startswith("taylor-green") else ()):
                 assert math.isfinite(r[k]) and r[k] > 0, (k, r)
     assert "speed-up" in proc.stdout
