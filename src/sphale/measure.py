@@ -25,6 +25,10 @@ point. No such point: 0 (dry); the end point itself above 1/2: the segment's len
 counted, and the run warns). A solid wall at ``start`` does not matter (S = 1/2 there, above it
 inside the fluid): the rule looks for the last crossing, not the first.
 
+**forces.csv** (a case with named wall groups, ``[[walls]] name``): ``t``, then ``NAME_fx``,
+``NAME_fy``, ``NAME_torque`` per group: the force (N per m of span) and the torque about the
+group's ``torque_point`` (N m per m) that the fluid exerts on it (:mod:`sphale.loads`).
+
 The rows are kept in memory and appended to the files at each checkpoint (and at the end of
 the run, or at a blow-up); a checkpoint stores how many rows each file had, and a resumed run cuts the files back to those
 rows before it continues, so the files have neither duplicated nor missing rows and are byte
@@ -41,12 +45,14 @@ from ._numba import njit
 from .boundaries.sampling import sample_points
 from .io.tables import append_rows, format_row, start_table, truncate_rows
 from .kernels import KERNEL_NAMES
+from .loads import force_columns, wall_groups, wall_loads
 from .refinement.hapr import material_mask
 
 HISTORY_FILE = "history.csv"
 PROBES_FILE = "probes.csv"
 GAUGES_FILE = "gauges.csv"
-FILES = (HISTORY_FILE, PROBES_FILE, GAUGES_FILE)
+FORCES_FILE = "forces.csv"
+FILES = (HISTORY_FILE, PROBES_FILE, GAUGES_FILE, FORCES_FILE)
 HISTORY_COLUMNS = ["t", "kinetic_energy", "max_speed", "n_particles", "mass"]
 
 #: Shepard sum above which a gauge point counts as inside the fluid (1/2 on a flat surface)
@@ -131,6 +137,11 @@ class Measurements:
             self.columns[PROBES_FILE] = ["t"] + [f"{n}_{c}" for n in self.probe_names for c in ("p",) + comps]
         if self.gauge_names:
             self.columns[GAUGES_FILE] = ["t"] + [f"{n}_level" for n in self.gauge_names]
+        bnd = getattr(solver, "bnd", None)
+        self.wall_groups = wall_groups(bnd) if bnd is not None and dim == 2 else []
+        self._solver = solver
+        if self.wall_groups:
+            self.columns[FORCES_FILE] = ["t"] + force_columns(self.wall_groups)
         self.pending = {f: [] for f in self.columns}
         # stored in checkpoints (state()/load())
         self.written = {f: 0 for f in self.columns}
@@ -174,6 +185,9 @@ class Measurements:
                     self.gauge_dry[k] += int(flag == 1)
                     self.gauge_full[k] += int(flag == 2)
                 self.pending[GAUGES_FILE].append(format_row(row))
+        if self.wall_groups:
+            loads = wall_loads(state, self._solver, self.wall_groups)
+            self.pending[FORCES_FILE].append(format_row([t] + [float(v) for v in loads.ravel()]))
         self.samples += 1
         self.last_t = t
         if self.every is not None:

@@ -16,6 +16,8 @@ import numpy as np
 from .boundaries import Boundaries
 from .boundaries.ghosts import PeriodicTooShort, make_ghosts, update_ghost_gradients, update_ghost_v0, update_ghosts
 from .boundaries.walls import limit_wall_approach, wall_arrays
+from .boundaries.curved import (add_ghost_transport_velocity, add_ghost_velocity, curved_ghost_gradients,
+                                limit_curved_approach, refresh_local_mirrors)
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .config.schema import ConfigError
 from .fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction,
@@ -168,6 +170,22 @@ class Solver:
         guarded = [wl for wl in self.bnd.walls if wl.enforce]
         self.wall_guard = bool(guarded) and self.motion_id == 0
         self.wall_geo = wall_arrays(guarded)
+        # curved 2D wall groups (local mirrors, boundaries/curved.py), possibly moving: their
+        # ghosts' maps are recomputed at the start of each step from the body's pose at state.t
+        self.curved = list(getattr(self.bnd, "curved", ()))
+        self.curved_guard = bool([cw for cw in self.curved if cw.enforce]) and self.motion_id == 0
+        self.moving_walls = any(cw.moving for cw in self.curved)
+        self.wall_t = 0.0  # the time of the walls' pose (the current step's start)
+        self.wall_t_build = 0.0  # the walls' time at the last neighbour build (the ghost x_ref)
+        self.ghost_info = {}  # make_ghosts' per-ghost wall index and curved-ghost maps
+        self.ghost_gu = None  # wall-velocity offsets of the ghosts (moving curved walls)
+        self.step_clock = None  # (t, dt) of the step in progress: the moving walls' stage times
+        if self.moving_walls and self.dual is not None:
+            raise ConfigError("bad value for time.integrator = 'dts' with a moving wall: moving walls run with the "
+                              "explicit integrators only (rk3, rk4, euler)", "time.integrator")
+        if self.curved and cfg.refinement is not None:
+            raise ConfigError("bad value for refinement: curved walls (shape 'arc' or 'polyline') do not "
+                              "support refinement yet; remove [refinement] or use segment walls", "refinement")
         self.dx = float(cfg.discretisation.dx)
         self.h0 = float(cfg.discretisation.h_over_dx) * self.dx
         self.skin = float(cfg.neighbours.skin) * KAPPA * self.h0
@@ -227,6 +245,8 @@ class Solver:
     def prepare(self, state: State) -> None:
         """After loading a checkpoint: ghosts and neighbour list from the stored ``x_ref``."""
         self.update_primitives(state.particles)
+        self.wall_t = float(state.t)
+        self.wall_t_build = float(state.counters.get("wall_t_build", 0.0))
         self._build(state.particles)
         self.guards_stale = False  # a step ends with its guards and hybrids refreshed
 
@@ -237,6 +257,9 @@ class Solver:
         if self.bnd.periodic is not None:
             self.bnd.periodic.wrap(pa.x[:, :n])
         pa.x_ref[:, :n] = pa.x[:, :n]
+        self.wall_t_build = self.wall_t = float(state.t)
+        if self.curved:
+            state.counters["wall_t_build"] = self.wall_t_build
         if self.hapr is None:
             pa.permute(cell_order(pa.x_ref, pa.h, n, KAPPA, self.skin))
         else:
@@ -258,10 +281,14 @@ class Solver:
                 r_lv[l] = KAPPA * float(pa.h[a:b].max()) + self.hapr.skin[l]
             r_g = r_lv[pa.level[:n]]
         try:
-            gv = make_ghosts(pa, self.bnd, r_g)
+            gv = make_ghosts(pa, self.bnd, r_g, t=self.wall_t_build, info=self.ghost_info)
         except PeriodicTooShort as e:
             raise ConfigError(str(e), "periodic") from None
         self.ghost_gv = gv
+        if self.curved:
+            self.ghost_gu = np.zeros((self.dim, pa.n_real + pa.n_ghost))
+            self.ghost_gu[:, pa.n_real:] = self.ghost_info["gu"]
+            self.ghost_frame = np.zeros((5, pa.n_real + pa.n_ghost))  # refresh_curved fills it
         self.sync_ghosts(pa)
         # half Verlet list: each real-real pair once (j > i), every real-ghost pair; the
         # pair-symmetric loops skip the skin pairs with a distance test
@@ -307,6 +334,8 @@ class Solver:
             changed |= apply_inlets(pa, self.bnd.inlets, c, self.dx, self.h0, rho_in, self.p0, moved, state.t)
         if self.bnd.walls:
             changed |= enforce_walls(pa, self.bnd.walls, c) > 0
+        for cw in self.curved:
+            changed |= cw.put_back(pa, state.t, c) > 0
         if (self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None) and (changed or rebuild_due):
             changed |= apply_outlets(pa, self.bnd, c)
         if self.hapr is not None and (changed or rebuild_due):
@@ -344,11 +373,33 @@ class Solver:
         self.pairs = self.nl
 
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
-        """A particle moved more than half its level's skin since the last build."""
+        """A particle moved more than half its level's skin since the last build (with moving
+        walls: its displacement plus twice the walls' since the build, which its mirrors add)."""
         if self.hapr is None:
-            return max_displacement(pa.x, pa.x_ref, pa.n_real) > 0.5 * self.skin
+            drift = 2.0 * self._wall_drift() if self.moving_walls else 0.0
+            return max_displacement(pa.x, pa.x_ref, pa.n_real) + drift > 0.5 * self.skin
         return any(max_displacement(pa.x[:, a:b], pa.x_ref[:, a:b], b - a) > 0.5 * self.hapr.skin[l]
                    for l, a, d, b in self.ranges)
+
+    def _wall_drift(self) -> float:
+        """The largest displacement of a moving wall between its pose at the last build and now."""
+        out = 0.0
+        for cw in self.curved:
+            if cw.moving:
+                a, b = cw.pose(self.wall_t_build), cw.pose(self.wall_t)
+                dth = abs(math.atan2(b[1] * a[0] - b[0] * a[1], b[0] * a[0] + b[1] * a[1]))
+                out = max(out, float(np.hypot(b[4] - a[4], b[5] - a[5])) + dth * cw.extent())
+        return out
+
+    def refresh_curved(self, pa: ParticleArrays) -> None:
+        """The curved walls' mirrors (A, b and the wall-velocity offsets of their ghosts) from the
+        sources' current positions and the bodies' pose at ``wall_t`` (boundaries/curved.py); the
+        ghosts' fields follow at the next :meth:`sync_ghosts` (the first thing :meth:`rates` does)."""
+        for j, g0, g1, a0, b0 in self.ghost_info.get("curved", ()):
+            if g1 > g0:
+                cw = self.curved[j]
+                refresh_local_mirrors(g0, g1, pa.src, pa.x, a0, b0, cw.ptype, cw.prm, cw.sign, cw.closed,
+                                      cw.pose(self.wall_t), pa.ga, pa.gb, self.ghost_gu, self.ghost_frame)
 
     # ------------------------------------------------------------------ residual
     def update_primitives(self, pa):
@@ -360,6 +411,8 @@ class Solver:
         """Ghost fields from their sources (after any change of the real particles' fields)."""
         update_ghosts(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.gb, pa.kind, pa.x, pa.v, pa.v0, pa.w, pa.rho,
                        pa.p, pa.h, self.ghost_gravity, self.rho0, self.c0, self.gamma, self.p0)
+        if self.moving_walls:
+            add_ghost_velocity(pa.n_real, pa.n_real + pa.n_ghost, self.ghost_gu, pa.v, pa.v0)
 
     def gradients(self, pa):
         """Renormalised gradients, b and the Shepard sums (pair-symmetric, then per particle)."""
@@ -372,6 +425,10 @@ class Solver:
                           wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.shepard_nb, wk.det_m)
         update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, self.ghost_gravity, self.rho0,
                                 self.c0, self.gamma, wk.grad_rho, wk.grad_v)
+        if self.curved:  # curved-wall ghosts: the curvilinear mirror of the velocity gradient
+            for j, g0, g1, a0, b0 in self.ghost_info.get("curved", ()):
+                if g1 > g0:
+                    curved_ghost_gradients(g0, g1, pa.src, pa.v, self.ghost_frame, wk.grad_v)
 
     def rates(self, pa, s: int) -> None:
         """Stage ``s`` rates dPsi/dt = -H(Psi) into ``work.k[...][s]``.
@@ -382,6 +439,11 @@ class Solver:
         """
         wk = self.work
         self.refresh_guards(pa)
+        if self.moving_walls and self.step_clock is not None:
+            # the moving bodies at the stage time, their mirrors from the stage positions
+            t0, dt = self.step_clock
+            self.wall_t = t0 + float(self.tableau.c[s]) * dt
+            self.refresh_curved(pa)
         self.sync_ghosts(pa)
         self.gradients(pa)
         if self.motion_corr:
@@ -394,8 +456,15 @@ class Solver:
         if self.wall_guard:
             limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self.wall_geo, 0.25 * self.dx,
                                 0.5 * self.dx)
-        if self.motion_corr or self.wall_guard:  # the ghosts' v0 from their sources' new v0
+        if self.curved_guard:
+            for cw in self.curved:
+                if cw.enforce:
+                    limit_curved_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, cw.ptype, cw.prm, cw.sign,
+                                          cw.closed, cw.pose(self.wall_t), 0.25 * self.dx, 0.5 * self.dx)
+        if self.motion_corr or self.wall_guard or self.curved_guard:  # the ghosts' v0 from their sources' new v0
             update_ghost_v0(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.v0)
+            if self.moving_walls:
+                add_ghost_transport_velocity(pa.n_real, pa.n_real + pa.n_ghost, self.ghost_gu, pa.v0)
         if self.grad_corr:
             restrict_correction(pa.n_real, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
         k = wk.k
@@ -469,10 +538,14 @@ class Solver:
         if self.needs_rebuild(pa):
             n = pa.n_real
             pa.x_ref[:, :n] = pa.x[:, :n]
+            self.wall_t_build = self.wall_t
             self._build(pa)
+            if self.curved:
+                self.refresh_curved(pa)
 
     def step(self, state: State, dt: float) -> StepStatus:
         """One physical step: explicit Runge-Kutta, or dual time when ``time.integrator = "dts"``."""
+        self.step_clock = (float(state.t), float(dt))
         if self.dual is not None:
             status = self.step_dual(state, dt)
         elif self.per_level:
@@ -583,9 +656,12 @@ class Solver:
     def _begin_step(self, state: State) -> None:
         """Inlets, wall safety net, outlets and (de-)refinement, then a rebuild when one is due
         or the particle set changed."""
+        self.wall_t = float(state.t)
         due = self.needs_rebuild(state.particles)
         if self.open_boundaries(state, due) or due:
             self.rebuild(state)
+        if self.curved:
+            self.refresh_curved(state.particles)
 
     def _end_step(self, state: State, dt: float) -> None:
         """HAPR's once-a-step work (the dormant mothers shifted, then every guard, hybrid and
@@ -593,6 +669,8 @@ class Solver:
         and the case's sampling."""
         pa = state.particles
         self.guards_stale = True
+        if self.curved:
+            state.counters["wall_t_build"] = self.wall_t_build  # dual time may rebuild inside a step
         self.regularise_dormant(pa, dt)
         self.refresh_guards(pa, end_of_step=True)
         state.t += dt
@@ -665,7 +743,7 @@ class Solver:
         open_system = bool(self.bnd.inlets or self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain)
         if not open_system:
             out["mass_drift"] = cons["mass_drift"]
-            if not self.bnd.walls and not self.gravity.any():
+            if not self.bnd.walls and not self.curved and not self.gravity.any():
                 out["momentum_drift"] = cons["momentum_drift"]
         elif self.hapr is not None:
             out["material_mass"] = cons["mass"]

@@ -32,7 +32,7 @@ class PeriodicTooShort(ValueError):
     """A periodic box shorter than the ghost band: one image per side would truncate supports."""
 
 
-def make_ghosts(pa, bnd, r_g):
+def make_ghosts(pa, bnd, r_g, t=0.0, info=None):
     """(Re)build the ghost block ``[n_real, n_real + n_ghost)`` of ``pa``.
 
     Selection uses ``x_ref``; the ghost ``x_ref`` is the image of the source ``x_ref``.
@@ -41,6 +41,14 @@ def make_ghosts(pa, bnd, r_g):
 
     Returns the viscous velocity matrices B_g of the ghosts, ``(dim, dim, n_ghost)``, when a
     wall is no-slip (module docstring), else None (the viscous term then reads ``v``).
+
+    Curved wall groups (``bnd.curved``, :mod:`.curved`) come last: one local mirror per real
+    particle or periodic image within the band (not of other walls' mirrors), the body at its
+    pose at time ``t``. ``info`` (a dict), if given, receives ``wall`` (per ghost: the index of
+    the wall that made its last reflection, ``len(bnd.walls) + j`` for curved group j, -1 for a
+    periodic image), ``curved`` (per curved group: (j, first ghost, end, A_0, b_0), the maps of
+    the mirrored entries, for :func:`.curved.refresh_local_mirrors`) and ``gu`` (the ghosts'
+    wall-velocity offsets, zero but for moving curved walls).
     """
     dim = pa.dim
     n = pa.n_real
@@ -54,11 +62,13 @@ def make_ghosts(pa, bnd, r_g):
     is_wall = np.zeros(n, dtype=bool)
     no_slip = any(getattr(wl, "no_slip", False) for wl in bnd.walls)
     v_mat = a_mat.copy() if no_slip else None
+    wall_of = np.full(n, -1, dtype=np.int64)
     n_first = n
     n = pa.n_real
 
-    def append(sel, a_new, b_new, pos_new, wall, v_new=None):
-        nonlocal src, pos, a_mat, b_vec, is_wall, v_mat
+    def append(sel, a_new, b_new, pos_new, wall, v_new=None, which=None):
+        nonlocal src, pos, a_mat, b_vec, is_wall, v_mat, wall_of
+        wall_of = np.concatenate([wall_of, wall_of[sel] if which is None else np.full(sel.size, which)])
         if v_mat is not None:
             v_mat = np.concatenate([v_mat, a_new if v_new is None else v_new], axis=2)
         src = np.concatenate([src, src[sel]])
@@ -85,7 +95,7 @@ def make_ghosts(pa, bnd, r_g):
                 append(sel, a_mat[:, :, sel], b_vec[:, sel] + shift_vec, pos[:, sel] + shift_vec, is_wall[sel],
                        None if v_mat is None else v_mat[:, :, sel])
 
-    for wall in bnd.walls:
+    for wall_k, wall in enumerate(bnd.walls):
         d = wall.signed_distance(pos)
         r_e = rad[src]
         sel = np.flatnonzero((d >= 0.0) & (d < r_e) & wall.covers(pos, r_e))
@@ -98,7 +108,26 @@ def make_ghosts(pa, bnd, r_g):
         v_new = None
         if v_mat is not None:
             v_new = -v_mat[:, :, sel] if wall.no_slip else np.einsum("ab,bcn->acn", refl, v_mat[:, :, sel])
-        append(sel, a_new, b_new, pos_new, np.ones(sel.size, dtype=bool), v_new)
+        append(sel, a_new, b_new, pos_new, np.ones(sel.size, dtype=bool), v_new, which=wall_k)
+
+    curved = []
+    for j, cw in enumerate(getattr(bnd, "curved", ())):
+        cand = np.flatnonzero(~is_wall)  # reals and periodic images
+        r = cw.nearest(pos[:, cand], t)
+        r_e = rad[src[cand]]
+        keep = (r[4] >= 0.0) & (r[4] < r_e) & (r[6] <= r_e)
+        sel = cand[keep]
+        nrm, q = r[2:4, keep], r[0:2, keep]
+        refl = np.eye(dim)[:, :, None] - 2.0 * nrm[:, None, :] * nrm[None, :, :]
+        off = 2.0 * (q * nrm).sum(axis=0) * nrm
+        a_new = np.einsum("abn,bcn->acn", refl, a_mat[:, :, sel])
+        b_new = np.einsum("abn,bn->an", refl, b_vec[:, sel]) + off
+        pos_new = np.einsum("abn,bn->an", refl, pos[:, sel]) + off
+        v_new = None if v_mat is None else np.einsum("abn,bcn->acn", refl, v_mat[:, :, sel])
+        first = src.size
+        curved.append((j, first, a_mat[:, :, sel].copy(), b_vec[:, sel].copy(),
+                       2.0 * (r[7:9, keep] * nrm).sum(axis=0) * nrm))
+        append(sel, a_new, b_new, pos_new, np.ones(sel.size, dtype=bool), v_new, which=len(bnd.walls) + j)
 
     n_ghost = src.size - n_first
     pa.n_ghost = 0
@@ -112,6 +141,15 @@ def make_ghosts(pa, bnd, r_g):
     pa.kind[g] = np.where(is_wall[n_first:], GHOST_WALL, GHOST_PERIODIC)
     pa.gid[g] = pa.gid[pa.src[g]]
     pa.level[g] = pa.level[pa.src[g]]
+    if info is not None:
+        info["wall"] = wall_of[n_first:].copy()
+        gu = np.zeros((dim, n_ghost))
+        info["curved"] = []
+        for j, first, a0, b0, u in curved:
+            g0 = n + first - n_first
+            gu[:, first - n_first: first - n_first + u.shape[1]] = u
+            info["curved"].append((j, g0, g0 + u.shape[1], np.ascontiguousarray(a0), np.ascontiguousarray(b0)))
+        info["gu"] = gu
     return None if v_mat is None else np.ascontiguousarray(v_mat[:, :, n_first:])
 
 

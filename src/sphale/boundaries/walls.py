@@ -30,6 +30,10 @@ class MirrorWall:
     enforce: bool = True
     #: viscous term: ghosts carry -v (no-slip wall at rest) instead of the mirrored velocity
     no_slip: bool = False
+    #: the wall group's name ([[walls]] ``name``): its load goes to forces.csv
+    name: str | None = None
+    #: the point its group's torque is taken about (unset: the origin)
+    torque_point: np.ndarray | None = None
 
     def signed_distance(self, x):
         return np.einsum("k,kn->n", self.normal, x - self.point[:, None])
@@ -41,7 +45,7 @@ class MirrorWall:
         return (t >= -r) & (t <= self.length + r)
 
 
-def segment_wall(start, end, fluid_side=None, no_slip=False) -> list[MirrorWall]:
+def segment_wall(start, end, fluid_side=None, no_slip=False, name=None) -> list[MirrorWall]:
     """A 2D wall segment. Fluid on both sides unless ``fluid_side`` (a point) picks one."""
     start = np.asarray(start, float)
     end = np.asarray(end, float)
@@ -54,11 +58,11 @@ def segment_wall(start, end, fluid_side=None, no_slip=False) -> list[MirrorWall]
     if fluid_side is not None:
         if np.dot(np.asarray(fluid_side, float) - start, n) < 0:
             n = -n
-        return [MirrorWall(start, n, t, length, no_slip=no_slip)]
-    return [MirrorWall(start, n, t, length, False, no_slip), MirrorWall(start, -n, t, length, False, no_slip)]
+        return [MirrorWall(start, n, t, length, no_slip=no_slip, name=name)]
+    return [MirrorWall(start, n, t, length, False, no_slip, name), MirrorWall(start, -n, t, length, False, no_slip, name)]
 
 
-def box_walls(lo, hi, no_slip=False) -> list[MirrorWall]:
+def box_walls(lo, hi, no_slip=False, name=None) -> list[MirrorWall]:
     """The faces of a closed box tank, fluid inside."""
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
@@ -66,8 +70,8 @@ def box_walls(lo, hi, no_slip=False) -> list[MirrorWall]:
     for k in range(lo.size):
         e = np.zeros(lo.size)
         e[k] = 1.0
-        walls.append(MirrorWall(lo.copy(), e, no_slip=no_slip))
-        walls.append(MirrorWall(hi.copy(), -e, no_slip=no_slip))
+        walls.append(MirrorWall(lo.copy(), e, no_slip=no_slip, name=name))
+        walls.append(MirrorWall(hi.copy(), -e, no_slip=no_slip, name=name))
     return walls
 
 

@@ -23,6 +23,8 @@ _ALL_BUILTIN = {
     "jet-plate": "jet_plate",
     "hydrostatic": "hydrostatic",
     "dam-break": "dam_break",
+    "curved-tank": "curved_tank",
+    "jet-vane": "jet_vane",
 }
 
 # the config section each built-in template reads (filled with defaults when absent)
@@ -34,7 +36,12 @@ TEMPLATE_SECTIONS = {
     "jet_plate": "jet",
     "hydrostatic": "hydrostatic",
     "dam_break": "dam_break",
+    "curved_tank": "curved_tank",
+    "jet_vane": "vane",
 }
+
+# the other templates' sections a built-in template reads too (its module's EXTRA_SECTIONS)
+EXTRA_TEMPLATE_SECTIONS = {"jet_vane": ("jet",)}
 
 BUILTIN = {name: mod for name, mod in _ALL_BUILTIN.items() if (_HERE / f"{mod}.py").exists()}
 

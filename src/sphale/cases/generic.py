@@ -1,16 +1,20 @@
 """The generic template: a case built only from the generic sections of the case file.
 
 ``[[fluid_blocks]]`` boxes of fluid (optionally hydrostatic under gravity),
-``[[walls]]`` (segment, box tank, plane; free-slip, or no-slip in the viscous term), ``[[inlets]]``, ``[[outlets]]``,
+``[[walls]]`` (segment, box tank, plane: mirror walls, free-slip, or no-slip in the viscous term; arc,
+polyline: 2D local-mirror walls, free-slip, fixed or moving), ``[[inlets]]``, ``[[outlets]]``,
 ``[domain]`` and ``[periodic]``. ``fluid.c0``, ``discretisation.dx`` and
 ``time.t_end`` must be given.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..boundaries import Boundaries, MirrorWall, PeriodicBox
 from ..boundaries.walls import box_walls, segment_wall
+from ..boundaries.curved import WallMotion, arc_wall, polyline_wall
 from ..boundaries.inlet_outlet import InletBox
 from ..config.schema import ConfigError
 from ..particles.arrays import FLUID, INLET, ParticleArrays
@@ -159,17 +163,49 @@ def make_particles(cfg):
     return pa
 
 
+def wall_motion(w):
+    """The WallMotion of an arc or polyline [[walls]] entry (None when it does not move)."""
+    vel = np.zeros(2) if w.velocity is None else np.asarray(w.velocity, float)
+    if not vel.any() and w.omega == 0.0:
+        return None
+    if w.center_of_rotation is not None:
+        c = np.asarray(w.center_of_rotation, float)
+    else:
+        c = np.asarray(w.center if w.shape == "arc" else w.points[0], float)
+    return WallMotion(vel, float(w.omega), c, float(w.ramp_time))
+
+
+def curved_wall(w):
+    """The CurvedWall of an arc or polyline [[walls]] entry."""
+    motion = wall_motion(w)
+    if w.shape == "arc":
+        return arc_wall(w.center, w.radius, w.start_angle, w.end_angle, w.side, w.name, motion)
+    return polyline_wall(w.points, w.side, w.name, motion)
+
+
+def _plain_walls(w):
+    """The MirrorWalls of a segment, box or plane [[walls]] entry."""
+    no_slip = w.slip == "no_slip"
+    if w.shape == "segment":
+        return segment_wall(w.start, w.end, no_slip=no_slip, name=w.name)
+    if w.shape == "box":
+        return box_walls(w.min, w.max, no_slip=no_slip, name=w.name)
+    nrm = np.asarray(w.normal, float)
+    return [MirrorWall(np.asarray(w.point, float), nrm / np.linalg.norm(nrm), no_slip=no_slip, name=w.name)]
+
+
 def boundaries(cfg):
     walls = []
+    curved = []
     for w in cfg.walls:
-        no_slip = w.slip == "no_slip"
-        if w.shape == "segment":
-            walls += segment_wall(w.start, w.end, no_slip=no_slip)
-        elif w.shape == "box":
-            walls += box_walls(w.min, w.max, no_slip=no_slip)
+        tp = None if w.torque_point is None else np.asarray(w.torque_point, float)
+        if w.shape in ("arc", "polyline"):
+            curved.append(dataclasses.replace(curved_wall(w), torque_point=tp))
+            continue
+        if tp is not None:
+            walls += [dataclasses.replace(wl, torque_point=tp) for wl in _plain_walls(w)]
         else:
-            nrm = np.asarray(w.normal, float)
-            walls.append(MirrorWall(np.asarray(w.point, float), nrm / np.linalg.norm(nrm), no_slip=no_slip))
+            walls += _plain_walls(w)
     periodic = None
     if cfg.periodic is not None:
         periodic = PeriodicBox(np.asarray(cfg.periodic.min, float), np.asarray(cfg.periodic.max, float),
@@ -178,7 +214,8 @@ def boundaries(cfg):
     if cfg.domain is not None:
         domain = (np.asarray(cfg.domain.min, float), np.asarray(cfg.domain.max, float))
     outlets = [(np.asarray(o.min, float), np.asarray(o.max, float)) for o in cfg.outlets]
-    return Boundaries(periodic=periodic, walls=walls, inlets=inlet_boxes(cfg), outlets=outlets, domain=domain)
+    return Boundaries(periodic=periodic, walls=walls, curved=curved, inlets=inlet_boxes(cfg), outlets=outlets,
+                      domain=domain)
 
 
 def summary(state, solver):

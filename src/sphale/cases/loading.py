@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ..config.load import Loaded, finish, layered, read_toml, source_lookup
 from ..config.schema import Config, ConfigError, register_section, set_resolver, validate
-from . import BUILTIN, TEMPLATE_SECTIONS, builtin_toml_path, case_names, get_case_module
+from . import BUILTIN, EXTRA_TEMPLATE_SECTIONS, TEMPLATE_SECTIONS, builtin_toml_path, case_names, get_case_module
 
 #: sections read by templates outside the package: section -> template (load_template)
 _USER_SECTIONS: dict[str, str] = {}
@@ -96,6 +96,9 @@ def section_readers() -> dict[str, list[str]]:
     out: dict[str, list[str]] = {}
     for t, sec in TEMPLATE_SECTIONS.items():
         out.setdefault(sec, []).append(t)
+    for t, secs in EXTRA_TEMPLATE_SECTIONS.items():
+        for sec in secs:
+            out.setdefault(sec, []).append(t)
     for sec, t in _USER_SECTIONS.items():
         out.setdefault(sec, []).append(t)
     return out
@@ -107,14 +110,17 @@ def resolve_config(cfg: Config, source_of=None) -> Config:
     The result remembers ``cfg`` (:meth:`Config.with_updates` derives again from there)."""
     module = load_template(cfg.case.template)
     section = template_section(module)
+    # a template may read other templates' sections too (jet-vane: [vane] and [jet])
+    extra = tuple(getattr(module, "EXTRA_SECTIONS", ()))
     for other, readers in sorted(section_readers().items()):
-        if other != section and getattr(cfg, other, None) is not None:
+        if other != section and other not in extra and getattr(cfg, other, None) is not None:
             raise ConfigError(f"section [{other}] is read by the template {' / '.join(sorted(readers))} only; this "
                               f"case's template is '{cfg.case.template}', which would ignore it: remove it (or "
                               "set case.template)", other)
     base = cfg
-    if section is not None and getattr(cfg, section, None) is None:
-        cfg = cfg.with_updates({section: {}})  # the template's section, all defaults
+    for sec in (section,) + extra:
+        if sec is not None and getattr(cfg, sec, None) is None:
+            cfg = cfg.with_updates({sec: {}})  # the template's section, all defaults
     fn = getattr(module, "resolve", None)
     if fn is not None:
         out = fn(cfg)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import typing
 from typing import Annotated, Any, Iterator, Literal, Optional, Union
 
@@ -170,6 +171,10 @@ class SegmentWall(Section):
     slip: Literal["free", "no_slip"] = F("free", "", "wall condition of the viscous term: 'free' (free-slip "
                                          "mirror) or 'no_slip' (ghosts carry -v in the viscous term: a wall "
                                          "at rest; needs fluid.viscosity > 0)")
+    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
+                                    "rotation centre of a moving wall, else the origin)")
 
 
 class BoxWall(Section):
@@ -179,6 +184,10 @@ class BoxWall(Section):
     slip: Literal["free", "no_slip"] = F("free", "", "wall condition of the viscous term: 'free' (free-slip "
                                          "mirror) or 'no_slip' (ghosts carry -v in the viscous term: a wall "
                                          "at rest; needs fluid.viscosity > 0)")
+    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
+                                    "rotation centre of a moving wall, else the origin)")
 
 
 class PlaneWall(Section):
@@ -188,10 +197,57 @@ class PlaneWall(Section):
     slip: Literal["free", "no_slip"] = F("free", "", "wall condition of the viscous term: 'free' (free-slip "
                                          "mirror) or 'no_slip' (ghosts carry -v in the viscous term: a wall "
                                          "at rest; needs fluid.viscosity > 0)")
+    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
+                                    "rotation centre of a moving wall, else the origin)")
 
 
-Wall = Annotated[Union[SegmentWall, BoxWall, PlaneWall], Field(discriminator="shape")]
-WALL_SHAPES = {"segment": SegmentWall, "box": BoxWall, "plane": PlaneWall}
+MOTION_DOC = ("rigid motion of the body: the geometry is given at t = 0, its rotation centre "
+              "translates at 'velocity' and the body turns about it at 'omega', both ramped over 'ramp_time'")
+
+
+class ArcWall(Section):
+    shape: Literal["arc"] = F("arc", "", "2D circular arc, local-mirror free-slip wall, fluid on one side")
+    center: Vec = F(..., "m", "arc centre (2D)")
+    radius: float = F(..., "m", "arc radius", gt=0)
+    start_angle: float = F(..., "deg", "angle of the arc's start from the x axis")
+    end_angle: float = F(..., "deg", "angle of the arc's end (counter-clockwise from start when larger; at "
+                         "most 360 degrees from it)")
+    side: Literal["inside", "outside"] = F("inside", "", "fluid on the concave side (inside the circle) or "
+                                           "the convex one")
+    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
+                                    "rotation centre of a moving wall, else the origin)")
+    velocity: Optional[Vec] = F(None, "m/s", "translation velocity (unset: at rest); " + MOTION_DOC)
+    omega: float = F(0.0, "rad/s", "angular velocity about 'center_of_rotation' (counter-clockwise > 0)")
+    center_of_rotation: Optional[Vec] = F(None, "m", "rotation centre at t = 0 (unset: the arc's centre)")
+    ramp_time: float = F(0.0, "s", "velocity and omega ramped smoothly from 0 over this time (0: "
+                         "impulsive)", ge=0)
+
+
+class PolylineWall(Section):
+    shape: Literal["polyline"] = F("polyline", "", "2D chain of segments, local-mirror free-slip wall, "
+                                   "fluid on one side (closed when the last point repeats the first)")
+    points: tuple[Vec, ...] = F(..., "m", "the vertices in order, at least two, 2D")
+    side: Literal["left", "right"] = F("left", "", "fluid on the left or right of the direction of travel "
+                                       "(from the first point to the last)")
+    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
+                                    "rotation centre of a moving wall, else the origin)")
+    velocity: Optional[Vec] = F(None, "m/s", "translation velocity (unset: at rest); " + MOTION_DOC)
+    omega: float = F(0.0, "rad/s", "angular velocity about 'center_of_rotation' (counter-clockwise > 0)")
+    center_of_rotation: Optional[Vec] = F(None, "m", "rotation centre at t = 0 (unset: the first point)")
+    ramp_time: float = F(0.0, "s", "velocity and omega ramped smoothly from 0 over this time (0: "
+                         "impulsive)", ge=0)
+
+
+Wall = Annotated[Union[SegmentWall, BoxWall, PlaneWall, ArcWall, PolylineWall], Field(discriminator="shape")]
+WALL_SHAPES = {"segment": SegmentWall, "box": BoxWall, "plane": PlaneWall, "arc": ArcWall,
+               "polyline": PolylineWall}
+CURVED_SHAPES = ("arc", "polyline")
 
 
 class Inlet(Section):
@@ -329,6 +385,24 @@ class HydrostaticSection(Section):
     width: float = F(1.0, "m", "tank width", gt=0)
 
 
+class CurvedTankSection(Section):
+    radius: float = F(0.5, "m", "radius R of the circular bottom (a half circle, centre R above its lowest "
+                      "point); the water fills it to the centre height: depth R", gt=0)
+
+
+class VaneSection(Section):
+    angle: float = F(165.0, "deg", "turning angle theta of the circular-arc vane (the jet leaves it at theta "
+                     "from its incoming direction)", gt=0, le=175)
+    radius: Optional[float] = F(None, "m", "vane radius (unset: 4 jet.width; the wall pressure of the turning "
+                                "jet is about rho U^2 B / R)", gt=0)
+    speed: float = F(0.0, "m/s", "vane speed V, receding along the jet axis (0: fixed; below jet.speed)", ge=0)
+    nozzle_height: Optional[float] = F(None, "m", "jet inlet above the vane's entry point at t = 0 (unset: "
+                                       "lead_in + 2 jet.width)", gt=0)
+    lead_in: Optional[float] = F(None, "m", "straight part of the vane along the jet above the arc, tangent to "
+                                 "it (unset: 1 jet.width; 0: the bare arc, whose leading edge the jet's "
+                                 "upstream pressure spills over)", ge=0)
+
+
 class DamBreakSection(Section):
     column_width: float = F(1.0, "m", "water column width a (the Martin & Moyce front is compared "
                             "for height / width = 2 only)", gt=0)
@@ -352,7 +426,7 @@ class Config(Section):
     neighbours: NeighboursSection = NeighboursSection()
     output: OutputSection = OutputSection()
     fluid_blocks: tuple[FluidBlock, ...] = F((), "", "[[fluid_blocks]]: boxes filled with fluid")
-    walls: tuple[Wall, ...] = F((), "", "[[walls]]: segment | box | plane")
+    walls: tuple[Wall, ...] = F((), "", "[[walls]]: segment | box | plane | arc | polyline")
     inlets: tuple[Inlet, ...] = F((), "", "[[inlets]]: boxes with imposed inflow")
     outlets: tuple[Outlet, ...] = F((), "", "[[outlets]]: boxes removing particles")
     domain: Optional[DomainSection] = F(None, "", "[domain]: particles leaving it are removed")
@@ -368,6 +442,8 @@ class Config(Section):
     riemann_problem: Optional[RiemannProblemSection] = None
     hydrostatic: Optional[HydrostaticSection] = None
     dam_break: Optional[DamBreakSection] = None
+    curved_tank: Optional[CurvedTankSection] = None
+    vane: Optional[VaneSection] = None
 
     # -- defaults that depend on dim --------------------------------------
     @model_validator(mode="before")
@@ -426,12 +502,21 @@ class Config(Section):
                     raise ConfigError(f"bad value for {key}: start and end coincide", f"{key}.end")
             elif isinstance(w, BoxWall):
                 box(key, w.min, w.max)
+            elif isinstance(w, (ArcWall, PolylineWall)):
+                self._check_curved(key, w, vec)
             else:
                 vec(f"{key}.point", w.point)
                 vec(f"{key}.normal", w.normal)
                 if not any(w.normal):
                     raise ConfigError(f"bad value for {key}.normal: must be non-zero",
                                       f"{key}.normal")
+        for i, w in enumerate(self.walls):
+            if w.name is not None:
+                if not re.match(MEASURE_NAME, w.name):
+                    raise ConfigError(f"bad value for walls.{i}.name = {w.name!r}: letters, digits and '_' only, "
+                                      "not starting with a digit (a CSV column prefix)", f"walls.{i}.name")
+            if w.torque_point is not None:
+                vec(f"walls.{i}.torque_point", w.torque_point)
         for i, inlet in enumerate(self.inlets):
             box(f"inlets.{i}", inlet.min, inlet.max)
             vec(f"inlets.{i}.velocity", inlet.velocity)
@@ -453,6 +538,40 @@ class Config(Section):
         self._check_viscosity()
         return self
 
+    def _check_curved(self, key, w, vec):
+        """Arc and polyline walls: 2D, a proper arc or chain, motion vectors of 2 components."""
+        if self.case.dim != 2:
+            raise ConfigError(f"bad value for {key}.shape = '{w.shape}': arc and polyline walls are 2D only",
+                              f"{key}.shape")
+        if isinstance(w, ArcWall):
+            vec(f"{key}.center", w.center)
+            for k in ("start_angle", "end_angle"):
+                if not math.isfinite(getattr(w, k)):
+                    raise ConfigError(f"bad value for {key}.{k} = {getattr(w, k)!r}: must be finite", f"{key}.{k}")
+            span = w.end_angle - w.start_angle
+            if span == 0.0 or abs(span) > 360.0:
+                raise ConfigError(f"bad value for {key}.end_angle = {w.end_angle!r}: the arc must span more than 0 "
+                                  f"and at most 360 degrees from start_angle = {w.start_angle!r}", f"{key}.end_angle")
+        else:
+            if len(w.points) < 2:
+                raise ConfigError(f"bad value for {key}.points: a polyline needs at least two points",
+                                  f"{key}.points")
+            for j, p in enumerate(w.points):
+                vec(f"{key}.points.{j}", p)
+            for j in range(1, len(w.points)):
+                if tuple(w.points[j]) == tuple(w.points[j - 1]):
+                    raise ConfigError(f"bad value for {key}.points: points {j - 1} and {j} coincide",
+                                      f"{key}.points")
+        if w.velocity is not None:
+            vec(f"{key}.velocity", w.velocity)
+        if w.center_of_rotation is not None:
+            vec(f"{key}.center_of_rotation", w.center_of_rotation)
+        if not math.isfinite(w.omega):
+            raise ConfigError(f"bad value for {key}.omega = {w.omega!r}: must be finite", f"{key}.omega")
+        if any(getattr(v, "slip", "free") == "no_slip" for v in self.walls):
+            raise ConfigError(f"bad value for {key}.shape = '{w.shape}' with a no-slip wall in the case: curved "
+                              "walls are free-slip and cannot be combined with slip = 'no_slip' yet", f"{key}.shape")
+
     def _check_viscosity(self):
         """fluid.viscosity > 0 with the explicit integrators only; a no-slip wall only with a
         viscosity (without one, the wall condition would change nothing)."""
@@ -463,7 +582,7 @@ class Config(Section):
                               "has no viscous limit); use 'rk3', 'rk4' or 'euler'", "fluid.viscosity")
         if nu == 0.0:
             for i, w in enumerate(self.walls):
-                if w.slip == "no_slip":
+                if getattr(w, "slip", "free") == "no_slip":
                     raise ConfigError(f"bad value for walls.{i}.slip = 'no_slip' with fluid.viscosity = 0: "
                                       "the wall condition acts through the viscous term only (an inviscid "
                                       "wall is free-slip); set fluid.viscosity > 0 or slip = 'free'",
@@ -1014,7 +1133,8 @@ SECTION_DOCS = {
     "neighbours": "Neighbour search.",
     "output": "Snapshots and checkpoints.",
     "fluid_blocks": "Generic template: boxes of fluid (array of tables, one [[fluid_blocks]] each).",
-    "walls": "Generic template: mirror walls (array of tables; shape segment | box | plane; slip free | no_slip).",
+    "walls": "Generic template: walls (array of tables; shape segment | box | plane (mirror walls; slip free | "
+             "no_slip) | arc | polyline (2D local-mirror walls, optionally moving); name: a load in forces.csv).",
     "inlets": "Generic template: inflow buffers (array of tables).",
     "outlets": "Generic template: particle sinks (array of tables).",
     "domain": "Generic template: particles leaving this box are removed (optional).",
@@ -1025,6 +1145,8 @@ SECTION_DOCS = {
     "riemann_problem": "Template riemann-tube: a 1D Riemann problem in a tube.",
     "hydrostatic": "Template hydrostatic: water at rest in a tank.",
     "dam_break": "Template dam-break: a water column collapsing in a tank.",
+    "curved_tank": "Template curved-tank: water at rest in a half-circular basin (an arc wall).",
+    "vane": "Template jet-vane: the circular-arc vane that turns the [jet].",
     "refinement": "HAPR adaptive particle refinement: refined zones and their guard and hybrid bands.",
     "probes": "Any template: pressure and velocity probes, sampled into probes.csv (array of tables).",
     "gauges": "Any template: free-surface level gauges, sampled into gauges.csv (array of tables).",
@@ -1110,7 +1232,9 @@ def defaults_toml() -> str:
                     example = _EXAMPLE.get(name, {}).get(fname)
                     if example is None and name == "walls":
                         example = {"start": (0.0, 0.0), "end": (1.0, 0.0),
-                                   "point": (0.0, 0.0), "normal": (0.0, 1.0)}.get(fname)
+                                   "point": (0.0, 0.0), "normal": (0.0, 1.0), "center": (0.0, 0.5),
+                                   "radius": 0.5, "start_angle": 180.0, "end_angle": 360.0,
+                                   "points": ((0.0, 0.0), (1.0, 0.0))}.get(fname)
                     val = toml_value(example) if example is not None else "..."
                     out.append(f"# {fname} = {val}")
                 elif finfo.default is None:

@@ -1,0 +1,123 @@
+"""Curved and moving walls on whole runs (issue 14): the curved tank, loads in forces.csv, resume."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+import sphale.api as sph
+from sphale.io.hdf5 import read_checkpoint
+from sphale.io.tables import read_table
+
+G = 9.81
+#: a moving bowl: translation and rotation, ramped (R/10, 0.3 s)
+MOVING = {"velocity": [0.2, 0.0], "omega": 0.3, "ramp_time": 0.1}
+
+
+def _walls(extra, named=True):
+    base = {"shape": "arc", "center": [0.0, 0.5], "radius": 0.5, "start_angle": 180.0, "end_angle": 360.0,
+            "side": "inside"}
+    if named:
+        base["name"] = "bottom"
+    return [{**base, **extra}]
+
+
+@pytest.fixture(scope="module")
+def still_tank(tmp_path_factory):
+    """The curved tank at its defaults: R/20 (629 particles), 10 sqrt(R/g) (about 20 s)."""
+    out = tmp_path_factory.mktemp("curved_tank")
+    res = sph.run(sph.load_case("curved-tank", {"output.vtk": False}), out_dir=out)
+    return res, out
+
+
+def test_still_water_over_a_curved_bottom_stays_still(still_tank):
+    """Issue 14, curved tank: pressure at mid-depth within 1 % of rho g R/2, speeds <= 0.01 sqrt(gR),
+    no leak (measured: 1.0053, 0.0064, no particle through the arc)."""
+    s = still_tank[0].summary
+    assert abs(s["p_mid_depth_ratio"] - 1.0) <= 0.01
+    assert s["max_speed_over_sqrt_gh"] <= 0.01
+    assert s["particles_outside_tank"] == 0 and s["wall_crossings"] == 0
+    assert abs(s["mass_drift"]) < 1e-13
+
+
+def test_the_still_tank_presses_on_its_bottom_with_its_weight(still_tank):
+    """forces.csv: the force of the water on the arc is its weight (downwards), no side force, no torque
+    about the origin (the tank is symmetric about x = 0)."""
+    res, out = still_tank
+    tab = read_table(out / "forces.csv")
+    assert list(tab) == ["t", "bottom_fx", "bottom_fy", "bottom_torque"]
+    assert tab["t"].size > 100 and np.all(np.diff(tab["t"]) > 0)
+    weight = res.summary["n_particles"] and float(read_checkpoint(out / "checkpoint.h5").particles["m"].sum()) * G
+    late = tab["t"] > 0.5 * tab["t"][-1]
+    assert abs(tab["bottom_fy"][late].mean() / -weight - 1.0) < 0.005
+    assert np.abs(tab["bottom_fx"][late]).max() < 1e-3 * weight
+    assert np.abs(tab["bottom_torque"][late]).max() < 1e-3 * weight * 0.5
+
+
+def test_wall_loads_are_the_momentum_the_fluid_receives():
+    """A bowl moving sideways (ramped): the water's momentum change along x is the time integral of the
+    force of the wall on it (minus the sampled load), sampled every step (measured: 1.00002; 0.965 before
+    the moving mirrors followed the stage times)."""
+    cfg = sph.load_case("curved-tank", {"discretisation.dx": 0.05, "time.t_end": 0.25, "output.vtk": False,
+                                        "walls": _walls({"velocity": [0.3, 0.0], "ramp_time": 0.2})})
+    assert cfg.output.probe_every is not None
+    cfg = cfg.with_updates({"output.probe_every": None})
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        res = sph.run(cfg, out_dir=d)
+        tab = read_table(Path(d) / "forces.csv")
+        hist = read_table(Path(d) / "history.csv")
+    m = res.fields["m"].sum()
+    px = (res.fields["m"] * res.fields["v"][0]).sum()
+    impulse = -np.trapezoid(tab["bottom_fx"], tab["t"])
+    assert px > 0.5 * m * 0.3 * 0.2  # the water was dragged along
+    assert abs(impulse / px - 1.0) < 1e-3
+    assert hist["t"].size == tab["t"].size
+
+
+def test_load_sampling_leaves_the_run_unchanged():
+    """The loads are computed on private copies: a named wall (forces.csv) and an unnamed one give the
+    same particles, bit for bit."""
+    import tempfile
+    from pathlib import Path
+
+    base = {"discretisation.dx": 0.05, "time.t_end": 0.05, "output.vtk": False, "output.probe_every": None}
+    runs = []
+    for named in (True, False):
+        with tempfile.TemporaryDirectory() as d:
+            runs.append(sph.run(sph.load_case("curved-tank", {**base, "walls": _walls({}, named)}), out_dir=d))
+            assert (Path(d) / "forces.csv").exists() == named
+    a, b = runs
+    for k in ("x", "v", "p", "rho", "w", "m", "mv", "gid"):
+        np.testing.assert_array_equal(a.fields[k], b.fields[k])
+
+
+MACHINE = {"wall_seconds", "particle_steps_per_s", "threads", "threading_layer", "versions"}
+
+
+def test_moving_wall_resume_is_bit_for_bit(tmp_path):
+    """A translating and rotating bowl stopped half-way and resumed: the checkpoint, summary.json and
+    forces.csv are those of the run that never stopped."""
+    full, part = tmp_path / "full", tmp_path / "part"
+    cfg = sph.load_case("curved-tank", {"discretisation.dx": 0.05, "time.t_end": 0.3, "output.vtk": False,
+                                        "walls": _walls(MOVING)})
+    sph.run(cfg, out_dir=full)
+    a = read_checkpoint(full / "checkpoint.h5")
+    half = a.step // 2
+    sph.run(cfg.with_updates({"time.max_steps": half}), out_dir=part)
+    mid = read_checkpoint(part / "checkpoint.h5")
+    assert mid.step == half
+    sph.resume(part)
+    b = read_checkpoint(part / "checkpoint.h5")
+    assert (b.step, b.t) == (a.step, a.t)
+    assert a.counters["rebuilds"] > mid.counters["rebuilds"]  # the moving wall forced rebuilds after the stop
+    for k in a.particles:
+        assert np.array_equal(a.particles[k], b.particles[k]), k
+    assert a.counters == b.counters
+    assert (full / "forces.csv").read_bytes() == (part / "forces.csv").read_bytes()
+    sa = {k: v for k, v in json.loads((full / "summary.json").read_text()).items() if k not in MACHINE}
+    sb = {k: v for k, v in json.loads((part / "summary.json").read_text()).items() if k not in MACHINE}
+    assert json.dumps(sa, sort_keys=True) == json.dumps(sb, sort_keys=True)
+    assert sa["wall_crossings"] == 0
