@@ -252,3 +252,30 @@ def _interact_sph_ale_reference(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0,
             dmv[1, i] = -2.0 * wi * acc_q1 + mi * gravity[1]
         if dim > 2:
             dmv[2, i] = -2.0 * wi * acc_q2 + mi * gravity[2]
+
+
+def enforce_walls_numpy(pa, walls):
+    """The wall safety net as the NumPy loop over walls it was (boundaries.inlet_outlet.enforce_walls
+    now runs it compiled): returns (fluid, guard, dormant) mirror counts."""
+    from sphale.particles.arrays import DORMANT, GUARD
+
+    n = pa.n_real
+    counts = [0, 0, 0]
+    for wall in walls:
+        if not wall.enforce:
+            continue
+        x = pa.x[:, :n]
+        d = wall.signed_distance(x)
+        movable = (pa.kind[:n] == FLUID) | (pa.kind[:n] == GUARD) | (pa.kind[:n] == DORMANT)
+        behind = (d < 0.0) & (d > -0.5 * float(pa.h[:n].max())) & wall.covers(x, 0.0) & movable
+        if not behind.any():
+            continue
+        idx = np.flatnonzero(behind)
+        nrm = wall.normal[:, None]
+        pa.x[:, idx] -= 2.0 * d[idx] * nrm
+        vn = np.einsum("k,kn->n", wall.normal, pa.v[:, idx])
+        pa.v[:, idx] -= 2.0 * np.minimum(vn, 0.0) * nrm
+        pa.mv[:, idx] = pa.m[idx] * pa.v[:, idx]
+        for slot, kind in enumerate((FLUID, GUARD, DORMANT)):
+            counts[slot] += int((pa.kind[idx] == kind).sum())
+    return tuple(counts)

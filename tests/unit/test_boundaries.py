@@ -166,3 +166,33 @@ def test_probe_sampling_equals_brute_force_shepard():
         assert wsum[k] == pytest.approx(den, rel=1e-12)
         assert got[k] == pytest.approx((w[cand] * wk * phi[cand]).sum() / den, rel=1e-12, abs=1e-14)
     assert np.isnan(got).any() and np.isfinite(got).any()  # probes past the ends see nobody
+
+
+def test_wall_safety_net_equals_the_numpy_loop_over_walls():
+    """enforce_walls (one compiled pass) = the NumPy loop it replaced, bit for bit: particles
+    behind a box tank's faces, a corner, a segment (inside and outside its extent), of every kind."""
+    from sphale.boundaries.inlet_outlet import enforce_walls
+    from sphale.boundaries.walls import box_walls, segment_wall
+    from sphale.particles.arrays import DORMANT, GUARD, INLET, ParticleArrays
+    from reference import enforce_walls_numpy
+
+    rng = np.random.default_rng(7)
+    n = 4000
+    walls = box_walls([0.0, 0.0], [1.0, 1.0]) + segment_wall([0.3, 0.5], [0.7, 0.6], fluid_side=[0.5, 0.9])
+    pa = ParticleArrays.empty(2, n)
+    x = rng.uniform(-0.03, 1.03, size=(2, n))
+    pa.add(x, rng.normal(size=(2, n)), 1e-4, 1000.0, 0.0, 0.02)
+    pa.kind[:n] = rng.choice([FLUID, INLET, GUARD, DORMANT], size=n, p=[0.7, 0.1, 0.1, 0.1])
+    pa.m[:n] = rng.uniform(0.05, 0.15, n)
+    ref = ParticleArrays.empty(2, n)
+    ref.add(pa.x[:, :n].copy(), pa.v[:, :n].copy(), 1e-4, 1000.0, 0.0, 0.02)
+    ref.kind[:n] = pa.kind[:n]
+    ref.m[:n] = pa.m[:n]
+    counters = {}
+    moved = enforce_walls(pa, walls, counters)
+    expected = enforce_walls_numpy(ref, walls)
+    assert moved == sum(expected) and moved > 50  # the test does put particles behind walls
+    assert counters.get("wall_crossings", 0) == expected[0] and counters.get("dormant_wall_crossings", 0) == expected[2]
+    assert counters.get("guard_wall_crossings", 0) == expected[1]
+    for name in ("x", "v", "mv"):
+        assert np.array_equal(pa.real(name), ref.real(name)), name

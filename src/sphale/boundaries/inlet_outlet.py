@@ -16,7 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._numba import njit
 from ..particles.arrays import DORMANT, FLUID, GUARD, INLET, SPH
+from .walls import wall_arrays
 
 
 def ramp(t, t_ramp):
@@ -162,32 +164,73 @@ def enforce_walls(pa, walls, counters) -> int:
     are put back the same way and counted in ``counters["guard_wall_crossings"]`` and
     ``counters["dormant_wall_crossings"]`` (tracers in no pair loop, interpolated again before
     they are used: harmless, which a guard, part of its level's supports, is not).
+
+    Only the part of the plane a wall covers, and only just behind it (half the largest h:
+    not the far side of a thin plate). One compiled pass (:func:`_mirror_back`; the NumPy
+    form it replaces cost 130 us a step on the 4-wall dam break of 2,211 particles).
     """
     n = pa.n_real
-    total = 0
-    guards = 0
-    dormant = 0
-    for wall in walls:
-        if not wall.enforce:
-            continue
-        x = pa.x[:, :n]
-        d = wall.signed_distance(x)
-        # only the part of the plane the wall covers, and only just behind it (not the far side of a thin plate)
-        movable = (pa.kind[:n] == FLUID) | (pa.kind[:n] == GUARD) | (pa.kind[:n] == DORMANT)
-        behind = (d < 0.0) & (d > -0.5 * float(pa.h[:n].max())) & wall.covers(x, 0.0) & movable
-        if not behind.any():
-            continue
-        idx = np.flatnonzero(behind)
-        nrm = wall.normal[:, None]
-        pa.x[:, idx] -= 2.0 * d[idx] * nrm
-        vn = np.einsum("k,kn->n", wall.normal, pa.v[:, idx])
-        pa.v[:, idx] -= 2.0 * np.minimum(vn, 0.0) * nrm
-        pa.mv[:, idx] = pa.m[idx] * pa.v[:, idx]
-        total += int((pa.kind[idx] == FLUID).sum())
-        guards += int((pa.kind[idx] == GUARD).sum())
-        dormant += int((pa.kind[idx] == DORMANT).sum())
+    point, normal, tangent, length = _enforced_arrays(walls)
+    if point.shape[0] == 0 or n == 0:
+        return 0
+    counts = np.zeros(3, dtype=np.int64)
+    _mirror_back(n, pa.kind, pa.x, pa.v, pa.m, pa.mv, 0.5 * float(pa.h[:n].max()), point, normal, tangent, length,
+                 counts)
+    total, guards, dormant = (int(c) for c in counts)
     for key, count in (("wall_crossings", total), ("guard_wall_crossings", guards),
                        ("dormant_wall_crossings", dormant)):
         if count:
             counters[key] = counters.get(key, 0.0) + count
     return total + guards + dormant
+
+
+_ARRAYS: dict = {}  # id of the wall objects -> (the walls, their arrays); a run's walls never change
+
+
+def _enforced_arrays(walls):
+    """``wall_arrays`` of the enforced walls, built once per set of wall objects (60 us a call)."""
+    key = tuple(map(id, walls))
+    hit = _ARRAYS.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit[0], walls)):
+        return hit[1]
+    arrays = wall_arrays([wl for wl in walls if wl.enforce])
+    if len(_ARRAYS) >= 16:
+        _ARRAYS.pop(next(iter(_ARRAYS)))
+    _ARRAYS[key] = (tuple(walls), arrays)  # holding the walls keeps their ids from being reused
+    return arrays
+
+
+@njit
+def _mirror_back(n, kind, x, v, m, mv, depth, point, normal, tangent, length, counts):
+    r"""Fluid, guard and dormant particles at a signed distance -depth < d < 0 of a wall, inside
+    its extent: :math:`x \leftarrow x - 2 d n`, :math:`v \leftarrow v - 2 \min(v\cdot n, 0) n`,
+    mv = m v; walls in order, each on the particle as the previous one left it. ``counts``:
+    mirrors of fluid, guard, dormant particles (serial: a few particles, most steps none)."""
+    dim = x.shape[0]
+    for i in range(n):
+        k_i = kind[i]
+        slot = 0 if k_i == FLUID else 1 if k_i == GUARD else 2 if k_i == DORMANT else -1
+        if slot < 0:
+            continue
+        for k in range(point.shape[0]):
+            d = 0.0
+            for a in range(dim):
+                d += normal[k, a] * (x[a, i] - point[k, a])
+            if not (d < 0.0 and d > -depth):
+                continue
+            if length[k] < np.inf:
+                t = 0.0
+                for a in range(dim):
+                    t += tangent[k, a] * (x[a, i] - point[k, a])
+                if t < 0.0 or t > length[k]:
+                    continue
+            vn = 0.0
+            for a in range(dim):
+                x[a, i] -= 2.0 * d * normal[k, a]
+            for a in range(dim):
+                vn += normal[k, a] * v[a, i]
+            vn = min(vn, 0.0)
+            for a in range(dim):
+                v[a, i] -= 2.0 * vn * normal[k, a]
+                mv[a, i] = m[i] * v[a, i]
+            counts[slot] += 1
