@@ -26,7 +26,7 @@ from .fluxes.viscous import (VISCOUS_DT_FACTOR, add_viscous_rates, interact_visc
                              viscous_dt)
 from .kernels import KAPPA, KERNEL_NAMES
 from .neighbours import (build_level_neighbours, build_neighbours, cell_order, level_cell_order, level_ranges,
-                         max_displacement, plan_blocks, rows_subset)
+                         max_displacement, plan_blocks, row_cap_hint, rows_subset)
 from .particles.arrays import DORMANT, FLUID, ParticleArrays
 from .physics.eos import tait_rho
 from .physics.motion import add_motion_correction, update_motion_correction
@@ -269,6 +269,7 @@ class Solver:
         state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
 
     def _build(self, pa: ParticleArrays) -> None:
+        row_cap = row_cap_hint(self.nl) if self.hapr is None else None  # the next list's rows: about as long
         self.nl = self.pairs = None  # the old list goes first (peak memory: ~140 B per particle in 2D)
         if self.hapr is None:
             r_g = KAPPA * float(pa.real("h").max()) + self.skin
@@ -293,7 +294,8 @@ class Solver:
         # half Verlet list: each real-real pair once (j > i), every real-ghost pair; the
         # pair-symmetric loops skip the skin pairs with a distance test
         if self.hapr is None:
-            self.nl = build_neighbours(pa.x_ref, pa.h, pa.n_real, pa.n_total, KAPPA, self.skin, half=True)
+            self.nl = build_neighbours(pa.x_ref, pa.h, pa.n_real, pa.n_total, KAPPA, self.skin, half=True,
+                                       row_cap=row_cap)
         else:  # same-level pairs only: each level a complete single-resolution computation
             self.nl = build_level_neighbours(pa.x_ref, pa.h, pa.level, pa.n_real, pa.n_total, self.ranges, KAPPA,
                                              self.hapr.skin, half=True)

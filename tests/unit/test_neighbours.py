@@ -7,13 +7,41 @@ from sphale.neighbours import build_neighbours, cell_order
 from sphale.neighbours.brute_force import brute_force_neighbours
 
 
-def _check(x, h, n_query, skin):
+def _check(x, h, n_query, skin, **kw):
     n_total = x.shape[1]
-    nl = build_neighbours(x, h, n_query, n_total, 2.0, skin)
+    nl = build_neighbours(x, h, n_query, n_total, 2.0, skin, **kw)
     bf = brute_force_neighbours(x, h, n_query, n_total, 2.0, skin)
     assert nl.ptr.shape == (n_query + 1,)
     for i in range(n_query):
         assert np.array_equal(nl.idx[nl.ptr[i] : nl.ptr[i + 1]], bf[i]), i
+    return nl
+
+
+@pytest.mark.parametrize("path", ["single pass", "row slots overflow", "two passes"])
+@pytest.mark.parametrize("half", [False, True])
+def test_search_paths_give_the_brute_force_list(path, half, monkeypatch):
+    """The one-scan search (rows into slots), its fallback when a row overflows its slots, and the
+    two-scan search (count, fill) give the same sorted rows, full or half."""
+    import sphale.neighbours.cell_list as cl
+
+    rng = np.random.default_rng(5)
+    n = 1200
+    x = np.concatenate([rng.random((2, n - 300)), 0.4 + 0.05 * rng.random((2, 300))], axis=1)  # a cluster
+    h = np.full(n, 0.02)
+    n_query = n - 100
+    kw = {"half": half}
+    if path == "row slots overflow":
+        kw["row_cap"] = 3
+    if path == "two passes":
+        monkeypatch.setattr(cl, "SINGLE_PASS_BYTES", 0)
+    nl = build_neighbours(x, h, n_query, n, 2.0, 0.005, **kw)
+    bf = brute_force_neighbours(x, h, n_query, n, 2.0, 0.005)
+    lengths = np.diff(nl.ptr)
+    assert path != "row slots overflow" or lengths.max() > 3  # the fallback did run
+    for i in range(n_query):
+        want = bf[i][(bf[i] > i) | (bf[i] >= n_query)] if half else bf[i]
+        assert np.array_equal(nl.idx[nl.ptr[i] : nl.ptr[i + 1]], want), i
+    assert cl.row_cap_hint(nl) >= lengths.max()
 
 
 @pytest.mark.parametrize("dim", [2, 3])

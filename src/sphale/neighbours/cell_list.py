@@ -86,13 +86,22 @@ def bin_points(x, n_total, lo, cell, ncell):
     return ccoord, order, counts
 
 
+#: the single-pass search's row slots may take this much memory (int32), else two passes: small
+#: cases (2D up to ~30,000 particles, where a build weighs most) scan once; large ones keep the
+#: two-scan build, whose peak memory is the list itself (the bench's bytes per particle)
+SINGLE_PASS_BYTES = 8 * 2**20
+
+
 @pnjit
-def _search(x, h, order, n_query, ccoord, start, ncell, rows, kappa, skin, counts, ptr, idx, fill, half):
+def _search(x, h, order, n_query, ccoord, start, ncell, rows, kappa, skin, counts, ptr, idx, fill, half,
+            row_cap):
     """Count (fill=False) or write (fill=True) the neighbours of each query particle.
 
     The candidates are read as contiguous runs of the cell order: the three cells along the
     first axis of each row of neighbour cells (``rows``: offsets along the other axes).
     ``half``: drop the query neighbours j < i (each query pair is kept in the row of its smaller index).
+    ``row_cap > 0`` (with fill=False): also write the first ``row_cap`` neighbours of row i into
+    ``idx[i * row_cap:]`` (the single-pass search of :func:`build_neighbours`).
     """
     dim = x.shape[0]
     n_rows = rows.shape[0]
@@ -128,9 +137,66 @@ def _search(x, h, order, n_query, ccoord, start, ncell, rows, kappa, skin, count
                 if r2 < rc * rc:
                     if fill:
                         idx[pos + cnt] = j
+                    elif cnt < row_cap:
+                        idx[i * row_cap + cnt] = j
                     cnt += 1
         if not fill:
             counts[i] = cnt
+
+
+@pnjit
+def _pack_sorted_rows(scratch, row_cap, ptr, idx):
+    """Row i of the CSR list from its slots ``scratch[i * row_cap:]``, sorted (as :func:`sort_rows`)."""
+    for i in prange(ptr.shape[0] - 1):
+        a = ptr[i]
+        src = i * row_cap
+        for k in range(ptr[i + 1] - a):
+            j = scratch[src + k]
+            m = a + k - 1
+            while m >= a and idx[m] > j:
+                idx[m + 1] = idx[m]
+                m -= 1
+            idx[m + 1] = j
+
+
+@njit
+def _max_candidates(start, ncell, rows):
+    """The most particles in the 3^d cells around any cell: a bound on a row's length."""
+    dim = ncell.shape[0]
+    n_cells = start.shape[0] - 1
+    best = 0
+    cc = np.empty(dim, dtype=np.int64)
+    for f in range(n_cells):
+        rem = f  # the cell's coordinates
+        for k in range(dim):
+            cc[k] = rem % ncell[k]
+            rem //= ncell[k]
+        a0 = cc[0] - 1 if cc[0] > 0 else 0
+        b0 = cc[0] + 1 if cc[0] + 1 < ncell[0] else ncell[0] - 1
+        tot = 0
+        for o in range(rows.shape[0]):
+            g = 0
+            stride = ncell[0]
+            inside = True
+            for k in range(1, dim):
+                c = cc[k] + rows[o, k - 1]
+                if c < 0 or c >= ncell[k]:
+                    inside = False
+                    break
+                g += c * stride
+                stride *= ncell[k]
+            if inside:
+                tot += start[g + b0 + 1] - start[g + a0]
+        if tot > best:
+            best = tot
+    return best
+
+
+def row_cap_hint(nl) -> int | None:
+    """A ``row_cap`` for the next build of a list like ``nl``: its longest row, a quarter more."""
+    if nl is None or nl.n_query == 0:
+        return None
+    return int(1.25 * int(np.diff(nl.ptr).max())) + 4
 
 
 @pnjit
@@ -176,7 +242,7 @@ def _grid(xs, h, n, kappa, skin):
     return lo, cell, ncell
 
 
-def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> NeighbourList:
+def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False, row_cap=None) -> NeighbourList:
     """Build the CSR list of the ``n_query`` first particles among the ``n_total`` first ones.
 
     Parameters
@@ -185,6 +251,14 @@ def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> Neighbo
     kappa : support radius in units of h; skin : absolute skin length
     half : keep each pair of query particles once, in the row of the smaller index
         (module docstring); query-ghost pairs are all kept
+    row_cap : expected longest row (e.g. the last list's, with a margin: :func:`row_cap_hint`);
+        None: the bound of the cell occupancy
+
+    While ``n_query * row_cap`` slots fit in ``SINGLE_PASS_BYTES``, one scan of the cells writes
+    every row into its slots and the rows are packed and sorted in one more pass; otherwise
+    (or when a row overflows its slots) the scan counts, and a second one fills the CSR list.
+    The two give the same list. Jet at dx = B/30 (7,600 particles with the ghosts), one
+    thread: search 7.9 -> 4.6 ms, sort 1.6 ms -> in the packing pass.
     """
     dim = x.shape[0]
     xs = np.ascontiguousarray(x[:, :n_total])
@@ -197,13 +271,25 @@ def build_neighbours(x, h, n_query, n_total, kappa, skin, half=False) -> Neighbo
     rows = row_offsets(dim)
     counts = np.zeros(n_query, dtype=np.int64)
     ptr = np.zeros(n_query + 1, dtype=np.int64)
-    dummy = np.zeros(1, dtype=np.int32)
     args = (xs, hs, order, n_query, ccoord, start, ncell, rows, kappa, skin, counts, ptr)
-    _search(*args, dummy, False, half)
+    if row_cap is None:
+        row_cap = int(_max_candidates(start, ncell, rows))  # a bound: every particle of the 3^d cells
+    if 0 < n_query * row_cap * 4 <= SINGLE_PASS_BYTES:
+        # one scan into rows of row_cap slots; a row that overflows them was counted all the same
+        scratch = np.empty(n_query * row_cap, dtype=np.int32)
+        _search(*args, scratch, False, half, row_cap)
+        if int(counts.max()) <= row_cap:
+            np.cumsum(counts, out=ptr[1:])
+            idx = np.empty(int(ptr[-1]), dtype=np.int32)
+            _pack_sorted_rows(scratch, row_cap, ptr, idx)
+            return NeighbourList(ptr, idx, n_query, n_total, skin, half)
+        del scratch  # the hint was short: the counts are right, fill as below
+    else:
+        _search(*args, np.zeros(1, dtype=np.int32), False, half, 0)
     np.cumsum(counts, out=ptr[1:])
     del counts
     idx = np.empty(int(ptr[-1]), dtype=np.int32)
-    _search(*args, idx, True, half)
+    _search(*args, idx, True, half, 0)
     del args, ccoord, order, start, xs, hs  # peak memory: the temporaries go before the sort
     sort_rows(ptr, idx)
     return NeighbourList(ptr, idx, n_query, n_total, skin, half)
