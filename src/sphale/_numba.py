@@ -10,6 +10,10 @@ the collapse measured earlier). Workqueue wakes its threads for every parallel l
 which at this size costs about a third of the step. ``OMP_WAIT_POLICY`` only acts if
 set before libgomp loads (the first parallel loop), so it is set here.
 
+Short loops: a parallel region wakes the other threads, ~70 us on the 2-core Intel VM
+(an empty ``prange`` loop: 75 us on 2 threads, 7 us on one), more than a per-particle pass
+over a few thousand particles takes; :class:`SizedLoop` runs those on the calling thread.
+
 Override with ``NUMBA_THREADING_LAYER`` (``workqueue``, ``omp``, ``tbb``) and
 ``OMP_WAIT_POLICY``. GNU OpenMP is not fork-safe: a forked child (not fork + exec, as
 subprocess does) must not run parallel loops after the parent has.
