@@ -278,75 +278,93 @@ def interpolate(method, kid, targets, ptr, idx, x, w, rho, v, h, cond_min, out_r
     n = dim + 1
     nrhs = dim + 1  # rho, then the velocity components
     nb = n if method == 1 else 1  # Shepard needs row 0 only (the sums of a_j and a_j phi_j)
-    for k in prange(targets.shape[0]):
-        t = targets[k]
-        m = np.zeros((n, n))
-        b = np.zeros((n, nrhs))
+    n_t = targets.shape[0]
+    for chunk in prange((n_t + _CHUNK - 1) // _CHUNK):
+        # the small work arrays once per chunk of targets (one allocation per target cost
+        # about a third of the pass)
+        m = np.empty((n, n))
+        b = np.empty((n, nrhs))
         q = np.empty(n)
         phi = np.empty(nrhs)
         shep = np.empty(nrhs)
         sol = np.empty(nrhs)
-        lo = ptr[k]
-        hi = ptr[k + 1]
-        hs = 0.0  # one basis scale per target (module docstring): the largest donor h
-        for s in range(lo, hi):
-            if h[idx[s]] > hs:
-                hs = h[idx[s]]
-        for s in range(lo, hi):
-            j = idx[s]
-            r2 = 0.0
-            for a in range(dim):
-                d = x[a, j] - x[a, t]
-                r2 += d * d
-            aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], dim)
-            if aj == 0.0:
-                continue
-            phi[0] = rho[j]
-            for a in range(dim):
-                phi[a + 1] = v[a, j]
-            q[0] = 1.0
-            for a in range(dim):
-                q[a + 1] = (x[a, j] - x[a, t]) / hs
-            # m[0, 0] = sum a_j; row 0 of b holds the Shepard numerators sum a_j phi_j
-            for r in range(nb):
-                aq = aj * q[r]
-                for c in range(r, n):  # upper triangle, mirrored below
-                    m[r, c] += aq * q[c]
-                for c in range(nrhs):
-                    b[r, c] += aq * phi[c]
-        s0 = m[0, 0]
-        if not s0 > 0.0:
-            status[k] = STATUS_NO_DONOR
-            out_rho[k] = np.nan
-            for a in range(dim):
-                out_v[a, k] = np.nan
+        for k in range(chunk * _CHUNK, min(n_t, (chunk + 1) * _CHUNK)):
+            _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_min, out_rho, out_v, status,
+                             m, b, q, phi, shep, sol, dim, n, nrhs, nb)
+
+
+#: targets per chunk of :func:`interpolate` (its work arrays are allocated once per chunk)
+_CHUNK = 16
+
+
+@njit(inline="always")
+def _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_min, out_rho, out_v, status,
+                     m, b, q, phi, shep, sol, dim, n, nrhs, nb):
+    """Target k of :func:`interpolate`, with the chunk's work arrays m, b, q, phi, shep, sol."""
+    t = targets[k]
+    m[:, :] = 0.0
+    b[:, :] = 0.0
+    lo = ptr[k]
+    hi = ptr[k + 1]
+    hs = 0.0  # one basis scale per target (module docstring): the largest donor h
+    for s in range(lo, hi):
+        if h[idx[s]] > hs:
+            hs = h[idx[s]]
+    for s in range(lo, hi):
+        j = idx[s]
+        r2 = 0.0
+        for a in range(dim):
+            d = x[a, j] - x[a, t]
+            r2 += d * d
+        aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], dim)
+        if aj == 0.0:
             continue
-        for c in range(nrhs):
-            shep[c] = b[0, c] / s0
-        use_mls = False
-        if method == 1:
-            # normalise by M00 = s0: the determinant of the scaled matrix is the measure
-            # det(M)/M00^(d+1) (module docstring); the solution is unchanged
-            inv = 1.0 / s0
-            for r in range(n):
-                for c in range(r, n):
-                    m[r, c] *= inv
-                    m[c, r] = m[r, c]
-                for c in range(nrhs):
-                    b[r, c] *= inv
-            det = _solve_first(m, b, n, nrhs, sol)
-            # det == 0.0: a zero pivot, sol not written (matters with cond_min <= 0 only)
-            use_mls = det != 0.0 and det >= cond_min
+        phi[0] = rho[j]
+        for a in range(dim):
+            phi[a + 1] = v[a, j]
+        q[0] = 1.0
+        for a in range(dim):
+            q[a + 1] = (x[a, j] - x[a, t]) / hs
+        # m[0, 0] = sum a_j; row 0 of b holds the Shepard numerators sum a_j phi_j
+        for r in range(nb):
+            aq = aj * q[r]
+            for c in range(r, n):  # upper triangle, mirrored below
+                m[r, c] += aq * q[c]
             for c in range(nrhs):
-                if use_mls and not math.isfinite(sol[c]):
-                    use_mls = False
-        if use_mls:
-            status[k] = STATUS_MLS
-            out_rho[k] = sol[0]
-            for a in range(dim):
-                out_v[a, k] = sol[a + 1]
-        else:
-            status[k] = STATUS_SHEPARD
-            out_rho[k] = shep[0]
-            for a in range(dim):
-                out_v[a, k] = shep[a + 1]
+                b[r, c] += aq * phi[c]
+    s0 = m[0, 0]
+    if not s0 > 0.0:
+        status[k] = STATUS_NO_DONOR
+        out_rho[k] = np.nan
+        for a in range(dim):
+            out_v[a, k] = np.nan
+        return
+    for c in range(nrhs):
+        shep[c] = b[0, c] / s0
+    use_mls = False
+    if method == 1:
+        # normalise by M00 = s0: the determinant of the scaled matrix is the measure
+        # det(M)/M00^(d+1) (module docstring); the solution is unchanged
+        inv = 1.0 / s0
+        for r in range(n):
+            for c in range(r, n):
+                m[r, c] *= inv
+                m[c, r] = m[r, c]
+            for c in range(nrhs):
+                b[r, c] *= inv
+        det = _solve_first(m, b, n, nrhs, sol)
+        # det == 0.0: a zero pivot, sol not written (matters with cond_min <= 0 only)
+        use_mls = det != 0.0 and det >= cond_min
+        for c in range(nrhs):
+            if use_mls and not math.isfinite(sol[c]):
+                use_mls = False
+    if use_mls:
+        status[k] = STATUS_MLS
+        out_rho[k] = sol[0]
+        for a in range(dim):
+            out_v[a, k] = sol[a + 1]
+    else:
+        status[k] = STATUS_SHEPARD
+        out_rho[k] = shep[0]
+        for a in range(dim):
+            out_v[a, k] = shep[a + 1]
