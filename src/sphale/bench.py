@@ -360,6 +360,10 @@ def _speedups(records) -> list[str]:
             probe = by[(case, n, 2)].get("machine_speedup", float("nan"))
             out.append(f"  {case:<34} N = {n:>8}: 1 -> 2 threads speed-up {s:.2f} "
                        f"(machine probe, same worker: {probe:.2f})")
+    if not out and records:
+        threads = sorted({r["threads"] for r in records})
+        out.append(f"  1 -> 2 threads speed-up not measured: threads {threads} only "
+                   f"(--threads, and NUMBA_NUM_THREADS caps them)")
     return out
 
 

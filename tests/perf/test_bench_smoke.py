@@ -5,9 +5,12 @@ key of the issue's schema with finite values for the Taylor-Green rows.
 """
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
+
+import numba
 
 from sphale.bench import KEYS
 
@@ -35,4 +38,7 @@ def test_bench_smoke_writes_records_and_plot(tmp_path):
             for k in ("particle_steps_per_s", "peak_rss_mb") + (("pair_interactions_per_s",)
                                                                 if r["case"].startswith("taylor-green") else ()):
                 assert math.isfinite(r[k]) and r[k] > 0, (k, r)
-    assert "speed-up" in proc.stdout
+    if numba.config.NUMBA_NUM_THREADS >= 2:
+        assert re.search(r"1 -> 2 threads speed-up \d+\.\d\d ", proc.stdout)
+    else:  # one thread here: said, not left out
+        assert "speed-up not measured: threads [1] only" in proc.stdout
