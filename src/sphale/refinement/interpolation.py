@@ -310,28 +310,10 @@ def _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_mi
     for s in range(lo, hi):
         if h[idx[s]] > hs:
             hs = h[idx[s]]
-    for s in range(lo, hi):
-        j = idx[s]
-        r2 = 0.0
-        for a in range(dim):
-            d = x[a, j] - x[a, t]
-            r2 += d * d
-        aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], dim)
-        if aj == 0.0:
-            continue
-        phi[0] = rho[j]
-        for a in range(dim):
-            phi[a + 1] = v[a, j]
-        q[0] = 1.0
-        for a in range(dim):
-            q[a + 1] = (x[a, j] - x[a, t]) / hs
-        # m[0, 0] = sum a_j; row 0 of b holds the Shepard numerators sum a_j phi_j
-        for r in range(nb):
-            aq = aj * q[r]
-            for c in range(r, n):  # upper triangle, mirrored below
-                m[r, c] += aq * q[c]
-            for c in range(nrhs):
-                b[r, c] += aq * phi[c]
+    if dim == 2 and method == 1:
+        _moments_2d(kid, t, lo, hi, idx, x, w, rho, v, h, hs, m, b)
+    else:
+        _moments(kid, t, lo, hi, idx, x, w, rho, v, h, hs, m, b, q, phi, dim, n, nrhs, nb)
     s0 = m[0, 0]
     if not s0 > 0.0:
         status[k] = STATUS_NO_DONOR
@@ -368,3 +350,90 @@ def _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_mi
         out_rho[k] = shep[0]
         for a in range(dim):
             out_v[a, k] = shep[a + 1]
+
+
+
+@njit(inline="always")
+def _moments(kid, t, lo, hi, idx, x, w, rho, v, h, hs, m, b, q, phi, dim, n, nrhs, nb):
+    """The weighted sums of target t (any dimension, either method): M (upper triangle of the
+    first ``nb`` rows) += a_j q q^T, B += a_j q phi^T, a_j = w_j W_j, q = (1, (x_j - x_t)/h_s)."""
+    for s in range(lo, hi):
+        j = idx[s]
+        r2 = 0.0
+        for a in range(dim):
+            d = x[a, j] - x[a, t]
+            r2 += d * d
+        aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], dim)
+        if aj == 0.0:
+            continue
+        phi[0] = rho[j]
+        for a in range(dim):
+            phi[a + 1] = v[a, j]
+        q[0] = 1.0
+        for a in range(dim):
+            q[a + 1] = (x[a, j] - x[a, t]) / hs
+        # m[0, 0] = sum a_j; row 0 of b holds the Shepard numerators sum a_j phi_j
+        for r in range(nb):
+            aq = aj * q[r]
+            for c in range(r, n):  # upper triangle, mirrored below
+                m[r, c] += aq * q[c]
+            for c in range(nrhs):
+                b[r, c] += aq * phi[c]
+
+
+@njit(inline="always")
+def _moments_2d(kid, t, lo, hi, idx, x, w, rho, v, h, hs, m, b):
+    """:func:`_moments` for MLS in 2D, the sums held in registers (the same products in the same
+    order: the same bits; the array form cost twice as much)."""
+    m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+    b00 = b01 = b02 = b10 = b11 = b12 = b20 = b21 = b22 = 0.0
+    xt0 = x[0, t]
+    xt1 = x[1, t]
+    for s in range(lo, hi):
+        j = idx[s]
+        d0 = x[0, j] - xt0
+        d1 = x[1, j] - xt1
+        r2 = 0.0
+        r2 += d0 * d0
+        r2 += d1 * d1
+        aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], 2)
+        if aj == 0.0:
+            continue
+        p0 = rho[j]
+        p1 = v[0, j]
+        p2 = v[1, j]
+        q1 = d0 / hs
+        q2 = d1 / hs
+        aq = aj * 1.0  # row 0: q0 = 1
+        m00 += aq * 1.0
+        m01 += aq * q1
+        m02 += aq * q2
+        b00 += aq * p0
+        b01 += aq * p1
+        b02 += aq * p2
+        aq = aj * q1  # row 1
+        m11 += aq * q1
+        m12 += aq * q2
+        b10 += aq * p0
+        b11 += aq * p1
+        b12 += aq * p2
+        aq = aj * q2  # row 2
+        m22 += aq * q2
+        b20 += aq * p0
+        b21 += aq * p1
+        b22 += aq * p2
+    m[0, 0] = m00
+    m[0, 1] = m01
+    m[0, 2] = m02
+    m[1, 1] = m11
+    m[1, 2] = m12
+    m[2, 2] = m22
+    b[0, 0] = b00
+    b[0, 1] = b01
+    b[0, 2] = b02
+    b[1, 0] = b10
+    b[1, 1] = b11
+    b[1, 2] = b12
+    b[2, 0] = b20
+    b[2, 1] = b21
+    b[2, 2] = b22
