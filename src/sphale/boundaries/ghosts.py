@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._numba import pnjit, prange
-from ..particles.arrays import DORMANT, GHOST_PERIODIC, GHOST_WALL
+from ..particles.arrays import DORMANT, GHOST_PERIODIC, GHOST_WALL, INLET
 from ..physics.eos import tait_c, tait_rho
 
 
@@ -138,7 +138,10 @@ def make_ghosts(pa, bnd, r_g, t=0.0, info=None):
     pa.ga[:, :, g] = a_mat[:, :, n_first:]
     pa.gb[:, g] = b_vec[:, n_first:]
     pa.x_ref[:, g] = pos[:, n_first:]
-    pa.kind[g] = np.where(is_wall[n_first:], GHOST_WALL, GHOST_PERIODIC)
+    # a periodic image of an inlet buffer particle keeps the kind INLET: the flux loops count the
+    # mass it gives the fluid in the inflow (mass_in), as they do for the buffer particle itself
+    src_kind = pa.kind[src[n_first:]]
+    pa.kind[g] = np.where(is_wall[n_first:], GHOST_WALL, np.where(src_kind == INLET, INLET, GHOST_PERIODIC))
     pa.gid[g] = pa.gid[pa.src[g]]
     pa.level[g] = pa.level[pa.src[g]]
     if info is not None:

@@ -1,4 +1,4 @@
-"""Inlets (buffers of lattice particles at an imposed velocity) and outlets (removal).
+r"""Inlets (buffers of lattice particles at an imposed velocity) and outlets (removal).
 
 Inlet: a box buffer, at least one support radius thick, filled with rows of
 particles of kind INLET that move at the imposed velocity with imposed fields.
@@ -7,11 +7,20 @@ fluid; each time the upstream row has moved by dx a new row is spawned behind it
 The position of the upstream row is kept in the state counters, so the inlet is
 a deterministic function of the checkpoint.
 
+In 3D an inlet may have a circular cross-section (``radius``: a round jet): the rows are
+the points of a square lattice centred on the axis within the disc, its lateral spacing
+stretched from dx to :math:`s = R\sqrt{\pi/N}` (N the lattice points of spacing dx within
+the disc) so that the row's particles tile exactly the disc's area, :math:`N s^2 = \pi R^2`:
+the inflow of mass is then :math:`\rho_0 \pi R^2 U` and of momentum :math:`\rho_0 \pi R^2 U^2`
+exactly, where the plain clipped lattice is off by the lattice count (Gauss's circle
+problem: +3.5 % at D = 8 dx on the cell-centred lattice, -2.5 % on the node-centred one).
+
 Outlet: fluid particles inside an outlet box, or outside the domain box, are
 removed; their mass is added to ``counters["mass_out"]``.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +44,8 @@ class InletBox:
     hi: np.ndarray
     velocity: np.ndarray  # the imposed velocity (reached after the ramp)
     ramp_time: float = 0.0  # soft start: velocity x ramp(t / ramp_time)
+    #: 3D: a circular cross-section of this radius about the box's axis (None: the box's rectangle)
+    radius: float | None = None
 
     @property
     def axis(self) -> int:
@@ -53,9 +64,46 @@ class InletBox:
         """Axis coordinate of the most upstream row of the initial buffer."""
         return float(self.lo[self.axis] + 0.5 * dx if self.sign > 0 else self.hi[self.axis] - 0.5 * dx)
 
+    @property
+    def centre(self) -> np.ndarray:
+        """The centre of the box (its axis passes through it)."""
+        return 0.5 * (self.lo + self.hi)
+
+    def lateral_spacing(self, dx) -> float:
+        r"""Spacing of a row's lattice across the axis: dx for a box; for a disc of radius R,
+        :math:`s = R\sqrt{\pi/N}` with N the node-centred lattice points of spacing dx within
+        it (module docstring), so that :math:`N s^2 = \pi R^2`."""
+        if self.radius is None:
+            return float(dx)
+        return float(self.radius) * math.sqrt(math.pi / _disc_count(float(self.radius) / dx))
+
+    def particle_volume(self, dx) -> float:
+        """Volume of a buffer particle: dx^dim for a box, s^2 dx for a disc (one row of N
+        particles every dx holds pi R^2 dx)."""
+        s = self.lateral_spacing(dx)
+        return float(dx) * s ** (self.lo.size - 1)
+
     def cross_section(self, dx) -> np.ndarray:
-        """Lattice points of one row (dim, n) with the axis coordinate set to 0."""
+        """Lattice points of one row (dim, n) with the axis coordinate set to 0.
+
+        Box: the cell centres of its lateral faces at spacing dx. Disc (``radius``, 3D): the
+        points c + s (i, j) of the node-centred lattice with i^2 + j^2 <= (R/dx)^2, c on the axis
+        and s the :meth:`lateral_spacing`.
+        """
         dim = self.lo.size
+        if self.radius is not None:
+            lat = [k for k in range(dim) if k != self.axis]
+            rr = float(self.radius) / dx
+            m = int(math.floor(rr)) + 1
+            i = np.arange(-m, m + 1, dtype=float)
+            gi, gj = np.meshgrid(i, i, indexing="ij")
+            keep = gi**2 + gj**2 <= rr * rr * (1.0 + 1e-12)
+            s = self.lateral_spacing(dx)
+            c = self.centre
+            out = np.zeros((dim, int(keep.sum())))
+            out[lat[0]] = c[lat[0]] + s * gi[keep]
+            out[lat[1]] = c[lat[1]] + s * gj[keep]
+            return out
         axes = []
         for k in range(dim):
             if k == self.axis:
@@ -111,7 +159,7 @@ def apply_inlets(pa, inlets, counters, dx, h, rho, p, dt_moved, t=np.inf) -> boo
             x[ax] = counters[key]
             nr = x.shape[1]
             vel = np.repeat(inlet.velocity[:, None], nr, axis=1)
-            pa.add(x, vel, dx**pa.dim, rho, p, h, kind=INLET)
+            pa.add(x, vel, inlet.particle_volume(dx), rho, p, h, kind=INLET)
             changed = True
         n = pa.n_real
         # the buffer velocity for the coming step (soft start)
@@ -125,8 +173,25 @@ def apply_inlets(pa, inlets, counters, dx, h, rho, p, dt_moved, t=np.inf) -> boo
     return changed
 
 
+def _disc_count(rr) -> int:
+    """Points (i, j) of the integer lattice with i^2 + j^2 <= rr^2."""
+    m = int(math.floor(rr)) + 1
+    i = np.arange(-m, m + 1, dtype=float)
+    return int((i[:, None] ** 2 + i[None, :] ** 2 <= rr * rr * (1.0 + 1e-12)).sum())
+
+
 def _inside_lateral(pa, inlet, n):
+    """Particles within the inlet's cross-section: a box's lateral extent; for a disc, within
+    1.25 R of the axis (its outermost points lie at R s/dx, s/dx within 10 % of 1 for R >= 2 dx;
+    buffer particles move along the axis only)."""
     sel = np.ones(n, dtype=bool)
+    if inlet.radius is not None:
+        c = inlet.centre
+        r2 = np.zeros(n)
+        for d in range(pa.dim):
+            if d != inlet.axis:
+                r2 += (pa.x[d, :n] - c[d]) ** 2
+        return r2 <= (1.25 * float(inlet.radius)) ** 2
     for d in range(pa.dim):
         if d != inlet.axis:
             sel &= (pa.x[d, :n] >= inlet.lo[d]) & (pa.x[d, :n] <= inlet.hi[d])

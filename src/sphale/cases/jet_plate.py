@@ -15,6 +15,18 @@ a free-slip wall), the momentum that the wall pairs take from the fluid (:func:`
 the two differ by the wall pairs' acoustic term rho c (u_L - u_R) / 2, which the probes do not
 see: 0.5 % of the load on the normal jet at B/20, 5 % on the 30-degree plate
 (docs/validation.md, oblique jet).
+
+3D (``case.dim = 3``, normal jets only; the plate is the plane y = 0, the jet along -y):
+
+* ``jet.shape = "plane"``: the plane jet, periodic along z over ``jet.span``; the probes
+  form a grid (x every dx, z every dx across the span) and Cp(x) is their span average,
+  compared with the same free-streamline theory (e_cp, cp0, force over rho U^2 B span).
+* ``jet.shape = "round"``: a round jet of diameter D = ``jet.width`` from an inlet of
+  circular cross-section (:class:`~sphale.boundaries.inlet_outlet.InletBox` ``radius``) on a
+  square plate of half side ``jet.plate_half_length``; probes on a grid of spacing dx over the
+  plate give Cp(r) (rings of width dx), cp0 at the centre (theory: 1) and the pressure
+  integral :math:`F = \tfrac12 \rho U^2 \sum_k Cp_k\,\Delta x^2`; the momentum theorem
+  gives the normal force :math:`\rho U^2 \pi D^2/4` (the jet leaves along the plate).
 """
 from __future__ import annotations
 
@@ -25,8 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..boundaries import Boundaries
-from ..boundaries.walls import segment_wall
+from ..boundaries import Boundaries, PeriodicBox
+from ..boundaries.walls import MirrorWall, segment_wall
 from ..boundaries.inlet_outlet import InletBox
 from ..boundaries.sampling import shepard_at
 from ..config.schema import ConfigError
@@ -54,25 +66,88 @@ SUPPORT_SHARE = 0.25
 PLATE_LOAD_EVERY = 4
 
 
+#: 3D: resolution derived when discretisation.dx is unset (B/30 in 2D)
+DX_3D = 1.0 / 8.0
+#: round jet: the default plate half side, in D (the wall jet thins as D^2 / (8 r))
+ROUND_PLATE = 3.0
+#: 3D plane jet: the default span in dx (more when the ghost band is wider)
+SPAN_MIN_DX = 6
+
+
+def ghost_band(cfg, dx):
+    """The ghost band of a uniform run: support radius plus Verlet skin (solver._build)."""
+    h = float(cfg.discretisation.h_over_dx) * dx
+    return KAPPA * h * (1.0 + float(cfg.neighbours.skin))
+
+
+def _check_3d(cfg, dx):
+    """The [jet] keys that depend on case.dim: ConfigErrors naming the key; the derived span."""
+    j, dim = cfg.jet, cfg.case.dim
+    upd = {}
+    if dim != 3:
+        if j.shape == "round":
+            raise ConfigError(f"bad value for jet.shape = 'round' with case.dim = {dim}: a round jet is 3D "
+                              "(set case.dim = 3)", "jet.shape")
+        if j.span is not None:
+            raise ConfigError(f"bad value for jet.span = {j.span!r} with case.dim = {dim}: the span is the "
+                              "periodic extent of a 3D plane jet (unset it, or set case.dim = 3)", "jet.span")
+        return upd
+    if j.angle != 0.0:
+        raise ConfigError(f"bad value for jet.angle = {j.angle!r} with case.dim = 3: 3D jets are normal to the "
+                          "plate (angle 0)", "jet.angle")
+    if j.refine_below is not None:
+        raise ConfigError("bad value for jet.refine_below with case.dim = 3: HAPR zones of the jet are 2D "
+                          "only (unset it)", "jet.refine_below")
+    if j.shape == "round":
+        if j.span is not None:
+            raise ConfigError(f"bad value for jet.span = {j.span!r} with jet.shape = 'round': a round jet has "
+                              "no periodic span (unset it)", "jet.span")
+        if j.start == "theory":
+            raise ConfigError("bad value for jet.start = 'theory' with jet.shape = 'round': the "
+                              "free-streamline solution is the plane jet's; use 'soft' or 'impulsive'",
+                              "jet.start")
+        if j.width < 4.0 * dx * (1.0 - 1e-9):
+            raise ConfigError(f"bad value for discretisation.dx = {dx!r}: the round jet needs at least 4 "
+                              f"particles across its diameter jet.width = {j.width!r} (dx <= width/4)",
+                              "discretisation.dx")
+        return upd
+    band = ghost_band(cfg, dx)
+    if j.span is None:
+        upd["jet.span"] = max(SPAN_MIN_DX, int(math.ceil(band / dx - 1e-9))) * dx
+        return upd
+    ratio = j.span / dx
+    if abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise ConfigError(f"bad value for jet.span = {j.span!r}: span / dx = {ratio:.9g} must be a whole number "
+                          f"(the lattice must tile the periodic span); use span = N dx, dx = {dx!r}", "jet.span")
+    if j.span < band * (1.0 - 1e-9):
+        raise ConfigError(f"bad value for jet.span = {j.span!r}: shorter than the ghost band {band:.4g} m (support "
+                          "radius plus skin: one periodic image per side would truncate the supports); use at "
+                          f"least {int(math.ceil(band / dx - 1e-9))} dx", "jet.span")
+    return upd
+
+
 def resolve(cfg):
     j = cfg.jet
     b, u = j.width, j.speed
+    dim = cfg.case.dim
+    round_jet = j.shape == "round"
     upd = {}
     if cfg.fluid.c0 is None:
         upd["fluid.c0"] = 10.0 * u
     if cfg.discretisation.dx is None:
-        upd["discretisation.dx"] = b / 30.0
+        upd["discretisation.dx"] = b * (DX_3D if dim == 3 else 1.0 / 30.0)
     if cfg.time.t_end is None:
         upd["time.t_end"] = 30.0 * b / u
     if j.inlet_height is None:
         upd["jet.inlet_height"] = 3.0 * b
     if j.plate_half_length is None:
-        upd["jet.plate_half_length"] = 4.0 * b
+        upd["jet.plate_half_length"] = (ROUND_PLATE if round_jet and dim == 3 else 4.0) * b
     if j.average_from is None:
         upd["jet.average_from"] = 10.0 * b / u
+    upd.update(_check_3d(cfg, float(upd.get("discretisation.dx", cfg.discretisation.dx))))
     start = j.start
     if start is None:
-        start = "impulsive" if j.ramp_time == 0.0 else ("theory" if j.angle == 0.0 else "soft")
+        start = "impulsive" if j.ramp_time == 0.0 else ("theory" if j.angle == 0.0 and not round_jet else "soft")
         upd["jet.start"] = start
     if start == "theory" and j.angle != 0.0:
         raise ConfigError(f"bad value for jet.start = 'theory' with jet.angle = {j.angle}: the "
@@ -110,6 +185,8 @@ def _geometry(cfg):
     theta = math.radians(j.angle)
     tangent = np.array([math.cos(theta), math.sin(theta)])
     normal = np.array([-tangent[1], tangent[0]])  # into the fluid (upwards for angle 0)
+    if cfg.case.dim == 3:  # normal jets: the plate y = 0
+        tangent, normal = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     dx = float(cfg.discretisation.dx)
     h = float(cfg.discretisation.h_over_dx) * dx
     skin = float(cfg.neighbours.skin) * KAPPA * h
@@ -119,8 +196,24 @@ def _geometry(cfg):
 
 def _inlet(cfg):
     b, u, height, _, _, _, dx, _, n_rows = _geometry(cfg)
-    return InletBox(np.array([-0.5 * b, height]), np.array([0.5 * b, height + n_rows * dx]), np.array([0.0, -u]),
-                    float(cfg.jet.ramp_time or 0.0))
+    ramp_t = float(cfg.jet.ramp_time or 0.0)
+    top = height + n_rows * dx
+    if cfg.case.dim == 3:
+        if cfg.jet.shape == "round":
+            r = 0.5 * b
+            return InletBox(np.array([-r, height, -r]), np.array([r, top, r]), np.array([0.0, -u, 0.0]), ramp_t,
+                            radius=r)
+        return InletBox(np.array([-0.5 * b, height, 0.0]), np.array([0.5 * b, top, float(cfg.jet.span)]),
+                        np.array([0.0, -u, 0.0]), ramp_t)
+    return InletBox(np.array([-0.5 * b, height]), np.array([0.5 * b, top]), np.array([0.0, -u]), ramp_t)
+
+
+def jet_area(cfg):
+    """The jet's cross-section A: B (per unit span, 2D), B span (3D plane), pi D^2 / 4 (round)."""
+    b = float(cfg.jet.width)
+    if cfg.case.dim != 3:
+        return b
+    return b * float(cfg.jet.span) if cfg.jet.shape == "plane" else 0.25 * math.pi * b * b
 
 
 def make_particles(cfg):
@@ -136,6 +229,8 @@ def make_particles(cfg):
     Impulsive start: a free jet at speed U whose front lands on the plate at
     t = PREFILL_GAP B / U.
     """
+    if cfg.case.dim == 3:
+        return _make_particles_3d(cfg)
     b, u, height, half, tangent, normal, dx, _, _ = _geometry(cfg)
     inlet = _inlet(cfg)
     xb = inlet.rows(dx)
@@ -166,7 +261,52 @@ def make_particles(cfg):
     return pa
 
 
+def _make_particles_3d(cfg):
+    """3D: the plane jet (the 2D start extruded along z over the span) or the round jet (a column
+    of the inlet's disc rows, every dx, below the inlet section: at rest for the soft start, at U
+    from PREFILL_GAP D above the plate for the impulsive one), and the inlet buffer."""
+    b, u, height, half, _, _, dx, _, _ = _geometry(cfg)
+    inlet = _inlet(cfg)
+    xb = inlet.rows(dx)
+    soft = inlet.ramp_time > 0.0
+    if cfg.jet.shape == "round":
+        row = inlet.cross_section(dx)
+        y0 = 0.0 if soft else PREFILL_GAP * b
+        ys = y0 + dx * (np.arange(max(int(round((height - y0) / dx)), 0)) + 0.5)
+        xc = np.concatenate([row + np.array([[0.0], [y], [0.0]]) for y in ys], axis=1)
+        vc = np.zeros_like(xc)
+        vc[1] = 0.0 if soft else -u
+        pc = np.full(xc.shape[1], cfg.fluid.p0)
+    elif cfg.jet.start == "theory":
+        xc = lattice([-half, 0.0, 0.0], [half, height, float(cfg.jet.span)], dx)
+        xc = xc[:, jet_theory.inside(xc[0], xc[1], b) & (xc[1] < height)]
+        vx, vy, cp = jet_theory.flow_field(xc[0], xc[1], b, u)
+        vc = np.stack([vx, vy, np.zeros_like(vx)])
+        pc = cfg.fluid.p0 + 0.5 * cfg.fluid.rho0 * u * u * cp
+    else:
+        xc = lattice([-0.5 * b, 0.0 if soft else PREFILL_GAP * b, 0.0], [0.5 * b, height, float(cfg.jet.span)], dx)
+        xc = xc[:, xc[1] < height]
+        vc = np.zeros_like(xc)
+        vc[1] = 0.0 if soft else -u
+        pc = np.full(xc.shape[1], cfg.fluid.p0)
+    vb = np.zeros_like(xb)
+    vb[1] = 0.0 if soft else -u
+    x = np.concatenate([xc, xb], axis=1)
+    v = np.concatenate([vc, vb], axis=1)
+    p = np.concatenate([pc, np.full(xb.shape[1], cfg.fluid.p0)])
+    pa = particles_from_pressure(cfg, x, v, p, capacity=8 * x.shape[1])
+    n = pa.n_real
+    pa.kind[xc.shape[1]:n] = INLET
+    vol = inlet.particle_volume(dx)  # the disc rows' s^2 dx (dx^3 for the plane jet)
+    pa.w[:n] = vol
+    pa.m[:n] = pa.rho[:n] * vol
+    pa.mv[:, :n] = pa.m[:n] * pa.v[:, :n]
+    return pa
+
+
 def boundaries(cfg):
+    if cfg.case.dim == 3:
+        return _boundaries_3d(cfg)
     b, _, height, half, tangent, normal, dx, _, n_rows = _geometry(cfg)
     plate = segment_wall(-half * tangent, half * tangent, fluid_side=(0.0, height))
     top = height + n_rows * dx + b
@@ -179,12 +319,49 @@ def boundaries(cfg):
     return Boundaries(walls=plate, inlets=[_inlet(cfg)], half_spaces=removal)
 
 
+def _boundaries_3d(cfg):
+    """The plate y = 0 (a mirror plane; the fluid beyond its edges is removed), removal above the
+    inlet and below the plate; the plane jet periodic along z over [0, span], the round jet's
+    square plate bounded along z too."""
+    b, _, height, half, _, _, dx, _, n_rows = _geometry(cfg)
+    ex, ey, ez = np.eye(3)
+    plate = [MirrorWall(np.zeros(3), ey.copy())]
+    top = height + n_rows * dx + b
+    removal = [(half * ex, ex.copy()), (-half * ex, -ex), (top * ey, ey.copy()), (-b * ey, -ey)]
+    periodic = None
+    if cfg.jet.shape == "round":
+        removal += [(half * ez, ez.copy()), (-half * ez, -ez)]
+    else:
+        span = float(cfg.jet.span)
+        periodic = PeriodicBox(np.array([-half, -b, 0.0]), np.array([half, top, span]), (False, False, True))
+    return Boundaries(periodic=periodic, walls=plate, inlets=[_inlet(cfg)], half_spaces=removal)
+
+
 # ---------------------------------------------------------------------- sampling
 def _probes(cfg):
+    """Probe abscissae s along the plate (every dx, one at 0) and the probe points (dim, n).
+
+    2D: the points s t. 3D plane jet: the grid (s_a, 0, (k + 1/2) dx), k < span/dx, a-major
+    (its span average is the profile at s_a). Round jet: the grid (s_a, 0, s_b) over the square
+    plate, a-major; the returned s is then the probes' radius sqrt(x^2 + z^2)."""
     _, _, _, half, tangent, _, dx, _, _ = _geometry(cfg)
     m = int(math.floor(half / dx + 1e-9))
     s = dx * np.arange(-m, m + 1)
-    return s, tangent[:, None] * s[None, :]
+    if cfg.case.dim != 3:
+        return s, tangent[:, None] * s[None, :]
+    zs = s if cfg.jet.shape == "round" else dx * (np.arange(int(round(float(cfg.jet.span) / dx))) + 0.5)
+    gx, gz = np.meshgrid(s, zs, indexing="ij")
+    pts = np.stack([gx.ravel(), np.zeros(gx.size), gz.ravel()])
+    if cfg.jet.shape == "round":
+        return np.hypot(pts[0], pts[2]), pts
+    return s, pts
+
+
+def _n_profile(cfg):
+    """Entries of the sampled Cp (the case state's cp_sum): one per probe, the span average per x
+    for the 3D plane jet."""
+    s, pts = _probes(cfg)
+    return s.size if cfg.case.dim != 3 or cfg.jet.shape == "plane" else pts.shape[1]
 
 
 #: the files write_outputs makes (a new run in the same folder removes them first)
@@ -192,9 +369,9 @@ OUTPUTS = ("plate_cp.csv", "cp.png")
 
 
 def init_case_state(state, solver):
-    s, _ = _probes(solver.cfg)
+    m = _n_profile(solver.cfg)
     z = np.zeros
-    return {"cp_sum": z(s.size), "cp_sq": z(s.size), "n_samples": z(1), "force": z(2), "disorder": z(2),
+    return {"cp_sum": z(m), "cp_sq": z(m), "n_samples": z(1), "force": z(2), "disorder": z(2),
             "window": z(4),  # window: t, fluid mass, mass_in, mass_out at the start of averaging
             "plate": z(4)}  # plate load: samples, sum F_n, sum F_n^2, sum F_t (over rho U^2 B)
 
@@ -205,9 +382,43 @@ def _fluid_mass(pa):
     return float(pa.m[: pa.n_real][material_mask(pa)].sum())
 
 
-def sample_cp(state, solver):
-    """Instantaneous Cp on the plate probes."""
+def _sample_cp_3d(state, solver):
+    """3D: instantaneous Cp at the plate probes (kernel-Shepard of the fluid within a support
+    radius of the plate); the plane jet's candidates with their periodic images along z (shifted
+    by +-span), its result averaged over the span (one value per x)."""
     cfg = solver.cfg
+    pa = state.particles
+    n = pa.n_real
+    s, probes = _probes(cfg)
+    _, _, _, _, _, _, dx, h, _ = _geometry(cfg)
+    near = np.flatnonzero(material_mask(pa) & (pa.x[1, :n] < KAPPA * h * 1.01))
+    x, w, p, hh = pa.x[:, near], pa.w[near], pa.p[near], pa.h[near]
+    plane = cfg.jet.shape == "plane"
+    if plane:
+        span = float(cfg.jet.span)
+        reach = KAPPA * float(hh.max(initial=h))
+        imgs = [x]
+        sel = [np.arange(near.size)]
+        for shift in (span, -span):
+            k = np.flatnonzero(np.abs(x[2] + shift - 0.5 * span) <= 0.5 * span + reach)
+            xi = x[:, k].copy()
+            xi[2] += shift
+            imgs.append(xi)
+            sel.append(k)
+        sel = np.concatenate(sel)
+        x = np.ascontiguousarray(np.concatenate(imgs, axis=1))
+        w, p, hh = w[sel], p[sel], hh[sel]
+    val, _ = shepard_at(probes, x, w, p, hh, np.arange(x.shape[1]), solver.kid)
+    q = 0.5 * cfg.fluid.rho0 * cfg.jet.speed**2
+    cp = np.nan_to_num((val - cfg.fluid.p0) / q, nan=0.0)
+    return cp.reshape(s.size, -1).mean(axis=1) if plane else cp
+
+
+def sample_cp(state, solver):
+    """Instantaneous Cp on the plate probes (3D: :func:`_sample_cp_3d`)."""
+    cfg = solver.cfg
+    if cfg.case.dim == 3:
+        return _sample_cp_3d(state, solver)
     pa = state.particles
     n = pa.n_real
     _, probes = _probes(cfg)
@@ -321,7 +532,10 @@ def on_step(state, solver):
     cs["cp_sq"] += cp * cp
     cs["n_samples"][0] += 1
     dx = float(cfg.discretisation.dx)
-    f = float(cp.sum()) * dx * 0.5 / cfg.jet.width  # force / (rho U^2 B) = int Cp ds / (2B)
+    if cfg.case.dim == 3 and cfg.jet.shape == "round":
+        f = float(cp.sum()) * dx * dx * 0.5 / jet_area(cfg)  # force / (rho U^2 A) = int Cp dA / (2A)
+    else:
+        f = float(cp.sum()) * dx * 0.5 / cfg.jet.width  # force / (rho U^2 B) = int Cp ds / (2B)
     cs["force"] += (f, f * f)
     # disorder: h |b_i| over fluid particles with a full support (Shepard sum close to 1)
     n = pa.n_real
@@ -334,7 +548,7 @@ def on_step(state, solver):
     # every PLATE_LOAD_EVERY steps (it costs a gradient pass)
     if state.step % PLATE_LOAD_EVERY == 0:
         _, u, _, _, tangent, normal, _, _, _ = _geometry(cfg)
-        f = plate_load(state, solver) / (cfg.fluid.rho0 * u * u * cfg.jet.width)
+        f = plate_load(state, solver) / (cfg.fluid.rho0 * u * u * jet_area(cfg))
         fn, ft = float(normal @ f), -float(tangent @ f)
         plate = cs.setdefault("plate", np.zeros(4))  # absent from a checkpoint of an older version
         plate += (1.0, fn, fn * fn, ft)
@@ -351,6 +565,41 @@ def _profile(state, solver):
     return xb, mean, std, theory
 
 
+def _radial_profile(state, solver):
+    """Round jet: the time-mean Cp and its standard deviation per probe, and their averages over
+    rings r in [(k - 1/2) dx, (k + 1/2) dx): (r_k / D, mean, std, probes per ring; per probe: r / D,
+    mean, std)."""
+    cs = state.case_state
+    ns = max(cs["n_samples"][0], 1.0)
+    mean = cs["cp_sum"] / ns
+    std = np.sqrt(np.maximum(cs["cp_sq"] / ns - mean**2, 0.0))
+    r, _ = _probes(solver.cfg)
+    dx = float(solver.cfg.discretisation.dx)
+    ring = np.rint(r / dx).astype(np.int64)
+    count = np.bincount(ring)
+    ok = count > 0
+    k = np.flatnonzero(ok)
+    rm = np.bincount(ring, mean)[ok] / count[ok]
+    rs = np.bincount(ring, std)[ok] / count[ok]
+    b = float(solver.cfg.jet.width)
+    return (k * dx / b, rm, rs, count[ok]), (r / b, mean, std)
+
+
+def _summary_round(state, solver, out):
+    """The round jet's metrics (module docstring): cp0 at the centre probe, cp_fluct over the
+    probes within r <= D, force_ratio from the probes' pressure integral over rho U^2 pi D^2/4."""
+    cs = state.case_state
+    ns = cs["n_samples"][0]
+    _, (rb, mean, std) = _radial_profile(state, solver)
+    fmean = cs["force"][0] / ns
+    out.update({
+        "cp0": float(mean[np.argmin(rb)]),
+        "cp_fluct": float(std[rb <= 1.0 + 1e-9].mean()),
+        "force_ratio": float(fmean),
+        "force_fluct": float(np.sqrt(max(cs["force"][1] / ns - fmean**2, 0.0))),
+    })
+
+
 def summary(state, solver):
     cfg = solver.cfg
     cs = state.case_state
@@ -360,6 +609,8 @@ def summary(state, solver):
            "particles_removed": int(c.get("n_removed", 0))}
     if ns == 0:
         return out
+    if cfg.case.dim == 3:
+        return _summary_3d(state, solver, out)
     xb, mean, std, theory = _profile(state, solver)
     near = np.abs(xb) <= 2.0 + 1e-9
     fmean = cs["force"][0] / ns
@@ -386,6 +637,51 @@ def summary(state, solver):
     return out
 
 
+def _summary_3d(state, solver, out):
+    """3D: the 2D metrics (the plane jet's from its span-averaged profile; the round jet's from
+    :func:`_summary_round`) and the plate's normal force in N with its momentum-theorem value
+    rho U^2 A (``normal_force_N``, ``normal_force_theory_N``; ``plate_force_n`` is their ratio),
+    ``cp0_theory`` = 1 and ``jet_area_m2`` = A."""
+    cfg = solver.cfg
+    cs = state.case_state
+    c = state.counters
+    ns = cs["n_samples"][0]
+    if cfg.jet.shape == "round":
+        _summary_round(state, solver, out)
+    else:
+        xb, mean, std, theory = _profile(state, solver)
+        near = np.abs(xb) <= 2.0 + 1e-9
+        fmean = cs["force"][0] / ns
+        out.update({
+            "e_cp": float(np.sqrt(np.mean((mean[near] - theory[near]) ** 2))),
+            "cp0": float(mean[np.argmin(np.abs(xb))]),
+            "cp_fluct": float(std[near].mean()),
+            "force_ratio": float(fmean),
+            "force_fluct": float(np.sqrt(max(cs["force"][1] / ns - fmean**2, 0.0))),
+        })
+    t0, m0, in0, out0 = cs["window"]
+    inflow = c.get("mass_in", 0.0) - in0
+    outflow = c.get("mass_out", 0.0) - out0
+    dm = _fluid_mass(state.particles) - m0
+    area = jet_area(cfg)
+    load = cfg.fluid.rho0 * cfg.jet.speed**2 * area
+    out.update({
+        "mass_balance": float((inflow - outflow - dm) / inflow) if inflow > 0 else None,
+        "disorder": float(cs["disorder"][0] / cs["disorder"][1]) if cs["disorder"][1] else None,
+        "average_window_s": [float(t0), float(state.t)],
+        "cp0_theory": 1.0,
+        "jet_area_m2": float(area),
+        "normal_force_theory_N": float(load),
+    })
+    plate = cs.get("plate")
+    if plate is not None and plate[0] > 0:
+        pn = plate[1] / plate[0]
+        out.update({"plate_force_n": float(pn), "plate_force_t": float(plate[3] / plate[0]),
+                    "plate_force_fluct": float(np.sqrt(max(plate[2] / plate[0] - pn**2, 0.0))),
+                    "normal_force_N": float(pn * load)})
+    return out
+
+
 def live_metric(state, solver):
     cs = state.case_state
     ns = cs["n_samples"][0]
@@ -397,6 +693,15 @@ def live_metric(state, solver):
 # ---------------------------------------------------------------------- outputs
 def write_outputs(state, solver, out_dir):
     out_dir = Path(out_dir)
+    if solver.cfg.case.dim == 3 and solver.cfg.jet.shape == "round":
+        (rk, rm, rs, cnt), _ = _radial_profile(state, solver)
+        with open(out_dir / "plate_cp.csv", "w", newline="") as f:
+            wr = csv.writer(f)
+            wr.writerow(["r_over_D", "cp_mean", "cp_std", "n_probes"])
+            for row in zip(rk, rm, rs, cnt):
+                wr.writerow([f"{v:.6g}" for v in row])
+        plot(out_dir)
+        return
     xb, mean, std, theory = _profile(state, solver)
     with open(out_dir / "plate_cp.csv", "w", newline="") as f:
         wr = csv.writer(f)
@@ -447,6 +752,9 @@ def plot(out_dir):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if "r_over_D" in (Path(out_dir) / "plate_cp.csv").read_text().splitlines()[0]:
+        _plot_round(out_dir, plt)
+        return
     xb, mean, std, theory = read_profile(out_dir)
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.fill_between(xb, mean - std, mean + std, color="tab:blue", alpha=0.25, label="±1 std (time)")
@@ -458,6 +766,25 @@ def plot(out_dir):
     ax.set_ylabel("Cp = p / (ρ U² / 2)")
     ax.set_xlim(xb.min(), xb.max())
     ax.set_title(_title(out_dir, xb, mean, theory), fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(Path(out_dir) / "cp.png", dpi=120)
+    plt.close(fig)
+
+
+def _plot_round(out_dir, plt):
+    """cp.png of the round jet: the ring-averaged time-mean Cp(r) with its +-1 std band."""
+    data = np.genfromtxt(Path(out_dir) / "plate_cp.csv", delimiter=",", names=True)
+    r, mean, std = data["r_over_D"], data["cp_mean"], data["cp_std"]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.fill_between(r, mean - std, mean + std, color="tab:blue", alpha=0.25, label="±1 std (time)")
+    ax.plot(r, mean, color="tab:blue", lw=1.5, marker=".", label="sphale, time mean, ring average")
+    ax.axhline(1.0, color="k", ls=":", lw=1.0, label="stagnation: Cp = 1")
+    ax.set_xlabel("r / D")
+    ax.set_ylabel("Cp = p / (ρ U² / 2)")
+    ax.set_xlim(0.0, r.max())
+    ax.set_title(f"jet-plate, round jet: Cp(0) {float(mean[0]):.3f}", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()

@@ -341,7 +341,7 @@ class JetSection(Section):
     width: float = F(0.03, "m", "jet width", gt=0)
     speed: float = F(10.0, "m/s", "jet speed", gt=0)
     inlet_height: Optional[float] = F(None, "m", "inlet above the plate (unset: 3 width)", gt=0)
-    plate_half_length: Optional[float] = F(None, "m", "plate half length (unset: 4 width)", gt=0)
+    plate_half_length: Optional[float] = F(None, "m", "plate half length (unset: 4 width; round jet: 3 width, the half side of its square plate)", gt=0)
     angle: float = F(0.0, "deg", "jet angle from the plate normal", ge=0, lt=80)
     start: Optional[Literal["theory", "soft", "impulsive"]] = F(
         None, "", "initial flow: 'theory' (the free-streamline solution, steady from the first step), "
@@ -355,6 +355,12 @@ class JetSection(Section):
     refine_below: Optional[float] = F(None, "m", "HAPR: refine the zone within this height above "
                                       "the plate (the thesis interface H_a) to level 1; unset: no "
                                       "zone from the jet", gt=0)
+    shape: Literal["plane", "round"] = F(
+        "plane", "", "jet cross-section: 'plane' (a plane jet of width B; in 3D periodic along z over "
+                     "span), 'round' (a round jet of diameter width on a square plate; case.dim = 3 only)")
+    span: Optional[float] = F(None, "m", "3D plane jet: the periodic extent along z (unset: the smallest "
+                              "whole number of dx above the ghost band, at least 6 dx); 2D and round jets: "
+                              "must be unset", gt=0)
 
 
 class TaylorGreenSection(Section):
@@ -1139,7 +1145,7 @@ SECTION_DOCS = {
     "outlets": "Generic template: particle sinks (array of tables).",
     "domain": "Generic template: particles leaving this box are removed (optional).",
     "periodic": "Generic template: periodic box (optional).",
-    "jet": "Template jet-plate: a 2D jet impinging on a flat plate.",
+    "jet": "Template jet-plate: a jet impinging on a flat plate (2D; 3D plane or round).",
     "taylor_green": "Template taylor-green: decaying periodic vortices.",
     "gresho": "Template gresho: the Gresho vortex.",
     "riemann_problem": "Template riemann-tube: a 1D Riemann problem in a tube.",

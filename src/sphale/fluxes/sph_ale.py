@@ -57,7 +57,7 @@ stays along :math:`n_{ij}`; the fluxes are :math:`F_E \cdot \widetilde{\nabla W}
 with the full vector. The pair terms are no longer antisymmetric: mass and momentum
 drift (measured in ``tests/consistency/test_pair_symmetric_flux.py``).
 
-Special rules (both loops): inlet buffer particles (kind 1) get zero rates but act on
+Special rules (both loops): inlet buffer particles (kind 1; their periodic images keep kind 1) get zero rates but act on
 their fluid neighbours; a wall-ghost partner (kind 3) carries no mass flux; ``dm_in``
 is the part of the mass rate received from inlet particles; gravity acts on
 :math:`\omega_i\rho_i`.
@@ -316,7 +316,7 @@ def interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, w
                     f2 = ve2 * mflux + p_s * gn * n2
                     if fluid_i:
                         acc_m += wj * mflux
-                        if kj == INLET and j < n_real:
+                        if kj == INLET:  # a buffer particle or its periodic image (ghosts keep INLET)
                             acc_m_in += wj * mflux
                         acc_q0 += wj * f0
                         acc_q1 += wj * f1
@@ -345,7 +345,7 @@ def interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, w
                     if not wall:
                         mf = rho_e * ((u_s - v0n) * gn - beta * (vr_0 * bi0 + vr_1 * bi1 + vr_2 * bi2))
                     acc_m += wj * mf
-                    if kj == INLET and j < n_real:
+                    if kj == INLET:  # a buffer particle or its periodic image (ghosts keep INLET)
                         acc_m_in += wj * mf
                     acc_q0 += wj * (ve0 * mf + p_s * gi0)
                     acc_q1 += wj * (ve1 * mf + p_s * gi1)
@@ -608,7 +608,7 @@ def interact_sph_ale_batched(n_real, kid, low_dissipation, kappa, x, h, w, rho, 
                     wj = w[j]
                     if fluid_i:
                         acc_m += wj * mflux
-                        if kj == INLET and j < n_real:
+                        if kj == INLET:  # a buffer particle or its periodic image (ghosts keep INLET)
                             acc_m_in += wj * mflux
                         acc_q0 += wj * sc[o + 1, m]
                         acc_q1 += wj * sc[o + 2, m]

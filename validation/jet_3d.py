@@ -1,0 +1,82 @@
+"""Validation of the 3D jets on a plate (issue 14): the plane jet, periodic along z, against the
+2D run at the same dx; the round jet's normal force and stagnation pressure.
+
+    python validation/jet_3d.py                 # the 2D and 3D plane jets and the round jet at B/8
+    python validation/jet_3d.py --only round_d8
+    python validation/jet_3d.py --report        # the table from the runs already there
+
+Each run goes to runs/validation/jet3d_<name>/ (a complete run is not repeated: delete its folder
+to redo it); the table (metrics, particles, steps, wall time) is printed and written to
+validation/results/jet_3d.json. Figures quoted in docs/validation.md ("3D jets").
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = ROOT / "runs" / "validation"
+RESULTS = ROOT / "validation" / "results" / "jet_3d.json"
+B, U = 0.03, 10.0
+
+#: the plane jets start from the free-streamline solution: steady from the start, averaged over
+#: [6, 20] B/U; the round jet starts soft (ramped over 3 B/U), averaged over [8, 20] B/U
+PLANE = {"jet.start": "theory", "time.t_end": 20 * B / U, "jet.average_from": 6 * B / U, "output.vtk": False}
+ROUND = {"case.dim": 3, "jet.shape": "round", "time.t_end": 20 * B / U, "jet.average_from": 8 * B / U,
+         "output.vtk": False}
+
+RUNSET = {
+    "plane2d_b8": ("2D plane jet, dx = B/8", {**PLANE, "discretisation.dx": B / 8}),
+    "plane3d_b8": ("3D plane jet, dx = B/8, span 6 dx", {**PLANE, "case.dim": 3, "discretisation.dx": B / 8}),
+    "round_d8": ("3D round jet, dx = D/8, plate 6 D x 6 D", {**ROUND, "discretisation.dx": B / 8}),
+}
+
+KEYS = ("e_cp", "cp0", "cp_fluct", "force_ratio", "plate_force_n", "normal_force_N", "normal_force_theory_N",
+        "mass_balance", "disorder", "wall_crossings", "n_particles", "steps", "wall_seconds", "status")
+
+
+def run(name):
+    import sphale.api as sph
+
+    out = RUNS / f"jet3d_{name}"
+    if (out / "summary.json").is_file() and json.loads((out / "summary.json").read_text())["status"] != "max_steps":
+        return
+    desc, over = RUNSET[name]
+    print(f"{name}: {desc}", file=sys.stderr, flush=True)
+    t = time.time()
+    sph.run(sph.load_case("jet-plate", over), out_dir=out)
+    print(f"{name}: {time.time() - t:.0f} s", file=sys.stderr, flush=True)
+
+
+def report():
+    rows = {}
+    for name, (desc, over) in RUNSET.items():
+        f = RUNS / f"jet3d_{name}" / "summary.json"
+        if not f.is_file():
+            continue
+        s = json.loads(f.read_text())
+        rows[name] = {"description": desc, "overrides": over, **{k: s.get(k) for k in KEYS}}
+    if "plane2d_b8" in rows and "plane3d_b8" in rows:
+        rows["plane3d_b8"]["e_cp_over_2d"] = rows["plane3d_b8"]["e_cp"] / rows["plane2d_b8"]["e_cp"]
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(rows, indent=1) + "\n")
+    print(json.dumps(rows, indent=1))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="*", choices=list(RUNSET))
+    ap.add_argument("--report", action="store_true")
+    args = ap.parse_args(argv)
+    if not args.report:
+        for name in args.only or RUNSET:
+            run(name)
+    report()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
