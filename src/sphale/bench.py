@@ -10,8 +10,9 @@ subprocess (``python -m sphale.bench --worker SPEC``) so that its peak memory is
 * ``dam-break/rk3``: the dam break at dx = 0.03 (2,211 particles, the size users start with),
   N-RK3 steps in rounds on each thread count, interleaved: how a small step scales;
 * ``jet-plate`` (N-RK3) to ``t_end = 30 B/U`` at ``dx = B/30`` (``--jet-n``), 2 threads, then the
-  same jet refined (HAPR, level 1 below 1.7 B: ``jet-plate-hapr``):
-  time to solution.
+  same jet refined (HAPR, level 1 below 1.7 B: ``jet-plate-hapr``), then the 3D round jet
+  (``jet-plate-3d-round``, dx = D/8 to 10 D/U; ``--quick`` D/6 to 3 D/U, ``--smoke`` D/4, 5 steps):
+  time to solution and 3D particle-steps per second.
 
 Records (JSON list, one per case, size and thread count)::
 
@@ -296,6 +297,8 @@ def _worker_jet(spec: dict) -> list[dict]:
         over["time.max_steps"] = spec["max_steps"]
     if spec.get("refine_below"):  # HAPR: level 1 below refine_below x B (the thesis' RH at 1.7)
         over["jet.refine_below"] = spec["refine_below"] * b
+    if spec.get("shape"):  # the 3D jets: 'round' (or 'plane', periodic along z)
+        over.update({"case.dim": 3, "jet.shape": spec["shape"]})
     cfg = sph.load_case("jet-plate", over)
     u = float(cfg.jet.speed)
     cfg = cfg.with_updates({"time.t_end": spec["t_end_b_over_u"] * b / u})
@@ -308,9 +311,12 @@ def _worker_jet(spec: dict) -> list[dict]:
     rss = _rss_mb()
     steps = int(s["steps"])
     wall = float(s["wall_seconds"])
+    case = "jet-plate-hapr" if spec.get("refine_below") else "jet-plate"
+    if spec.get("shape"):
+        case = f"jet-plate-3d-{spec['shape']}"
     rec = {
-        "case": "jet-plate-hapr/time-to-solution" if spec.get("refine_below") else "jet-plate/time-to-solution",
-        "dim": 2, "integrator": cfg.time.integrator,
+        "case": f"{case}/time-to-solution",
+        "dim": int(cfg.case.dim), "integrator": cfg.time.integrator,
         "n_particles": int(s["n_particles"]), "threads": threads, "steps": steps, "wall_seconds": wall,
         "particle_steps_per_s": float(s["particle_steps_per_s"]), "pair_interactions_per_s": float("nan"),
         "peak_rss_mb": rss, "bytes_per_particle": (rss - rss0) * 2**20 / max(int(s["n_particles"]), 1),
@@ -318,6 +324,8 @@ def _worker_jet(spec: dict) -> list[dict]:
         "status": s.get("status"), "load_average": [load0, _load()], "threading_layer": _layer(),
         "e_cp": s.get("e_cp"), "mass_balance": s.get("mass_balance"),
     }
+    if spec.get("shape"):
+        rec.update({"cp0": s.get("cp0"), "plate_force_n": s.get("plate_force_n")})
     for k in ("n_particles_by_level", "n_guards", "n_hybrids", "n_dormant"):
         if k in s:
             rec[k] = s[k]
@@ -403,10 +411,13 @@ def main(args) -> int:
     threads = sorted({int(t) for t in str(args.threads).split(",") if t.strip()})
     if args.smoke:
         sizes, rounds, jet, small = SMOKE_TG, 1, (6.0, 3.0, 5), (1, 3)
+        jet3d = (4.0, 3.0, 5)
     elif args.quick:
         sizes, rounds, jet, small = QUICK_TG, 3, (8.0, 3.0, None), (5, 40)
+        jet3d = (6.0, 3.0, None)
     else:
         sizes, rounds, jet, small = FULL_TG, 5, (30.0, 30.0, None), (9, 100)
+        jet3d = (8.0, 10.0, None)
     b_over_dx = args.jet_n or jet[0]
     t_end = args.jet_t_end or jet[1]
     records = []
@@ -429,6 +440,9 @@ def main(args) -> int:
               flush=True)
         records += _run_worker({"kind": "jet", "b_over_dx": b_over_dx, "t_end_b_over_u": t_end,
                                 "threads": max(threads), "max_steps": jet[2], "refine_below": 1.7})
+        print(f"  jet-plate 3D round jet dx = D/{jet3d[0]:g} to {jet3d[1]:g} D/U ...", file=sys.stderr, flush=True)
+        records += _run_worker({"kind": "jet", "b_over_dx": jet3d[0], "t_end_b_over_u": jet3d[1],
+                                "threads": max(threads), "max_steps": jet3d[2], "shape": "round"})
     print(_table(records))
     for line in _speedups(records):
         print(line)

@@ -26,7 +26,8 @@ def test_bench_smoke_writes_records_and_plot(tmp_path):
     assert (tmp_path / "bench_cost_vs_n.png").stat().st_size > 1000
     cases = {r["case"] for r in records}
     assert {"taylor-green/residual", "taylor-green/rk3", "taylor-green-3d/residual", "taylor-green-3d/rk3",
-            "jet-plate/time-to-solution", "jet-plate-hapr/time-to-solution", "dam-break/rk3"} <= cases
+            "jet-plate/time-to-solution", "jet-plate-hapr/time-to-solution", "dam-break/rk3",
+            "jet-plate-3d-round/time-to-solution"} <= cases
     hapr = next(r for r in records if r["case"] == "jet-plate-hapr/time-to-solution")
     assert len(hapr["n_particles_by_level"]) == 2 and hapr["n_guards"] > 0
     for r in records:
