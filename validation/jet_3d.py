@@ -1,7 +1,7 @@
 """Validation of the 3D jets on a plate (issue 14): the plane jet, periodic along z, against the
 2D run at the same dx; the round jet's normal force and stagnation pressure.
 
-    python validation/jet_3d.py                 # the 2D and 3D plane jets and the round jet at B/8
+    python validation/jet_3d.py                 # the 2D and 3D plane jets at B/8, the round jet at D/8, D/10
     python validation/jet_3d.py --only round_d8
     python validation/jet_3d.py --report        # the table from the runs already there
 
@@ -32,6 +32,10 @@ RUNSET = {
     "plane2d_b8": ("2D plane jet, dx = B/8", {**PLANE, "discretisation.dx": B / 8}),
     "plane3d_b8": ("3D plane jet, dx = B/8, span 6 dx", {**PLANE, "case.dim": 3, "discretisation.dx": B / 8}),
     "round_d8": ("3D round jet, dx = D/8, plate 6 D x 6 D", {**ROUND, "discretisation.dx": B / 8}),
+    # finer, on a smaller domain (inlet at 1.5 D, plate 4 D x 4 D) and a later window, for the cost
+    "round_d10": ("3D round jet, dx = D/10, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
+                  {**ROUND, "discretisation.dx": B / 10, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
+                   "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
 }
 
 KEYS = ("e_cp", "cp0", "cp_fluct", "force_ratio", "plate_force_n", "normal_force_N", "normal_force_theory_N",
