@@ -1,7 +1,7 @@
 """Validation of the 3D jets on a plate (issue 14): the plane jet, periodic along z, against the
 2D run at the same dx; the round jet's normal force and stagnation pressure.
 
-    python validation/jet_3d.py                 # the 2D and 3D plane jets at B/8, the round jet at D/8, D/10
+    python validation/jet_3d.py                 # the 2D and 3D plane jets at B/8, the round jet at D/8, D/10, D/12
     python validation/jet_3d.py --only round_d8
     python validation/jet_3d.py --report        # the table from the runs already there
 
@@ -35,6 +35,9 @@ RUNSET = {
     # finer, on a smaller domain (inlet at 1.5 D, plate 4 D x 4 D) and a later window, for the cost
     "round_d10": ("3D round jet, dx = D/10, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
                   {**ROUND, "discretisation.dx": B / 10, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
+                   "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
+    "round_d12": ("3D round jet, dx = D/12, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
+                  {**ROUND, "discretisation.dx": B / 12, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
                    "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
 }
 

@@ -146,3 +146,17 @@ def test_3d_jet_steps_with_exact_mass_balance(tmp_path, shape):
         assert head == "r_over_D,cp_mean,cp_std,n_probes"
         # the jet hit the plate: the stagnation pressure is up
         assert s["cp0"] > 0.1
+
+
+@pytest.mark.slow
+def test_3d_plane_jet_e_cp_within_1_5_of_2d():
+    """Issue 14: the 3D plane jet (span 6 dx) at dx = B/8 against the 2D run at the same dx, the
+    configuration of validation/jet_3d.py (about 12 minutes on one thread of the 2-core VM;
+    measured e_cp 0.0538 against 0.0558, docs/validation.md "3D jets")."""
+    over = {"jet.start": "theory", "time.t_end": 20 * B / U, "jet.average_from": 6 * B / U,
+            "discretisation.dx": B / 8, "output.vtk": False}
+    s2 = sph.run(sph.load_case("jet-plate", over)).summary
+    s3 = sph.run(sph.load_case("jet-plate", {**over, "case.dim": 3})).summary
+    assert s3["e_cp"] <= 1.5 * s2["e_cp"]
+    assert abs(s3["plate_force_n"] - 1.0) < 0.02
+    assert abs(s3["mass_balance"]) < 1e-12 and s3["wall_crossings"] == 0
