@@ -728,6 +728,8 @@ def _title(out_dir, xb, mean, theory):
         b = cfg["jet"]["width"]
         dx = cfg["discretisation"]["dx"]
         text += f", dx = B/{b / dx:.3g}"
+        if cfg["case"].get("dim", 2) == 3 and cfg["jet"].get("span"):
+            text += f", 3D, span {cfg['jet']['span'] / dx:.3g} dx"
         ang = cfg["jet"].get("angle", 0.0)
         if ang:
             text += f", angle {ang:g}°"
