@@ -17,7 +17,7 @@ from .boundaries import Boundaries
 from .boundaries.ghosts import PeriodicTooShort, make_ghosts, update_ghost_gradients, update_ghost_v0, update_ghosts
 from .boundaries.walls import limit_wall_approach, wall_arrays
 from .boundaries.curved import (add_ghost_transport_velocity, add_ghost_velocity, curved_ghost_gradients,
-                                limit_curved_approach, refresh_local_mirrors)
+                                limit_curved_approach, refresh_local_mirrors, scale_ghost_volumes)
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .config.schema import ConfigError
 from .fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction,
@@ -289,7 +289,8 @@ class Solver:
         if self.curved:
             self.ghost_gu = np.zeros((self.dim, pa.n_real + pa.n_ghost))
             self.ghost_gu[:, pa.n_real:] = self.ghost_info["gu"]
-            self.ghost_frame = np.zeros((5, pa.n_real + pa.n_ghost))  # refresh_curved fills it
+            self.ghost_frame = np.zeros((6, pa.n_real + pa.n_ghost))  # refresh_curved fills it
+            self.ghost_frame[5] = 1.0
         self.sync_ghosts(pa)
         # half Verlet list: each real-real pair once (j > i), every real-ghost pair; the
         # pair-symmetric loops skip the skin pairs with a distance test
@@ -415,6 +416,10 @@ class Solver:
                        pa.p, pa.h, self.ghost_gravity, self.rho0, self.c0, self.gamma, self.p0)
         if self.moving_walls:
             add_ghost_velocity(pa.n_real, pa.n_real + pa.n_ghost, self.ghost_gu, pa.v, pa.v0)
+        if self.curved:
+            for j, g0, g1, a0, b0 in self.ghost_info.get("curved", ()):
+                if g1 > g0:
+                    scale_ghost_volumes(g0, g1, self.ghost_frame, pa.w)
 
     def gradients(self, pa):
         """Renormalised gradients, b and the Shepard sums (pair-symmetric, then per particle)."""

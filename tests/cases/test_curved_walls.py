@@ -32,10 +32,12 @@ def still_tank(tmp_path_factory):
 
 def test_still_water_over_a_curved_bottom_stays_still(still_tank):
     """Issue 14, curved tank: pressure at mid-depth within 1 % of rho g R/2, speeds <= 0.01 sqrt(gR),
-    no leak (measured: 1.0053, 0.0064, no particle through the arc)."""
+    no leak (measured: 1.0045, 2.8e-4 sqrt(gR), no particle through the arc). The ghosts' volumes scaled
+    by the curvilinear mirror's Jacobian (curved.scale_ghost_volumes) matter: without it the maximum
+    speed was 6.4e-3 sqrt(gR), above the bound asserted here."""
     s = still_tank[0].summary
     assert abs(s["p_mid_depth_ratio"] - 1.0) <= 0.01
-    assert s["max_speed_over_sqrt_gh"] <= 0.01
+    assert s["max_speed_over_sqrt_gh"] <= 1e-3
     assert s["particles_outside_tank"] == 0 and s["wall_crossings"] == 0
     assert abs(s["mass_drift"]) < 1e-13
 

@@ -238,9 +238,11 @@ def refresh_local_mirrors(g0, g1, src, x, base_a, base_b, ptype, prm, sign, clos
     r"""The mirror of ghosts [g0, g1) from their sources' current positions and the body's pose:
     :math:`A = (I - 2nn^T) A_0`, :math:`b = (I - 2nn^T) b_0 + 2 (q\cdot n) n`,
     :math:`u_g = 2 (u_w\cdot n) n` (A_0, b_0: a periodic image's map, identity for a real), and
-    the ghost's wall frame for :func:`curved_ghost_gradients`: frame rows n0, n1, u_w0, u_w1 and
+    the ghost's wall frame for :func:`curved_ghost_gradients`: frame rows n0, n1, u_w0, u_w1,
     :math:`\kappa_s + \kappa_g`, the curvatures of the wall-parallel lines through the source and
-    through the ghost, :math:`\kappa/(1 - \kappa d)` and :math:`\kappa/(1 + \kappa d)`."""
+    through the ghost, :math:`\kappa/(1 - \kappa d)` and :math:`\kappa/(1 + \kappa d)`, and the
+    Jacobian of the curvilinear mirror, :math:`J = (1 + \kappa d)/(1 - \kappa d)`, for
+    :func:`scale_ghost_volumes`."""
     for g in prange(g0, g1):
         s = src[g]
         k = g - g0
@@ -252,9 +254,12 @@ def refresh_local_mirrors(g0, g1, src, x, base_a, base_b, ptype, prm, sign, clos
         frame[2, g] = u0
         frame[3, g] = u1
         ks = 0.0
-        if kappa != 0.0 and d >= 0.0 and kappa * d < 0.9:
+        jac = 1.0
+        if kappa != 0.0 and d >= 0.0 and abs(kappa * d) < 0.9:
             ks = kappa / (1.0 - kappa * d) + kappa / (1.0 + kappa * d)
+            jac = (1.0 + kappa * d) / (1.0 - kappa * d)
         frame[4, g] = ks
+        frame[5, g] = jac
         r00 = 1.0 - 2.0 * n0 * n0
         r01 = -2.0 * n0 * n1
         r11 = 1.0 - 2.0 * n1 * n1
@@ -303,6 +308,18 @@ def curved_ghost_gradients(g0, g1, src, v, frame, grad_v):
         grad_v[0, 1, g] += c0 * t1
         grad_v[1, 0, g] += c1 * t0
         grad_v[1, 1, g] += c1 * t1
+
+
+@pnjit
+def scale_ghost_volumes(g0, g1, frame, w):
+    r"""Curved-wall ghosts [g0, g1): :math:`\omega_g = J \omega_s` (after ``update_ghosts`` copied
+    :math:`\omega_s`). The mirror of a row of particles at distance d from an arc lies at the
+    other radius, R + d for R - d on the concave side: the ghosts of a concave wall are spread over
+    (R + d)/(R - d) times the length of their sources, and with the sources' volumes they would
+    fill the ghost side short by 2 d / R (18 % at d = 4 dx, R = 40 dx); J is the area ratio of
+    the curvilinear mirror (< 1 behind a convex wall)."""
+    for g in prange(g0, g1):
+        w[g] *= frame[5, g]
 
 
 @pnjit

@@ -407,6 +407,9 @@ class VaneSection(Section):
     lead_in: Optional[float] = F(None, "m", "straight part of the vane along the jet above the arc, tangent to "
                                  "it (unset: 1 jet.width; 0: the bare arc, whose leading edge the jet's "
                                  "upstream pressure spills over)", ge=0)
+    lead_out: Optional[float] = F(None, "m", "straight part of the vane beyond the arc's tip, tangent to it (unset: "
+                                  "2 jet.width; 0: the bare arc, which the jet leaves turned by less than angle: "
+                                  "docs/cases.md)", ge=0)
 
 
 class DamBreakSection(Section):
