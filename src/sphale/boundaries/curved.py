@@ -233,7 +233,8 @@ def nearest_points(x, ptype, prm, sign, closed, pose, out):
         out[9, i] = kappa
 
 
-@pnjit
+# size_arg="g1": the end index of a ghost range bounds its length (short loops on one thread)
+@pnjit(size_arg="g1")
 def refresh_local_mirrors(g0, g1, src, x, base_a, base_b, ptype, prm, sign, closed, pose, ga, gb, gu, frame):
     r"""The mirror of ghosts [g0, g1) from their sources' current positions and the body's pose:
     :math:`A = (I - 2nn^T) A_0`, :math:`b = (I - 2nn^T) b_0 + 2 (q\cdot n) n`,
@@ -274,7 +275,7 @@ def refresh_local_mirrors(g0, g1, src, x, base_a, base_b, ptype, prm, sign, clos
         gu[1, g] = un * n1
 
 
-@pnjit
+@pnjit(size_arg="g1")
 def curved_ghost_gradients(g0, g1, src, v, frame, grad_v):
     r"""The velocity gradient of curved-wall ghosts [g0, g1): the mirror in the wall's curvilinear
     coordinates (s along the wall, d across it: tangential velocity even in d, normal velocity
@@ -310,7 +311,7 @@ def curved_ghost_gradients(g0, g1, src, v, frame, grad_v):
         grad_v[1, 1, g] += c1 * t1
 
 
-@pnjit
+@pnjit(size_arg="g1")
 def scale_ghost_volumes(g0, g1, frame, w):
     r"""Curved-wall ghosts [g0, g1): :math:`\omega_g = J \omega_s` (after ``update_ghosts`` copied
     :math:`\omega_s`). The mirror of a row of particles at distance d from an arc lies at the
@@ -322,7 +323,7 @@ def scale_ghost_volumes(g0, g1, frame, w):
         w[g] *= frame[5, g]
 
 
-@pnjit
+@pnjit(size_arg="g1")
 def add_ghost_velocity(g0, g1, gu, v, v0):
     """Moving walls: v_g += u_g and v0_g += u_g for ghosts [g0, g1) (after ``update_ghosts``)."""
     for g in prange(g0, g1):
@@ -331,7 +332,7 @@ def add_ghost_velocity(g0, g1, gu, v, v0):
             v0[a, g] += gu[a, g]
 
 
-@pnjit
+@pnjit(size_arg="g1")
 def add_ghost_transport_velocity(g0, g1, gu, v0):
     """Moving walls: v0_g += u_g for ghosts [g0, g1) (after ``ghosts.update_ghost_v0``)."""
     for g in prange(g0, g1):
@@ -339,7 +340,7 @@ def add_ghost_transport_velocity(g0, g1, gu, v0):
             v0[a, g] += gu[a, g]
 
 
-@pnjit
+@pnjit(size_arg="n_real")
 def limit_curved_approach(n_real, kind, x, v0, level, ptype, prm, sign, closed, pose, d_min, d_max):
     r"""``walls.limit_wall_approach`` for a curved wall group: the wall-ward normal part of the
     transport velocity relative to the wall, :math:`(v_0 - u_w)\cdot n < 0` with n the normal at
