@@ -182,7 +182,7 @@ def _disc_count(rr) -> int:
 
 def _inside_lateral(pa, inlet, n):
     """Particles within the inlet's cross-section: a box's lateral extent; for a disc, within
-    1.25 R of the axis (its outermost points lie at R s/dx, s/dx within 10 % of 1 for R >= 2 dx;
+    1.25 R of the axis (its outermost points lie at R s/dx, and s/dx lies in [0.87, 1.14] for R >= 2 dx;
     buffer particles move along the axis only)."""
     sel = np.ones(n, dtype=bool)
     if inlet.radius is not None:
