@@ -391,6 +391,9 @@ def main(argv=None) -> int:
     print(table(results, ref))
     print("load average (1 min) start/end: "
           + ", ".join(f"{c} {r['load_average'][0]:.2f}/{r['load_average'][1]:.2f}" for c, r in results.items()))
+    if not args.json and (args.skip_pysph or args.skip_sphale):
+        print("one side only: no result file written (give --json FILE to keep it)")
+        return 0
     path = Path(args.json) if args.json else HERE / "results" / f"{out['date']}_peer_pysph.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1) + "\n")
