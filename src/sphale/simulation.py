@@ -165,6 +165,7 @@ class Simulation:
         self.last_checkpoint: tuple[int, float] | None = None  # (step, t)
         self.meas = None  # Measurements (history, probes, gauges) of a run with an output folder
         self.statics: list[str] = []  # files shown at every time of the pvd (the walls)
+        self.moving_walls: list = []  # moving curved wall groups, drawn at every snapshot
 
     # -- construction from a checkpoint -------------------------------------
     @classmethod
@@ -252,21 +253,29 @@ class Simulation:
 
         rel = f"{SNAPSHOT_DIR}/snap_{self.snap_index:05d}.vtu"
         write_vtu(self._p(rel), state.particles)
+        if self.moving_walls:  # the moving walls at this snapshot's time
+            from .io.vtk import curved_walls_mesh, moving_walls_file, write_mesh
+
+            write_mesh(self._p(moving_walls_file(rel)), curved_walls_mesh(self.moving_walls, float(state.t)))
         self.snapshots.append((float(state.t), rel))
         self.snap_index += 1
-        write_pvd(self._p(PVD_FILE), self.snapshots, self.statics)
+        write_pvd(self._p(PVD_FILE), self.snapshots, self.statics, moving=bool(self.moving_walls))
 
     def _write_walls(self, solver, state) -> None:
-        """snapshots/walls.vtu, once per run folder (a resumed run keeps the file of its start)."""
+        """snapshots/walls.vtu (plane walls and fixed curved groups), once per run folder (a resumed
+        run keeps the file of its start); moving curved groups are drawn at each snapshot."""
         bnd = getattr(solver, "bnd", None)
-        if self.out_dir is None or not self.cfg.output.vtk or bnd is None or not bnd.walls:
+        curved = list(getattr(bnd, "curved", ()))
+        self.moving_walls = [cw for cw in curved if cw.moving]
+        fixed = [cw for cw in curved if not cw.moving]
+        if self.out_dir is None or not self.cfg.output.vtk or bnd is None or not (bnd.walls or fixed):
             return
         from .io.vtk import wall_clip_box, write_walls
 
         path = self._p(WALLS_FILE)
         path.parent.mkdir(parents=True, exist_ok=True)  # a resumed folder may have lost snapshots/
-        if path.is_file() or write_walls(path, bnd.walls, *wall_clip_box(bnd.walls, state.particles.real("x"),
-                                                                          bnd.domain)):
+        lo_hi = wall_clip_box(bnd.walls, state.particles.real("x"), bnd.domain)
+        if path.is_file() or write_walls(path, bnd.walls, *lo_hi, curved=fixed):
             self.statics = [WALLS_FILE]
 
     def _flush_measurements(self) -> None:
@@ -519,7 +528,7 @@ class Simulation:
             from .io.vtk import write_pvd
 
             # snapshots written after the checkpoint are rewritten by this leg
-            write_pvd(self.out_dir / PVD_FILE, self.snapshots, self.statics)
+            write_pvd(self.out_dir / PVD_FILE, self.snapshots, self.statics, moving=bool(self.moving_walls))
         return state
 
     # -- failure paths ----------------------------------------------------------

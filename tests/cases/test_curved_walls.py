@@ -123,3 +123,40 @@ def test_moving_wall_resume_is_bit_for_bit(tmp_path):
     sb = {k: v for k, v in json.loads((part / "summary.json").read_text()).items() if k not in MACHINE}
     assert json.dumps(sa, sort_keys=True) == json.dumps(sb, sort_keys=True)
     assert sa["wall_crossings"] == 0
+
+
+def test_curved_walls_in_the_snapshot_series(tmp_path):
+    """A fixed arc is drawn in snapshots/walls.vtu (normals into the fluid: towards the centre);
+    a moving one at each snapshot's time, the pvd's last part, following its pose."""
+    import meshio
+
+    from sphale.io.vtk import read_pvd
+
+    fixed, moving = tmp_path / "fixed", tmp_path / "moving"
+    base = {"discretisation.dx": 0.05, "time.max_steps": 40, "output.snapshot_every": 0.005}
+    sph.run(sph.load_case("curved-tank", {**base, "walls": _walls({})}), out_dir=fixed)
+    mesh = meshio.read(fixed / "snapshots/walls.vtu")
+    pts, nrm = mesh.points[:, :2], mesh.cell_data["normal"][0][:, :2]
+    assert [c.type for c in mesh.cells] == ["line"] and len(mesh.cells[0].data) == 64
+    assert np.allclose(np.hypot(pts[:, 0], pts[:, 1] - 0.5), 0.5)  # on the arc
+    mid = 0.5 * (pts[mesh.cells[0].data[:, 0]] + pts[mesh.cells[0].data[:, 1]])
+    inward = np.array([0.0, 0.5]) - mid
+    assert np.all((nrm * inward).sum(axis=1) > 0.99 * np.hypot(*inward.T))  # unit, into the fluid
+    assert read_pvd(fixed / "snapshots.pvd", part=2) == []
+
+    sph.run(sph.load_case("curved-tank", {**base, "walls": _walls(MOVING)}), out_dir=moving)
+    assert not (moving / "snapshots/walls.vtu").exists()  # its only wall moves
+    parts = read_pvd(moving / "snapshots.pvd", part=1)
+    snaps = read_pvd(moving / "snapshots.pvd")
+    assert len(parts) == len(snaps) >= 3 and [t for t, _ in parts] == [t for t, _ in snaps]
+    from sphale.cases import get_case_module
+
+    cfg = sph.load_case("curved-tank", {**base, "walls": _walls(MOVING)})
+    (bowl,) = get_case_module(cfg.case.template).boundaries(cfg).curved  # its pose at any t
+    assert bowl.moving
+    for t, f in parts[1:]:
+        drawn = meshio.read(moving / f).points[:, :2]
+        world = np.concatenate([w for w, _ in bowl.drawing(t)], axis=1).T
+        assert np.allclose(drawn, world, atol=1e-12), t
+    first, last = (meshio.read(moving / parts[k][1]).points for k in (0, -1))
+    assert last[:, 0].mean() > first[:, 0].mean()  # translated along +x

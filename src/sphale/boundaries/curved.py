@@ -408,6 +408,27 @@ class CurvedWall:
                 pts += list(np.stack([p[0] + p[2] * np.cos(a), p[1] + p[2] * np.sin(a)], axis=1))
         return np.array(pts).T
 
+    def drawing(self, t=0.0, n_arc=64):
+        """The chain at time t for drawing: per primitive, its world points (2, k) and the unit
+        normals into the fluid of its k - 1 pieces (2, k - 1); arcs sampled by ``n_arc`` pieces."""
+        cth, sth, cx, cy, sx, sy = self.pose(t)[:6]
+        rot = np.array([[cth, -sth], [sth, cth]])
+        centre = np.array([cx, cy])
+        out = []
+        for k in range(self.ptype.size):
+            p = self.prm[k]
+            if self.ptype[k] == SEGMENT:
+                pts = np.array([[p[0], p[2]], [p[1], p[3]]])
+            else:
+                a = p[3] + p[4] * np.linspace(0.0, 1.0, n_arc + 1)
+                pts = np.stack([p[0] + p[2] * np.cos(a), p[1] + p[2] * np.sin(a)])
+            tan = np.diff(pts, axis=1)
+            tan = tan / np.maximum(np.sqrt((tan**2).sum(axis=0)), 1e-300)
+            nrm = self.sign[k] * np.stack([-tan[1], tan[0]])  # sign +1: the fluid left of the travel
+            world = centre[:, None] + np.array([sx, sy])[:, None] + rot @ (pts - centre[:, None])
+            out.append((world, rot @ nrm))
+        return out
+
     def extent(self):
         """Largest distance of the chain from the rotation centre (the motion's, else the origin)."""
         c = self.motion.center if self.motion is not None else np.zeros(2)

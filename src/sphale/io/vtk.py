@@ -6,7 +6,9 @@ particles (vertex cells), part 1 the walls (the same file at every time: line ce
 in 3D, or triangles where a plane cuts the clip box in another polygon; cell data ``normal``,
 pointing into the fluid, and ``wall``, the wall's index). Infinite walls (the faces of a box
 tank, plane walls) are clipped to the ``[domain]`` box if there is one, else to the bounding box
-of the initial particles and the walls' points. Colour the particles by ``pressure``; use a
+of the initial particles and the walls' points. Curved groups (arcs, polylines) are line
+cells too: the fixed ones in walls.vtu, the moving ones drawn at each snapshot's time in
+``snapshots/walls_NNNNN.vtu``, the last part of the pvd. Colour the particles by ``pressure``; use a
 Threshold filter on ``kind`` (0 fluid, 1 inlet buffer, 4 HAPR guard, 5 dormant mother) to
 separate the particle kinds, on ``level`` (0 coarse) and ``role`` (0 material SPH, 1 guard,
 2 hybrid, 3 dormant) for the refinement; ``parent`` is the gid of a daughter's mother. Only real
@@ -64,15 +66,26 @@ def write_vtu(path: str | Path, pa) -> None:
     os.replace(tmp, path)
 
 
-def write_pvd(path: str | Path, entries: list[tuple[float, str]], statics: list[str] = ()) -> None:
+def moving_walls_file(snapshot_file: str) -> str:
+    """The moving walls' file of a snapshot: ``snapshots/snap_00012.vtu`` -> ``snapshots/walls_00012.vtu``."""
+    head, _, name = snapshot_file.rpartition("/")
+    return (head + "/" if head else "") + name.replace("snap_", "walls_", 1)
+
+
+def write_pvd(path: str | Path, entries: list[tuple[float, str]], statics: list[str] = (),
+              moving: bool = False) -> None:
     """A ParaView collection: ``entries`` are (time, file path relative to the .pvd), part 0;
-    each file of ``statics`` (the walls) is part 1, 2, ... at every time."""
+    each file of ``statics`` (the walls) is part 1, 2, ... at every time; ``moving``: the moving
+    walls of each snapshot (:func:`moving_walls_file`) as the last part."""
     root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
     coll = ET.SubElement(root, "Collection")
     for t, file in entries:
         ET.SubElement(coll, "DataSet", timestep=repr(float(t)), group="", part="0", file=file)
         for k, static in enumerate(statics, start=1):
             ET.SubElement(coll, "DataSet", timestep=repr(float(t)), group="", part=str(k), file=static)
+        if moving:
+            ET.SubElement(coll, "DataSet", timestep=repr(float(t)), group="", part=str(len(statics) + 1),
+                          file=moving_walls_file(file))
     ET.indent(root)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
@@ -196,11 +209,51 @@ def walls_mesh(walls, lo, hi):
                                   "wall": [np.array(index[t], dtype=np.int64) for t in types]})
 
 
-def write_walls(path: str | Path, walls, lo, hi) -> bool:
-    """Write :func:`walls_mesh` to ``path`` (temp file, then renamed); False if no wall shows."""
+def curved_walls_mesh(curved, t=0.0, index0=0):
+    """A meshio Mesh of curved 2D wall groups (``CurvedWall``: arcs sampled, polylines) at time t:
+    line cells, cell data ``normal`` (into the fluid) and ``wall`` (``index0`` + the group's
+    position). None if there is none."""
     import meshio
 
-    mesh = walls_mesh(walls, lo, hi)
+    points, conn, normals, index = [], [], [], []
+    base = 0
+    for k, cw in enumerate(curved):
+        for world, nrm in cw.drawing(t):
+            m = world.shape[1]
+            v3 = np.zeros((m, 3))
+            v3[:, :2] = world.T
+            points.append(v3)
+            for i in range(m - 1):
+                conn.append([base + i, base + i + 1])
+                normals.append([nrm[0, i], nrm[1, i], 0.0])
+                index.append(index0 + k)
+            base += m
+    if not conn:
+        return None
+    return meshio.Mesh(np.concatenate(points), [("line", np.array(conn, dtype=np.int64))],
+                       cell_data={"normal": [np.array(normals)], "wall": [np.array(index, dtype=np.int64)]})
+
+
+def _merge(a, b):
+    """Two meshio line/face meshes as one (either may be None)."""
+    import meshio
+
+    if a is None or b is None:
+        return a if b is None else b
+    n = a.points.shape[0]
+    cells, normal, wall = [], [], []
+    for mesh, shift in ((a, 0), (b, n)):
+        for blk, nr, wl in zip(mesh.cells, mesh.cell_data["normal"], mesh.cell_data["wall"]):
+            cells.append((blk.type, blk.data + shift))
+            normal.append(nr)
+            wall.append(wl)
+    return meshio.Mesh(np.concatenate([a.points, b.points]), cells, cell_data={"normal": normal, "wall": wall})
+
+
+def write_mesh(path: str | Path, mesh) -> bool:
+    """Write a meshio Mesh to ``path`` as VTU (temp file, then renamed); False if ``mesh`` is None."""
+    import meshio
+
     if mesh is None:
         return False
     path = Path(path)
@@ -208,3 +261,10 @@ def write_walls(path: str | Path, walls, lo, hi) -> bool:
     meshio.write(tmp, mesh, file_format="vtu", binary=True)
     os.replace(tmp, path)
     return True
+
+
+def write_walls(path: str | Path, walls, lo, hi, curved=(), t=0.0) -> bool:
+    """Write :func:`walls_mesh` (and the curved groups ``curved`` at time t, :func:`curved_walls_mesh`)
+    to ``path`` (temp file, then renamed); False if no wall shows."""
+    return write_mesh(path, _merge(walls_mesh(walls, lo, hi) if walls else None,
+                                   curved_walls_mesh(curved, t, len(walls))))
