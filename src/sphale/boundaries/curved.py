@@ -32,6 +32,7 @@ import numpy as np
 
 from .._numba import njit, pnjit, prange
 from ..particles.arrays import DORMANT, FLUID, GUARD
+from .inlet_outlet import ramp  # the inlets' smooth start, 3 s^2 - 2 s^3
 
 #: primitive types
 SEGMENT = 0
@@ -55,13 +56,6 @@ def ramp_integral(t, t_ramp):
     return t_ramp * (s**3 - 0.5 * s**4)
 
 
-def ramp_factor(t, t_ramp):
-    if t_ramp <= 0.0 or t >= t_ramp:
-        return 1.0
-    s = max(t, 0.0) / t_ramp
-    return s * s * (3.0 - 2.0 * s)
-
-
 @dataclass(frozen=True)
 class WallMotion:
     """Prescribed rigid motion: translation velocity, angular velocity about ``center``, ramp."""
@@ -74,7 +68,7 @@ class WallMotion:
     def pose(self, t):
         """(cos theta, sin theta, c_x, c_y, s_x, s_y, sdot_x, sdot_y, thetadot) at time t."""
         big_s = ramp_integral(t, self.ramp_time)
-        r = ramp_factor(t, self.ramp_time)
+        r = ramp(t, self.ramp_time)
         th = self.omega * big_s
         s = self.velocity * big_s
         return np.array([math.cos(th), math.sin(th), self.center[0], self.center[1], s[0], s[1],
