@@ -183,6 +183,10 @@ class Solver:
         if self.moving_walls and self.dual is not None:
             raise ConfigError("bad value for time.integrator = 'dts' with a moving wall: moving walls run with the "
                               "explicit integrators only (rk3, rk4, euler)", "time.integrator")
+        if self.dual is not None and self.dual.newton and cfg.refinement is not None:
+            raise ConfigError("bad value for dual_time.solver = 'newton_krylov' with [refinement]: HAPR's hybrids "
+                              "are blended after each residual evaluation, which a Newton step cannot linearise; "
+                              "use dual_time.solver = 'pseudo_time'", "dual_time.solver")
         if self.curved and cfg.refinement is not None:
             raise ConfigError("bad value for refinement: curved walls (shape 'arc' or 'polyline') do not "
                               "support refinement yet; remove [refinement] or use segment walls", "refinement")
@@ -744,6 +748,10 @@ class Solver:
             out["pseudo_iterations_per_step"] = c.get("pseudo_iterations", 0.0) / state.step
             out["dts_steps_not_converged"] = int(c.get("dts_not_converged", 0.0))
             out["dts_substeps"] = int(c.get("dts_substeps", 0.0))
+            out["dts_solver"] = ("newton_krylov" if self.dual.newton else
+                                 "pseudo_time+newton_krylov" if self.dual.fallback else "pseudo_time")
+            if self.dual.fallback:
+                out["dts_newton_fallbacks"] = int(c.get("dts_newton_fallbacks", 0.0))
             if self.dual.bdf2:
                 out["dts_bdf2_steps"] = int(c.get("dts_bdf2_steps", 0.0))
         out["rebuilds"] = int(c.get("rebuilds", 0.0))

@@ -73,7 +73,7 @@ def test_stall_stops_only_near_the_tolerance():
     from sphale.time.dual import DualTime
 
     d = SimpleNamespace(max_iter=100, min_iter=2, tol=1e-2, atol=0.0, k_pseudo=1.0, fixed_iterations=None,
-                        physical="bdf1", predictor=True, stall=0.9, motion="frozen")
+                        physical="bdf1", predictor=True, stall=0.9, motion="frozen", solver="pseudo_time", krylov=20, eta=0.1)
     dt = DualTime(SimpleNamespace(dual_time=d))
     flat_low = [0.05] * 12  # stuck at 5 % of r0 = 1
     assert dt.converged(12, 0.05, 1.0, flat_low)
@@ -163,7 +163,8 @@ def test_a_step_that_cannot_converge_is_redone_in_halves():
     update, so mass is conserved to round-off. Without room to halve, the same run ends its
     steps with a pseudo-step and drifts (measured: 7.5e-4; KE ratio 0.55 against 0.36 halved
     and 0.42 at K_CFL 1)."""
-    over = {"time.cfl": 8.0, "time.t_end": 1.0, "dual_time.max_iter": 10, "dual_time.stall": 0.0}
+    over = {"time.cfl": 8.0, "time.t_end": 1.0, "dual_time.max_iter": 10, "dual_time.stall": 0.0,
+            "dual_time.solver": "pseudo_time"}
     s = _run(over).summary
     assert s["dts_substeps"] > 0
     assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-12
@@ -184,5 +185,60 @@ def test_a_diverging_step_fails_the_run():
     of carrying NaN on. K_CFL 100 with k_pseudo 10: the first step (BDF1) converges, the
     second (BDF2) diverges."""
     with pytest.raises(sph.BlowUp, match="pseudo-iterations diverged") as e:
-        _run({"time.cfl": 100.0, "dual_time.k_pseudo": 10.0, "time.max_steps": 3, "time.t_end": 10.0})
+        _run({"time.cfl": 100.0, "dual_time.k_pseudo": 10.0, "time.max_steps": 3, "time.t_end": 10.0,
+              "dual_time.solver": "pseudo_time"})
     assert e.value.step == 1
+
+
+def _one_step(over):
+    """The state after 3 dual-time steps of the Taylor-Green vortex (n = 12) and its summary."""
+    res = sph.run(sph.load_case("taylor-green", {**TG, "time.max_steps": 3, "time.t_end": 10.0, **over}))
+    order = np.argsort(res.fields["gid"])
+    return {k: res.fields[k][..., order] for k in ("x", "m", "mv", "w")}, res.summary
+
+
+@pytest.mark.parametrize("cfl", [2.0, 5.0])
+def test_newton_krylov_solves_the_same_implicit_step(cfl):
+    """Two solvers of one implicit BDF2 step, Newton-GMRES and the pseudo-time iterations,
+    both driven to a tight tolerance, reach the same state (the step's solution is unique);
+    a loose Newton solve is further from it, and both conserve to round-off."""
+    tight = {"time.cfl": cfl, "dual_time.tol": 1e-7, "dual_time.max_iter": 5000, "dual_time.stall": 0.0}
+    ref, s_ref = _one_step({**tight, "dual_time.solver": "pseudo_time"})
+    nk, s_nk = _one_step({**tight, "dual_time.solver": "newton_krylov"})
+    loose, _ = _one_step({"time.cfl": cfl, "dual_time.solver": "newton_krylov", "dual_time.tol": 1e-1})
+    assert s_ref["dts_steps_not_converged"] == 0 and s_nk["dts_steps_not_converged"] == 0
+    scale = np.abs(ref["mv"]).max()
+    err_tight = np.abs(nk["mv"] - ref["mv"]).max() / scale
+    err_loose = np.abs(loose["mv"] - ref["mv"]).max() / scale
+    assert err_tight < 1e-5
+    assert err_loose > 10 * err_tight
+    assert np.abs(nk["x"] - ref["x"]).max() < 1e-5 / 12  # dx = 1/12
+    assert abs(s_nk["mass_drift"]) < 1e-12 and abs(s_nk["momentum_drift"]) < 1e-12
+    # Newton needs far fewer residual evaluations than the pseudo-time iterations at this tolerance
+
+
+def test_auto_finishes_unconverged_pseudo_time_steps_with_newton():
+    """dual_time.solver = "auto" (the default): a step the pseudo-time iterations do not converge
+    (here: pseudo-steps cut to 5 %: 2 of 4 steps stall or run out of iterations) is finished by
+    Newton-Krylov from where they stopped, and converges; "pseudo_time" alone leaves it unconverged."""
+    slow = {"time.max_steps": 4, "time.t_end": 10.0, "dual_time.k_pseudo": 0.05}
+    alone = _run({**slow, "dual_time.solver": "pseudo_time"}).summary
+    auto = _run(slow).summary
+    assert alone["dts_steps_not_converged"] >= 2 and alone["dts_solver"] == "pseudo_time"  # measured: 2 of 4
+    assert auto["dts_solver"] == "pseudo_time+newton_krylov"
+    assert auto["dts_newton_fallbacks"] == alone["dts_steps_not_converged"] and auto["dts_steps_not_converged"] == 0
+    assert not any("dual_time.tol" in w for w in auto["warnings"])
+    assert any("dual_time.tol" in w for w in alone["warnings"])
+    assert abs(auto["mass_drift"]) < 1e-12 and abs(auto["momentum_drift"]) < 1e-12
+
+
+def test_auto_takes_newton_above_cfl_2_and_its_budget_grows_with_cfl():
+    from sphale.time.dual import DualTime
+
+    k5 = _run({"time.cfl": 5.0, "time.max_steps": 3, "time.t_end": 10.0}).summary
+    assert k5["dts_solver"] == "newton_krylov" and k5["dts_steps_not_converged"] == 0
+    cfg = sph.load_case("taylor-green", {**TG, "time.cfl": 10.0})
+    assert DualTime(cfg).newton and DualTime(cfg).max_iter_nk == 200
+    assert not DualTime(sph.load_case("taylor-green", TG)).newton  # K_CFL 1: pseudo-time
+    with pytest.raises(sph.ConfigError, match="dual_time.fixed_iterations"):
+        sph.load_case("taylor-green", {**TG, "dual_time.solver": "newton_krylov", "dual_time.fixed_iterations": 5})

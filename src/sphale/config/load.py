@@ -193,7 +193,11 @@ def finish(cfg: Config) -> Config:
         # with refinement, none: HAPR was validated without the motion correction, and with it
         # the box-zone jet (B/10 -> B/20) blew up in the de-refined wall jets, with Runge-Kutta
         # (5.4 B/U) and dual time (6 B/U) alike (docs/validation.md)
-        motion = dts and cfg.refinement is None
+        # beyond K_CFL 2 (Newton-Krylov), none either: frozen over a K_CFL 5 step it took 7 % of
+        # the plate's force (B/30: force ratio 0.927, e_cp 0.036; without it 1.005, 0.0035)
+        from ..time.dual import AUTO_NEWTON_CFL
+
+        motion = dts and cfg.refinement is None and float(cfg.time.cfl) <= AUTO_NEWTON_CFL
         cfg = cfg.with_updates({"scheme.corrections": ["motion"] if motion else []})
     if cfg.refinement is not None:
         check_refinement(cfg)

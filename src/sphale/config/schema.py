@@ -89,7 +89,7 @@ class SchemeSection(Section):
     motion: Literal["lagrangian", "eulerian"] = F("lagrangian", "", "particle motion (ALE frame)")
     corrections: Optional[tuple[Literal["motion", "gradient"], ...]] = F(
         None, "", "corrections applied: subset of 'motion', 'gradient' (unset: none with Runge-Kutta, "
-                  "['motion'] with dual time, none with [refinement], as validated)")
+                  "['motion'] with dual time up to K_CFL 2, none beyond or with [refinement], as validated)")
     eta: float = F(3.0, "", "low-dissipation Riemann factor", ge=0)
     alpha: float = F(-0.05, "", "motion-correction coefficient")
 
@@ -111,7 +111,9 @@ class TimeSection(Section):
 
 
 class DualTimeSection(Section):
-    max_iter: int = F(50, "", "dual time: maximum pseudo-time iterations per step", ge=1)
+    max_iter: Optional[int] = F(None, "", "dual time: maximum residual evaluations per step and solver (unset: 50 "
+                                          "for the pseudo-time iterations, max(50, 20 K_CFL) for Newton-Krylov)",
+                                ge=1)
     min_iter: int = F(2, "", "dual time: minimum pseudo-time iterations per step", ge=0)
     tol: float = F(1e-2, "", "dual time: relative residual tolerance", gt=0)
     k_pseudo: float = F(1.0, "", "dual time: pseudo-time CFL factor", gt=0)
@@ -125,13 +127,22 @@ class DualTimeSection(Section):
     stall: float = F(0.9, "", "dual time: stop iterating when, after 10 and below 0.1 of the first residual, 5 iterations reduced it "
                               "by less than this factor (0: never; the step counts as not converged)",
                      ge=0, lt=1)
+    solver: Literal["auto", "pseudo_time", "newton_krylov"] = F(
+        "auto", "", "dual time: the implicit step solved by pseudo-time iterations ('pseudo_time'), by inexact "
+                    "Newton with matrix-free GMRES ('newton_krylov', SciPy), or 'auto': pseudo-time up to K_CFL 2 "
+                    "with Newton-Krylov finishing a step they do not converge, Newton-Krylov alone above (as validated)")
+    krylov: int = F(10, "", "dual time, newton_krylov: GMRES iterations (residual evaluations) per Newton step", ge=1)
+    eta: float = F(0.1, "", "dual time, newton_krylov: GMRES relative tolerance of each Newton step", gt=0, lt=1)
     motion: Literal["frozen", "iterated"] = F(
         "frozen", "", "dual time: the motion correction of the first iterate kept over the step "
                       "(frozen), or recomputed at every pseudo-iteration (iterated, as in the thesis)")
 
     @model_validator(mode="after")
     def _order(self):
-        if self.min_iter > self.max_iter:
+        if self.solver == "newton_krylov" and self.fixed_iterations is not None:
+            raise ConfigError("bad value for dual_time.fixed_iterations: a fixed count of pseudo-time iterations "
+                              "needs dual_time.solver = 'pseudo_time' (or 'auto')", "dual_time.fixed_iterations")
+        if self.max_iter is not None and self.min_iter > self.max_iter:
             raise ConfigError(f"bad value for dual_time.min_iter = {self.min_iter}: must be "
                               f"<= dual_time.max_iter = {self.max_iter}", "dual_time.min_iter")
         return self

@@ -40,6 +40,12 @@ from ..physics.variables import primitives_of
 
 #: largest stable pseudo-step, in units of h / (c0 + |v|), of the explicit pseudo-time update
 DTAU_MAX = 0.5
+#: default dual_time.max_iter of the pseudo-time iterations
+PSEUDO_MAX_ITER = 50
+#: dual_time.solver = "auto": Newton-Krylov alone above this K_CFL (docs/validation.md)
+AUTO_NEWTON_CFL = 2.0
+#: Newton-Krylov's default budget of residual evaluations per step, per unit of K_CFL
+NK_EVALS_PER_CFL = 20.0
 #: the stall test compares the residual with its value this many iterations earlier
 STALL_WINDOW = 5
 #: an unconverged step still ends with the conservative update when its residual fell this far
@@ -110,12 +116,46 @@ def _pseudo_step(n, mode, kind, h, c0, k_pseudo, dt, bdf2, x, w, m, mv, x_n, w_n
             primitives_of(i, kind, w[0], m[0], mv, rho, v, v0, p, motion_id, rho0, c0, gamma, p0)
 
 
+@pnjit(size_arg="n")
+def _nk_set_state(n, kind, z, h, c0, x_n, w_n, m_n, mv_n, x, w, m, mv):
+    """Newton-Krylov: Psi = Psi^n + S z of the fluid, S = (h, w^n, m^n, c0 m^n) (z: (2 dim + 2, n))."""
+    dim = x.shape[0]
+    for i in prange(n):
+        if kind[i] != FLUID:
+            continue
+        for a in range(dim):
+            x[a, i] = x_n[a, i] + h[i] * z[a, i]
+            mv[a, i] = mv_n[a, i] + c0 * m_n[0, i] * z[dim + 2 + a, i]
+        w[0, i] = w_n[0, i] * (1.0 + z[dim, i])
+        m[0, i] = m_n[0, i] * (1.0 + z[dim + 1, i])
+
+
+@pnjit(size_arg="n")
+def _nk_residual(n, kind, h, c0, dt, bdf2, x, w, m, mv, x_n, w_n, m_n, mv_n, x_nm1, w_nm1, m_nm1, mv_nm1,
+                 k_x, k_w, k_m, k_mv, g):
+    """Newton-Krylov: G = -F S' of the fluid, F = R - (Psi - target) coef/dt, S' = (1/c0, h/(c0 w^n),
+    h/(c0 m^n), h/(c0^2 m^n)); 0 for the other particles."""
+    dim = x.shape[0]
+    inv = (1.5 if bdf2 else 1.0) / dt
+    for i in prange(n):
+        if kind[i] != FLUID:
+            for c in range(2 * dim + 2):
+                g[c, i] = 0.0
+            continue
+        for a in range(dim):
+            g[a, i] = -(k_x[0, a, i] - (x[a, i] - _bdf_target(a, i, x_n, x_nm1, bdf2)) * inv) / c0
+            g[dim + 2 + a, i] = -(k_mv[0, a, i] - (mv[a, i] - _bdf_target(a, i, mv_n, mv_nm1, bdf2)) * inv) \
+                * h[i] / (c0 * c0 * m_n[0, i])
+        g[dim, i] = -(k_w[0, 0, i] - (w[0, i] - _bdf_target(0, i, w_n, w_nm1, bdf2)) * inv) * h[i] / (c0 * w_n[0, i])
+        g[dim + 1, i] = -(k_m[0, 0, i] - (m[0, i] - _bdf_target(0, i, m_n, m_nm1, bdf2)) * inv) * h[i] / (c0 * m_n[0, i])
+
+
 class DualTime:
     """The pseudo-time loop of one physical step, driven by a :class:`~sphale.solver.Solver`."""
 
     def __init__(self, cfg):
         d = cfg.dual_time
-        self.max_iter = int(d.max_iter)
+        self.max_iter = int(d.max_iter) if d.max_iter is not None else PSEUDO_MAX_ITER
         self.min_iter = int(d.min_iter)
         self.tol = float(d.tol)
         self.atol = float(d.atol)
@@ -125,6 +165,18 @@ class DualTime:
         self.predictor = bool(d.predictor)
         self.stall = float(d.stall)
         self.freeze_motion = d.motion == "frozen"
+        # dual_time.solver "auto": pseudo-time iterations up to AUTO_NEWTON_CFL, a step they do
+        # not converge finished by Newton-Krylov; Newton-Krylov alone above
+        cfl = float(cfg.time.cfl) if getattr(cfg, "time", None) is not None and cfg.time.cfl else 1.0
+        # (not with HAPR: its hybrids are blended after each evaluation, which Newton cannot linearise)
+        auto = d.solver == "auto" and getattr(cfg, "refinement", None) is None and self.fixed is None
+        self.newton = d.solver == "newton_krylov" or (auto and cfl > AUTO_NEWTON_CFL)
+        self.fallback = auto and not self.newton
+        # Newton's budget of residual evaluations: its GMRES iterations grow with dt c0/h
+        self.max_iter_nk = int(d.max_iter) if d.max_iter is not None else max(PSEUDO_MAX_ITER,
+                                                                               int(NK_EVALS_PER_CFL * cfl))
+        self.krylov = int(d.krylov)
+        self.eta = float(d.eta)
         self._used_bdf2 = False
         self._hist_dm = 0.0
 
@@ -191,6 +243,12 @@ class DualTime:
             wk.res[hybrids] = 0.0  # out of the norm (exact, where a difference of sums would cancel)
             return math.sqrt(float(wk.res[:n].sum()) / n_fluid)
 
+        if self.newton:
+            m_iter, r, r0 = self._newton_krylov(solver, pa, n, dt, have_prev, y_nm1, sweep)
+            if math.isfinite(r):
+                # as the pseudo-time loop ends: the conservative update where it converged
+                sweep(2 if r <= max(FINAL_TOL * r0, self.atol) else 1)
+            return self._finish(solver, state, fields, m_iter, r, r0, have_prev, dt)
         # the explicit Euler predictor is stable up to about the acoustic CFL only
         predictor = self.predictor and self.fixed is None and dt * solver.c0 <= float(pa.real("h").min()) * 1.000001
         history = []
@@ -215,6 +273,16 @@ class DualTime:
                     sweep(2)
                     continue
             if self.converged(m_iter, r, r0, history):
+                if self.fallback and self.fixed is None and r > self.tol * r0 and r > self.atol:
+                    # not converged (stalled or out of iterations): Newton-Krylov from this
+                    # iterate, with its own budget, instead of a smaller physical step
+                    n_nk, r, _ = self._newton_krylov(solver, pa, n, dt, have_prev, y_nm1, sweep, r0)
+                    m_iter += n_nk
+                    c = state.counters
+                    c["dts_newton_fallbacks"] = c.get("dts_newton_fallbacks", 0.0) + 1.0
+                    if math.isfinite(r):
+                        sweep(2 if r <= max(FINAL_TOL * r0, self.atol) else 1)
+                    break
                 if self.fixed is not None or r <= max(FINAL_TOL * r0, self.atol):
                     # last update in physical time, Psi = target + dt R / coef: the pair-antisymmetric
                     # rates then conserve mass and momentum to round-off whatever the pseudo-steps
@@ -226,6 +294,14 @@ class DualTime:
                     sweep(1)
                 break
             sweep(1)
+        return self._finish(solver, state, fields, m_iter, r, r0, have_prev, dt)
+
+    def _finish(self, solver, state, fields, m_iter, r, r0, have_prev, dt):
+        """After the iterations: the BDF2 history for the next step; (iterations, r/r0, ok)."""
+        pa = state.particles
+        n = pa.n_real
+        wk = solver.work
+        cs = state.case_state
         solver.freeze_motion = False
         if self.bdf2:
             # stored in the state so that a resumed run continues bit for bit
@@ -243,6 +319,107 @@ class DualTime:
         self._used_bdf2 = have_prev
         ok = math.isfinite(r) and (self.fixed is not None or r <= self.tol * r0 or r <= self.atol)
         return m_iter, r / r0, ok
+
+    def _newton_krylov(self, solver, pa, n, dt, bdf2, y_nm1, sweep, r0=None):
+        r"""The implicit step by inexact Newton, the linear solves by GMRES (SciPy), matrix free.
+
+        Unknowns: the fluid's z = (Psi - Psi^n)/S, S = (h, w^n, m^n, c0 m^n) for (x, w, m, mv);
+        equations G(z) = -F(Psi) S', S' = (1/c0, h/(c0 w^n), h/(c0 m^n), h/(c0^2 m^n)), so that
+        dG/dz = (coef h/(c0 dt)) [I - (dt/coef) dR/dPsi] for every field alike. A Jacobian-vector
+        product is one residual evaluation: (G(z + eps u) - G(z))/eps. Each Newton update is
+        tested with the pseudo-time loop's norm and halved (one evaluation each) while it raises
+        it. From Psi^n, or (r0 given: the pseudo-time iterations did not converge) from the
+        current iterate. Returns (residual evaluations, r, r0).
+        """
+        from scipy.sparse.linalg import LinearOperator, gmres
+
+        wk = solver.work
+        dim = pa.x.shape[0]
+        c0 = solver.c0
+        y0, k = wk.y0, wk.k
+        fields = solver.conserved_fields(pa)
+        nv = 2 * dim + 2
+        fl = pa.kind[:n] == FLUID
+        inl = np.flatnonzero(~fl)
+        pa.x[:, inl] = y0["x"][:, inl] + dt * pa.v0[:, inl]  # the explicit inlet buffer
+        g_buf = np.zeros((nv, n))
+        count = [0]
+
+        def g_of(z):
+            _nk_set_state(n, pa.kind, z.reshape(nv, n), pa.h, c0, y0["x"], y0["w"], y0["m"], y0["mv"], pa.x,
+                          fields["w"], fields["m"], pa.mv)
+            solver.update_primitives(pa)
+            solver.guards_stale = True
+            solver.refresh_if_moved(pa)
+            solver.rates(pa, 0)
+            solver.freeze_motion = self.freeze_motion
+            count[0] += 1
+            _nk_residual(n, pa.kind, pa.h, c0, dt, bdf2, pa.x, fields["w"], fields["m"], pa.mv, y0["x"], y0["w"],
+                         y0["m"], y0["mv"], y_nm1["x"], y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"],
+                         k["mv"], g_buf)
+            return g_buf.ravel().copy()
+
+        def scaled(dx, dw, dm, dmv):
+            """z of the state differences (dx, dw, dm, dmv) of the fluid."""
+            z = np.zeros((nv, n))
+            m_n = y0["m"][0, :n]
+            z[:dim] = dx / pa.h[:n]
+            z[dim] = dw / y0["w"][0, :n]
+            z[dim + 1] = dm / m_n
+            z[dim + 2:] = dmv / (c0 * m_n)
+            z[:, ~fl] = 0.0
+            return z.ravel()
+
+        if r0 is not None:  # from the current iterate
+            z = scaled(*(fields[name][:, :n] - y0[name][:, :n] for name in ("x", "w", "m", "mv")))
+            g = g_of(z)
+            r = sweep(0)
+        else:
+            z = np.zeros(nv * n)
+            g = g_of(z)
+            r0 = max(sweep(0), 1e-300)
+            r = r0
+            # the first guess: Psi^n extrapolated along the last step (BDF2 history), or at
+            # least the positions moved at their transport velocity; kept if it lowers |G|
+            if bdf2:
+                zp = scaled(*(y0[name][:, :n] - y_nm1[name][:, :n] for name in ("x", "w", "m", "mv")))
+            else:
+                zero = np.zeros((1, n))
+                zp = scaled(dt * pa.v0[:, :n], zero, zero, np.zeros((dim, n)))
+            gp = g_of(zp)
+            rp = sweep(0)
+            if math.isfinite(rp) and float(np.linalg.norm(gp)) < float(np.linalg.norm(g)):
+                z, g, r = zp, gp, rp
+            else:
+                g = g_of(z)
+                r = sweep(0)
+        budget_total = self.max_iter_nk
+        while r > self.tol * r0 and count[0] < budget_total:
+            zn, gn = z, g
+            gnorm = float(np.linalg.norm(gn))
+
+            def matvec(u, zn=zn, gn=gn):
+                un = float(np.linalg.norm(u))
+                if un == 0.0:
+                    return np.zeros_like(u)
+                eps = 1e-7 * (1.0 + float(np.linalg.norm(zn))) / un
+                return (g_of(zn + eps * u) - gn) / eps
+
+            budget = max(min(self.krylov, budget_total - count[0] - 1), 1)
+            a = LinearOperator((z.size, z.size), matvec=matvec, dtype=float)
+            du, _ = gmres(a, -gn, rtol=self.eta, atol=0.0, restart=budget, maxiter=1)
+            lam = 1.0
+            while True:
+                z = zn + lam * du
+                g = g_of(z)
+                r = sweep(0)
+                if (r <= r0 * 1e3 and math.isfinite(r) and float(np.linalg.norm(g)) < gnorm) or lam < 0.2 \
+                        or count[0] >= budget_total:
+                    break
+                lam *= 0.5
+            if not math.isfinite(r):
+                break
+        return count[0], r, r0
 
     def mass_increment(self, state, dt_rate):
         """Mass received over the step from a rate integrated as the update did.
