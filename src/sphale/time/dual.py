@@ -150,6 +150,18 @@ def _nk_residual(n, kind, h, c0, dt, bdf2, x, w, m, mv, x_n, w_n, m_n, mv_n, x_n
         g[dim + 1, i] = -(k_m[0, 0, i] - (m[0, i] - _bdf_target(0, i, m_n, m_nm1, bdf2)) * inv) * h[i] / (c0 * m_n[0, i])
 
 
+_BLAS = []
+
+
+def _blas_controller():
+    """threadpoolctl's controller of the loaded BLAS, made once (inspecting the libraries costs)."""
+    if not _BLAS:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS.append(ThreadpoolController())
+    return _BLAS[0]
+
+
 class DualTime:
     """The pseudo-time loop of one physical step, driven by a :class:`~sphale.solver.Solver`."""
 
@@ -321,6 +333,13 @@ class DualTime:
         return m_iter, r / r0, ok
 
     def _newton_krylov(self, solver, pa, n, dt, bdf2, y_nm1, sweep, r0=None):
+        """Newton-Krylov (:meth:`_newton_krylov_solve`) with BLAS on one thread: GMRES's dot
+        products of a few 1e4 entries, run by OpenBLAS's threads next to Numba's, took 80 % of
+        the step (B/15 jet, K_CFL 5: 7.0 -> 1.4 s over 6 steps with one BLAS thread)."""
+        with _blas_controller().limit(limits=1, user_api="blas"):
+            return self._newton_krylov_solve(solver, pa, n, dt, bdf2, y_nm1, sweep, r0)
+
+    def _newton_krylov_solve(self, solver, pa, n, dt, bdf2, y_nm1, sweep, r0=None):
         r"""The implicit step by inexact Newton, the linear solves by GMRES (SciPy), matrix free.
 
         Unknowns: the fluid's z = (Psi - Psi^n)/S, S = (h, w^n, m^n, c0 m^n) for (x, w, m, mv);
