@@ -595,14 +595,15 @@ class Solver:
         above FINAL_TOL of its first value: its last update is a pseudo-step, not the implicit
         step's solution) is redone from its start as two steps of dt/2, down to
         dt / 2^DTS_MAX_HALVINGS (``dts_substeps`` counts them); so is one whose residual
-        became NaN or infinite (diverged). Returns (iterations, converged, diverged): diverged
+        became NaN or infinite (diverged), and, with Newton-Krylov in the loop
+        (``DualTime.halve_unconverged``), any step that did not reach the tolerance. Returns (iterations, converged, diverged): diverged
         when even the smallest sub-step did."""
         c = state.counters
         saved = self._dual_save(state) if depth < DTS_MAX_HALVINGS else None
         n_inner, res, ok = self.dual.step(self, state, dt)
         if saved is None and not math.isfinite(res):
             return n_inner, False, True
-        if ok or res <= FINAL_TOL or saved is None:
+        if ok or saved is None or (res <= FINAL_TOL and not self.dual.halve_unconverged):
             if self.bnd.inlets:
                 c["mass_in"] += self.dual.mass_increment(state, dt * float(self.work.m_in[0, : state.particles.n_real].sum()))
             c["dts_bdf2_steps"] = c.get("dts_bdf2_steps", 0.0) + (1.0 if self.dual._used_bdf2 else 0.0)

@@ -242,3 +242,13 @@ def test_auto_takes_newton_above_cfl_2_and_its_budget_grows_with_cfl():
     assert not DualTime(sph.load_case("taylor-green", TG)).newton  # K_CFL 1: pseudo-time
     with pytest.raises(sph.ConfigError, match="dual_time.fixed_iterations"):
         sph.load_case("taylor-green", {**TG, "dual_time.solver": "newton_krylov", "dual_time.fixed_iterations": 5})
+
+
+def test_newton_steps_that_stagnate_are_halved_and_still_conserve():
+    """K_CFL 20 (Newton-Krylov): the first attempts stagnate far from the tolerance and are
+    redone in halves (measured: 16 sub-steps in 3 steps); every step ends converged, and the
+    accepted sub-steps end with the conservative update."""
+    s = _run({"time.cfl": 20.0, "time.max_steps": 3, "time.t_end": 10.0}).summary
+    assert s["dts_solver"] == "newton_krylov"
+    assert s["dts_substeps"] > 0 and s["dts_steps_not_converged"] == 0
+    assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-12

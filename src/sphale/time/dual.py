@@ -44,6 +44,9 @@ DTAU_MAX = 0.5
 PSEUDO_MAX_ITER = 50
 #: dual_time.solver = "auto": Newton-Krylov alone above this K_CFL (docs/validation.md)
 AUTO_NEWTON_CFL = 2.0
+#: Newton-Krylov gives up (the step is halved) after two Newton steps that kept more than this
+#: share of the residual, while still above FINAL_TOL of the first one
+NK_STAGNATION = 0.5
 #: Newton-Krylov's default budget of residual evaluations per step, per unit of K_CFL
 NK_EVALS_PER_CFL = 20.0
 #: the stall test compares the residual with its value this many iterations earlier
@@ -187,6 +190,10 @@ class DualTime:
         # Newton's budget of residual evaluations: its GMRES iterations grow with dt c0/h
         self.max_iter_nk = int(d.max_iter) if d.max_iter is not None else max(PSEUDO_MAX_ITER,
                                                                                int(NK_EVALS_PER_CFL * cfl))
+        # with Newton in the loop (auto, newton_krylov), a step still unconverged is redone in
+        # halves like one far from converged; the pseudo-time iterations alone accept a step
+        # that stalled below FINAL_TOL (HAPR-DTS was validated so)
+        self.halve_unconverged = self.newton or self.fallback
         self.krylov = int(d.krylov)
         self.eta = float(d.eta)
         self._used_bdf2 = False
@@ -413,8 +420,9 @@ class DualTime:
                 g = g_of(z)
                 r = sweep(0)
         budget_total = self.max_iter_nk
+        slow = 0
         while r > self.tol * r0 and count[0] < budget_total:
-            zn, gn = z, g
+            zn, gn, r_prev = z, g, r
             gnorm = float(np.linalg.norm(gn))
 
             def matvec(u, zn=zn, gn=gn):
@@ -437,6 +445,12 @@ class DualTime:
                     break
                 lam *= 0.5
             if not math.isfinite(r):
+                break
+            # stagnation far from the tolerance: two Newton steps in a row that did not halve the
+            # residual. The step is then redone in halves by the caller; spending the rest of the
+            # budget first cost 200 evaluations a step at K_CFL 10 (B/30) for the same outcome
+            slow = slow + 1 if r > NK_STAGNATION * r_prev else 0
+            if slow >= 2 and r > FINAL_TOL * r0:
                 break
         return count[0], r, r0
 
