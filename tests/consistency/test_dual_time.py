@@ -244,11 +244,15 @@ def test_auto_takes_newton_above_cfl_2_and_its_budget_grows_with_cfl():
         sph.load_case("taylor-green", {**TG, "dual_time.solver": "newton_krylov", "dual_time.fixed_iterations": 5})
 
 
-def test_newton_steps_that_stagnate_are_halved_and_still_conserve():
-    """K_CFL 20 (Newton-Krylov): the first attempts stagnate far from the tolerance and are
-    redone in halves (measured: 16 sub-steps in 3 steps); every step ends converged, and the
-    accepted sub-steps end with the conservative update."""
-    s = _run({"time.cfl": 20.0, "time.max_steps": 3, "time.t_end": 10.0}).summary
+def test_newton_steps_left_unconverged_are_halved_and_still_conserve():
+    """K_CFL 8, Newton-Krylov with 30 residual evaluations a step: the full steps end
+    unconverged and, with Newton in the loop, every such step is redone in halves (measured: 20
+    sub-steps in 4 steps); all sub-steps converge and end with the conservative update: mass and
+    momentum to round-off. With 10 evaluations even the quarter steps do not converge: counted
+    and reported, not a plain success."""
+    s = _run({"time.cfl": 8.0, "time.t_end": 0.5, "dual_time.max_iter": 30}).summary
     assert s["dts_solver"] == "newton_krylov"
-    assert s["dts_substeps"] > 0 and s["dts_steps_not_converged"] == 0
+    assert s["dts_substeps"] > 0 and s["dts_steps_not_converged"] == 0 and s["status"] == "completed"
     assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-12
+    few = _run({"time.cfl": 8.0, "time.t_end": 0.5, "dual_time.max_iter": 10}).summary
+    assert few["dts_steps_not_converged"] > 0 and few["status"] == "completed_with_warnings"

@@ -363,7 +363,7 @@ class DualTime:
         dim = pa.x.shape[0]
         c0 = solver.c0
         y0, k = wk.y0, wk.k
-        fields = solver.conserved_fields(pa)
+        # pa's arrays are fetched at each use: a neighbour refresh inside the step can grow them
         nv = 2 * dim + 2
         fl = pa.kind[:n] == FLUID
         inl = np.flatnonzero(~fl)
@@ -373,14 +373,14 @@ class DualTime:
 
         def g_of(z):
             _nk_set_state(n, pa.kind, z.reshape(nv, n), pa.h, c0, y0["x"], y0["w"], y0["m"], y0["mv"], pa.x,
-                          fields["w"], fields["m"], pa.mv)
+                          pa.w[None, :], pa.m[None, :], pa.mv)
             solver.update_primitives(pa)
             solver.guards_stale = True
             solver.refresh_if_moved(pa)
             solver.rates(pa, 0)
             solver.freeze_motion = self.freeze_motion
             count[0] += 1
-            _nk_residual(n, pa.kind, pa.h, c0, dt, bdf2, pa.x, fields["w"], fields["m"], pa.mv, y0["x"], y0["w"],
+            _nk_residual(n, pa.kind, pa.h, c0, dt, bdf2, pa.x, pa.w[None, :], pa.m[None, :], pa.mv, y0["x"], y0["w"],
                          y0["m"], y0["mv"], y_nm1["x"], y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"],
                          k["mv"], g_buf)
             return g_buf.ravel().copy()
@@ -397,6 +397,7 @@ class DualTime:
             return z.ravel()
 
         if r0 is not None:  # from the current iterate
+            fields = solver.conserved_fields(pa)
             z = scaled(*(fields[name][:, :n] - y0[name][:, :n] for name in ("x", "w", "m", "mv")))
             g = g_of(z)
             r = sweep(0)
