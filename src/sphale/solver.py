@@ -758,7 +758,8 @@ class Solver:
         if fn is not None:
             out.update(fn(state, self))
         out["wall_crossings"] = int(c.get("wall_crossings", 0.0))
-        out["warnings"] = self.run_warnings(out)
+        # a case's own warnings (its summary's "warnings") first, then the run's
+        out["warnings"] = list(out.get("warnings", [])) + self.run_warnings(out)
         return out
 
     @staticmethod

@@ -25,6 +25,7 @@ _ALL_BUILTIN = {
     "dam-break": "dam_break",
     "curved-tank": "curved_tank",
     "jet-vane": "jet_vane",
+    "pelton-2d": "pelton_2d",
 }
 
 # the config section each built-in template reads (filled with defaults when absent)
@@ -38,10 +39,11 @@ TEMPLATE_SECTIONS = {
     "dam_break": "dam_break",
     "curved_tank": "curved_tank",
     "jet_vane": "vane",
+    "pelton_2d": "runner",
 }
 
 # the other templates' sections a built-in template reads too (its module's EXTRA_SECTIONS)
-EXTRA_TEMPLATE_SECTIONS = {"jet_vane": ("jet",)}
+EXTRA_TEMPLATE_SECTIONS = {"jet_vane": ("jet",), "pelton_2d": ("jet",)}
 
 BUILTIN = {name: mod for name, mod in _ALL_BUILTIN.items() if (_HERE / f"{mod}.py").exists()}
 

@@ -412,6 +412,39 @@ class VaneSection(Section):
                                   "docs/cases.md)", ge=0)
 
 
+class RunnerSection(Section):
+    buckets: int = F(12, "", "number of buckets on the runner (evenly spaced)", ge=1)
+    pitch_radius: Optional[float] = F(None, "m", "pitch radius R of the runner: the jet's axis is tangent to the "
+                                      "circle of radius R about the runner's axis; V = omega R (unset: 10 "
+                                      "jet.width)", gt=0)
+    speed_ratio: Optional[float] = F(None, "", "V/U, the bucket speed at the pitch circle over the jet speed, in "
+                                     "(0, 1); omega = speed_ratio jet.speed / pitch_radius (unset: 0.5, or from "
+                                     "omega; not both)")
+    omega: Optional[float] = F(None, "rad/s", "angular speed of the runner, counter-clockwise, instead of "
+                               "speed_ratio (not both)", gt=0)
+    angle: float = F(165.0, "deg", "turning angle theta of each bucket's circular arc (relative to the bucket)",
+                     gt=90, le=175)
+    turn: Literal["inward", "outward"] = F("inward", "", "which way the buckets turn the jet: 'inward' (towards "
+                                           "the axis: the wetted face starts on the jet's outer edge and the buckets "
+                                           "lie inside radius R + B/2 + thickness) or 'outward' (away from the "
+                                           "axis: the buckets reach out to about R + 2 bucket_radius and their "
+                                           "outer arms enter the jet back first)")
+    bucket_radius: Optional[float] = F(None, "m", "radius of each bucket's arc (unset: 3 jet.width; it must "
+                                       "exceed jet.width)", gt=0)
+    thickness: Optional[float] = F(None, "m", "bucket wall thickness: a closed body, the water on both faces "
+                                   "(the kernel support radius 2 h: water on the two faces does not interact "
+                                   "through it); 0: one wetted face, its back transparent to the water (unset: "
+                                   "0)", ge=0)
+    lead_in: Optional[float] = F(None, "m", "straight part of each bucket ahead of its arc, along the jet's "
+                                 "inner edge when the bucket is at the jet (unset: 1 jet.width)", ge=0)
+    lead_out: Optional[float] = F(None, "m", "straight part beyond each arc's tip, tangent to it (unset: "
+                                  "1 jet.width)", ge=0)
+    nozzle_gap: Optional[float] = F(None, "m", "the jet's inlet ends this far upstream of the circle the "
+                                    "buckets sweep (unset: 1 jet.width)", gt=0)
+    average_periods: int = F(2, "", "the torque is averaged over this many bucket periods 2 pi / (buckets "
+                             "omega), ending at time.t_end", ge=1)
+
+
 class DamBreakSection(Section):
     column_width: float = F(1.0, "m", "water column width a (the Martin & Moyce front is compared "
                             "for height / width = 2 only)", gt=0)
@@ -453,6 +486,7 @@ class Config(Section):
     dam_break: Optional[DamBreakSection] = None
     curved_tank: Optional[CurvedTankSection] = None
     vane: Optional[VaneSection] = None
+    runner: Optional[RunnerSection] = None
 
     # -- defaults that depend on dim --------------------------------------
     @model_validator(mode="before")
@@ -1156,6 +1190,7 @@ SECTION_DOCS = {
     "dam_break": "Template dam-break: a water column collapsing in a tank.",
     "curved_tank": "Template curved-tank: water at rest in a half-circular basin (an arc wall).",
     "vane": "Template jet-vane: the circular-arc vane that turns the [jet].",
+    "runner": "Template pelton-2d: the wheel of circular-arc buckets that the [jet] drives.",
     "refinement": "HAPR adaptive particle refinement: refined zones and their guard and hybrid bands.",
     "probes": "Any template: pressure and velocity probes, sampled into probes.csv (array of tables).",
     "gauges": "Any template: free-surface level gauges, sampled into gauges.csv (array of tables).",
