@@ -42,7 +42,7 @@ import math
 import numpy as np
 
 from ..boundaries import Boundaries
-from ..boundaries.curved import ARC, SEGMENT, CurvedWall, WallMotion
+from ..boundaries.curved import ARC, OPEN_END, SEGMENT, CurvedWall, WallMotion
 from ..boundaries.inlet_outlet import InletBox
 from ..config.schema import ConfigError
 from ..kernels import KAPPA
@@ -60,6 +60,11 @@ EXTRA_SECTIONS = ("jet",)
 LOAD_EVERY = 4
 #: the uncaught-jet check: share of the jet's mass flux beyond the runner above which it warns
 BYPASS_WARN = 0.05
+#: the share of the fluid behind the buckets' faces is sampled every BACK_EVERY torque samples
+BACK_EVERY = 10
+#: the averaging starts this many bucket periods after the jet reaches the pitch point (measured at V/U = 0.5:
+#: the torque over the first period after arrival 0.85 of the later ones', over the second 0.98)
+START_PERIODS = 2
 #: the removal box lies this far (in B) outside the swept circle
 BOX_MARGIN = 2.0
 
@@ -118,7 +123,7 @@ def resolve(cfg):
     elif r <= b:
         raise ConfigError(f"bad value for runner.bucket_radius = {r!r}: must exceed jet.width = {b!r} (the jet "
                           "turns inside the arc)", "runner.bucket_radius")
-    for key, dflt in (("lead_in", b), ("lead_out", b), ("nozzle_gap", b)):
+    for key, dflt in (("lead_in", 0.0), ("lead_out", b), ("nozzle_gap", b), ("clearance", b)):
         if getattr(rn, key) is None:
             upd[f"runner.{key}"] = dflt
     if cfg.fluid.c0 is None:
@@ -144,11 +149,11 @@ def _check_geometry(cfg):
         p0, p1 = _outline_points(walls[0]), _outline_points(walls[1])
         gap = float(np.sqrt(((p0[:, :, None] - p1[:, None, :]) ** 2).sum(axis=0)).min())
         inside = walls[0].closed and ((walls[0].nearest(p1)[4] < 0.0).any() or (walls[1].nearest(p0)[4] < 0.0).any())
-        if inside or gap < float(cfg.discretisation.dx):
+        if inside or gap < 2.0 * float(cfg.discretisation.dx):
             raise ConfigError(f"bad value for runner.buckets = {rn.buckets}: neighbouring buckets overlap (arc "
                               f"radius {rn.bucket_radius:.4g} m, lead-in {rn.lead_in:.4g}, lead-out "
                               f"{rn.lead_out:.4g} and thickness {rn.thickness:.4g} m on a pitch radius of "
-                              f"{rn.pitch_radius:.4g} m; closest {gap:.3g} m, under dx): fewer buckets or a larger runner.pitch_radius",
+                              f"{rn.pitch_radius:.4g} m; closest {gap:.3g} m, under 2 dx): fewer buckets or a larger runner.pitch_radius",
                               "runner.buckets")
     r_out = swept_radius(cfg)
     if r_out <= r_in + b:
@@ -159,7 +164,7 @@ def _check_geometry(cfg):
     reach = arrival_time(cfg)
     t0 = j.average_from
     if t0 is None:
-        t0 = reach + period
+        t0 = reach + START_PERIODS * period
         upd["jet.average_from"] = t0
     t_end = cfg.time.t_end
     if t_end is None:
@@ -207,7 +212,7 @@ def _chain(cfg):
     """Bucket 0 (at the bottom, its entry at (0, -(R - B/2))) as a closed clockwise chain with the
     fluid outside (on the right of the travel: sign -1 everywhere): (ptype, prm)."""
     rn, b = cfg.runner, cfg.jet.width
-    a = float(rn.pitch_radius) - 0.5 * b
+    a = float(rn.pitch_radius) - 0.5 * b - float(rn.clearance)
     r, th, t = float(rn.bucket_radius), math.radians(rn.angle), float(rn.thickness)
     lin, lout = float(rn.lead_in), float(rn.lead_out)
     c = np.array([0.0, -a - r])
@@ -370,7 +375,8 @@ def boundaries(cfg):
 def init_case_state(state, solver):
     z = np.zeros
     return {"load": z(6),  # samples, sum T dt, sum T^2 dt, sum dt, t of the last sample, sum bypass flux dt
-            "window": z(5)}  # t, fluid mass, mass_in, mass_out at the start of averaging, started
+            "window": z(5),  # t, fluid mass, mass_in, mass_out at the start of averaging, started
+            "back": z(2)}  # samples, sum of the shares of the fluid behind a bucket face
 
 
 def _fluid_mass(pa):
@@ -390,6 +396,23 @@ def _bypass_flux(state, cfg):
     return float((pa.m[:n][sel] * v[0, sel]).sum() / (2.0 * b))
 
 
+def _back_share(state, solver):
+    """Share of the fluid particles within a kernel support behind a bucket's face (d in (-2h, 0), the
+    nearest point inside the face or at a joint, not beyond an open end): water on the buckets' backs."""
+    pa = state.particles
+    n = pa.n_real
+    fluid = pa.kind[:n] == FLUID
+    if not fluid.any():
+        return 0.0
+    x = np.ascontiguousarray(pa.x[:, :n][:, fluid])
+    reach = KAPPA * float(pa.h[:n].max())
+    behind = np.zeros(x.shape[1], dtype=bool)
+    for cw in solver.bnd.curved:
+        r = cw.nearest(x, float(state.t))
+        behind |= (r[4] < 0.0) & (r[4] > -reach) & (r[5] != OPEN_END)
+    return float(behind.mean())
+
+
 def on_step(state, solver):
     cfg = solver.cfg
     if state.t < cfg.jet.average_from:
@@ -406,6 +429,8 @@ def on_step(state, solver):
         dt = state.t - ld[4] if ld[0] > 0 else 0.0
         ld += (1.0, tz * dt, tz * tz * dt, dt, 0.0, _bypass_flux(state, cfg) * dt)
         ld[4] = state.t
+    if state.step % (BACK_EVERY * LOAD_EVERY) == 0:
+        cs["back"] += (1.0, _back_share(state, solver))
 
 
 def _theory(cfg):
@@ -446,6 +471,7 @@ def summary(state, solver):
         "torque_fluct": float(math.sqrt(max(ld[2] / span - torque * torque, 0.0)) / abs(torque)) if torque else None,
         "jet_kinetic_energy_flux": float(flux_ke),
         "jet_bypass_fraction": float(bypass),
+        "fluid_behind_buckets": float(cs["back"][1] / cs["back"][0]) if cs["back"][0] else None,
         "mass_balance": float((inflow - outflow - dm) / inflow) if inflow > 0 else None,
         "average_window_s": [float(t0), float(state.t)],
         "average_periods": float((state.t - t0) / bucket_period(cfg)),
