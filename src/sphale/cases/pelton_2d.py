@@ -62,8 +62,8 @@ LOAD_EVERY = 4
 BYPASS_WARN = 0.05
 #: the share of the fluid behind the buckets' faces is sampled every BACK_EVERY torque samples
 BACK_EVERY = 10
-#: the averaging starts this many bucket periods after the jet reaches the pitch point (measured at V/U = 0.5:
-#: the torque over the first period after arrival 0.85 of the later ones', over the second 0.98)
+#: the averaging starts this many bucket periods P after the jet reaches the pitch point (measured at V/U = 0.5,
+#: the jet there at 0.7 P: the mean torque over [P, 2P] was 0.83 of that over [3P, 4P], over [2P, 3P] 0.98)
 START_PERIODS = 2
 #: the removal box lies this far (in B) outside the swept circle
 BOX_MARGIN = 2.0
