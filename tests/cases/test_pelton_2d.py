@@ -90,6 +90,21 @@ def test_bucket_face_is_tangent_to_the_jet_and_wet_inside(turn, thickness):
     np.testing.assert_allclose(walls[1].nearest(rot @ inside)[4], q_in[4], atol=1e-12)
 
 
+def test_ideal_efficiency_of_a_small_bucket_on_a_large_wheel_is_the_textbook_one():
+    """The lossless efficiency of the geometry (exit radius and direction, rothalpy) tends to
+    2 s (1 - s)(1 - cos theta) when the bucket is small against the pitch radius."""
+    pm = get_case_module("pelton_2d")
+    for s in (0.3, 0.5, 0.7):
+        cfg = sph.load_case("pelton-2d", {"runner.turn": "outward", "runner.clearance": 0.0, "runner.lead_out": 0.0,
+                                          "runner.pitch_radius": 30.0, "runner.bucket_radius": 3e-4,
+                                          "jet.width": 1e-4, "discretisation.dx": 1e-5, "runner.speed_ratio": s})
+        assert pm.ideal_efficiency(cfg) == pytest.approx(2 * s * (1 - s) * (1 - math.cos(math.radians(165))),
+                                                         abs=1e-4)
+    # inward buckets of the default runner: the water cannot climb to the exit beyond V/U of about 1/2
+    assert pm.ideal_efficiency(sph.load_case("pelton-2d", {"runner.speed_ratio": 0.6})) is None
+    assert pm.ideal_efficiency(sph.load_case("pelton-2d")) > 0.99
+
+
 def test_torque_of_the_runner_group_is_about_the_axis():
     cfg = sph.load_case("pelton-2d")
     pm = get_case_module(cfg.case.template)

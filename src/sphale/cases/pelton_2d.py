@@ -433,6 +433,46 @@ def on_step(state, solver):
         cs["back"] += (1.0, _back_share(state, solver))
 
 
+def exit_point(cfg):
+    """(where the water leaves bucket 0 at t = 0, the unit direction it leaves along, body frame): the
+    lead-out's end and its tangent, or the arc's tip and its tangent without a lead-out."""
+    ptype, prm = _chain(cfg)
+    rn, b = cfg.runner, cfg.jet.width
+    a = float(rn.pitch_radius) - 0.5 * b - float(rn.clearance)
+    r, th = float(rn.bucket_radius), math.radians(rn.angle)
+    phi = 0.5 * math.pi - th
+    c = np.array([0.0, -a - r])
+    tip = c + r * np.array([math.cos(phi), math.sin(phi)])
+    e = np.array([math.sin(phi), -math.cos(phi)])
+    end = tip + float(rn.lead_out) * e
+    if rn.turn == "inward":
+        big_r = float(rn.pitch_radius)
+        end = np.array([end[0], -2.0 * big_r - end[1]])
+        e = np.array([e[0], -e[1]])
+    return end, e
+
+
+def ideal_efficiency(cfg):
+    r"""The lossless efficiency of this runner's geometry: the whole jet caught, the flow steady in the
+    runner's frame and at the free jet's pressure where it enters and leaves, so that the rothalpy
+    :math:`w^2/2 - \omega^2 r^2/2` of the water is that of the jet, :math:`(U^2 - 2 U V)/2` whatever point
+    of the jet line it enters at, and it leaves at the bucket's exit point p (radius r_2) along the exit
+    direction e at :math:`w_2 = \sqrt{U^2 - 2UV + \omega^2 r_2^2}`; the torque is the angular-momentum
+    flux :math:`\rho U B\,(R U - \omega r_2^2 - w_2\,(p\times e)_z)` (docs/cases.md). None where
+    :math:`w_2^2 < 0`: the water cannot climb to the exit against the centrifugal field and falls back
+    (inward buckets, V/U above about 1/2). With r_2 = R and e turned by theta from the jet it is
+    :math:`2 s (1 - s)(1 - \cos\theta)`."""
+    p, e = exit_point(cfg)
+    u = float(cfg.jet.speed)
+    w, big_r = float(cfg.runner.omega), float(cfg.runner.pitch_radius)
+    r2 = float(np.hypot(*p))
+    w2sq = u * u - 2.0 * u * w * big_r + (w * r2) ** 2
+    if w2sq < 0.0:
+        return None
+    torque = big_r * u - w * r2 * r2 - math.sqrt(w2sq) * float(p[0] * e[1] - p[1] * e[0])
+    return 2.0 * w * torque / (u * u)
+
+
 def _theory(cfg):
     s = float(cfg.runner.speed_ratio)
     c = math.cos(math.radians(cfg.runner.angle))
@@ -449,7 +489,7 @@ def summary(state, solver):
     out = {"n_samples": int(ld[0]), "wall_crossings": int(c.get("wall_crossings", 0)),
            "particles_removed": int(c.get("n_removed", 0)), "speed_ratio": float(rn.speed_ratio),
            "omega": float(rn.omega), "buckets": int(rn.buckets), "bucket_period": bucket_period(cfg),
-           "efficiency_theory": theory, "efficiency_bound": bound}
+           "efficiency_theory": theory, "efficiency_bound": bound, "efficiency_ideal": ideal_efficiency(cfg)}
     warnings = []
     if ld[3] <= 0.0:
         warnings.append("no torque sample in the averaging window (time.t_end too close to jet.average_from)")
@@ -479,9 +519,10 @@ def summary(state, solver):
     if torque <= 0.0:
         warnings.append(f"the mean torque on the runner is {torque:.4g} N m/m, not positive: the jet does not "
                         "drive the runner the way it turns (missed buckets, or water on their backs)")
-    if eff > bound * 1.001:
-        warnings.append(f"efficiency {eff:.4f} above the theory's bound (1 - cos theta)/2 = {bound:.4f}: the "
-                        "torque is wrong")
+    top = max(bound, out["efficiency_ideal"] or 0.0)
+    if eff > top * 1.001:
+        warnings.append(f"efficiency {eff:.4f} above the theory's bound (1 - cos theta)/2 = {bound:.4f} and this "
+                        f"geometry's lossless efficiency: the torque is wrong")
     if bypass > BYPASS_WARN:
         warnings.append(f"{100 * bypass:.1f} % of the jet's mass flux passes the runner uncaught (beyond the "
                         "swept circle on the jet's line at over 0.8 U): the jet misses the buckets")
