@@ -425,10 +425,10 @@ class RunnerSection(Section):
     angle: float = F(165.0, "deg", "turning angle theta of each bucket's circular arc (relative to the bucket)",
                      gt=90, le=175)
     turn: Literal["inward", "outward"] = F("inward", "", "which way the buckets turn the jet: 'inward' (towards "
-                                           "the axis: the wetted face starts on the jet's outer edge and the buckets "
-                                           "lie inside radius R + B/2 + thickness) or 'outward' (away from the "
-                                           "axis: the buckets reach out to about R + 2 bucket_radius and their "
-                                           "outer arms enter the jet back first)")
+                                           "the axis: the arc starts clearance outside the jet's outer edge and "
+                                           "the water leaves towards the axis) or 'outward' (away from the axis: "
+                                           "the buckets reach out to about R + 2 bucket_radius and their outer "
+                                           "arms enter the jet back first)")
     bucket_radius: Optional[float] = F(None, "m", "radius of each bucket's arc (unset: 3 jet.width; it must "
                                        "exceed jet.width)", gt=0)
     thickness: Optional[float] = F(None, "m", "bucket wall thickness: a closed body, the water on both faces "
