@@ -3,37 +3,41 @@ docs/cases.md, pelton-2d).
 
 The runner turns counter-clockwise at omega about the origin (its axis). A plane jet of width B
 and speed U travels along +x with its axis on y = -R, tangent to the pitch circle of radius R at
-its lowest point: the buckets there move along the jet at V = omega R. Each bucket is a thick
-wall, a closed chain with the fluid outside: its wetted face is a straight lead-in along the
-jet's inner edge (y = -(R - B/2) when the bucket is at the bottom), a circular arc of radius r
-tangent to it that turns the jet by theta (``runner.angle``) outwards, away from the axis, and a
-straight lead-out along the tip's tangent; its back is the same chain offset by the wall
-thickness (the kernel's support radius by default, so that water on the two faces does not
-interact through the wall, and water hitting a bucket's back meets a wall too). Bucket k is
-bucket 0 turned by 2 pi k / N; all are the wall group ``runner`` (curved walls, local mirror,
-rotating with the runner: boundaries/curved.py), whose torque about the axis is sampled every
-LOAD_EVERY steps (:func:`sphale.loads.wall_loads`) over the averaging window, a whole number of
-bucket periods 2 pi / (N omega) ending at ``time.t_end``.
+its lowest point: the buckets there move along the jet at V = omega R. Each bucket is a circular
+arc of radius r that turns the jet by theta (``runner.angle``), wetted on its concave side, with a
+straight lead-out along the tip's tangent (and an optional lead-in); at the bottom the arc starts
+parallel to the jet, ``runner.clearance`` beyond its edge: below it, curling towards the axis
+(``runner.turn = "inward"``, the default) or the mirror image across the jet's axis ("outward").
+By default (``runner.thickness = 0``) a bucket is that one face, open at both ends, its back
+transparent to the water (no ghost, no put-back behind it: a 2D stand-in for the notch of a real
+bucket); a positive thickness makes it a closed body (the back offset by the thickness, rounded
+caps), the water on both sides. Bucket k is bucket 0 turned by 2 pi k / N; all are the wall group
+``runner`` (curved walls, local mirror, rotating with the runner: boundaries/curved.py), whose
+torque about the axis is sampled every LOAD_EVERY steps (:func:`sphale.loads.wall_loads`) over the
+averaging window, a whole number of bucket periods 2 pi / (N omega) ending at ``time.t_end``.
 
 Sign conventions: x along the jet, y up, the runner's axis at the origin; torque positive
 counter-clockwise, the sense the runner turns in, so a driving jet gives a positive torque and
 power P = T omega > 0 (per metre of span).
 
 Theory (a wheel that catches the whole jet): the mass flux rho U B enters the buckets at the
-relative speed U - V and leaves them turned by theta at (U - V) (no loss), the pitch-circle
-speed V taken for every bucket; the power is :math:`P = \rho U B\, V (U - V)(1 - \cos\theta)`
-and over the jet's kinetic-energy flux :math:`\tfrac12\rho U^3 B`
+relative speed U - V and leaves them turned by theta at U - V (no loss, at the pitch radius); the
+power is :math:`P = \rho U B\, V (U - V)(1 - \cos\theta)` and over the jet's kinetic-energy flux
+:math:`\tfrac12\rho U^3 B`
 
 .. math:: \eta = 2\,\frac{V}{U}\Big(1 - \frac{V}{U}\Big)(1 - \cos\theta),
 
 at most :math:`(1 - \cos\theta)/2` at V/U = 1/2 (0.983 at 165 degrees). summary.json has the
-measured ``efficiency``, ``efficiency_theory`` (the line above at this run's V/U) and
-``efficiency_bound`` (its maximum over V/U).
+measured ``efficiency``, ``efficiency_theory`` (the line above at this run's V/U),
+``efficiency_bound`` (its maximum over V/U) and ``efficiency_ideal``, the lossless efficiency of
+this geometry, whose water leaves at the lead-out's end, off the pitch circle
+(:func:`ideal_efficiency`).
 
 The fluid is removed outside a box around the swept circle and behind the inlet. Warnings (and
 the status ``completed_with_warnings``): a mean torque that does not drive the runner, an
-efficiency above the theory's bound, and a jet that passes the runner uncaught (the mass flux
-beyond the runner along the jet's line, moving at over 0.8 U, over 5 % of the jet's).
+efficiency above both the classic bound and the geometry's lossless one, and a jet that passes the
+runner uncaught (the mass flux beyond the runner along the jet's line, moving at over 0.8 U, over
+5 % of the jet's).
 """
 from __future__ import annotations
 

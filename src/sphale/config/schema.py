@@ -431,17 +431,17 @@ class RunnerSection(Section):
                                            "arms enter the jet back first)")
     bucket_radius: Optional[float] = F(None, "m", "radius of each bucket's arc (unset: 3 jet.width; it must "
                                        "exceed jet.width)", gt=0)
-    thickness: Optional[float] = F(None, "m", "bucket wall thickness: a closed body, the water on both faces "
-                                   "(the kernel support radius 2 h: water on the two faces does not interact "
-                                   "through it); 0: one wetted face, its back transparent to the water (unset: "
-                                   "0)", ge=0)
+    thickness: Optional[float] = F(None, "m", "0: each bucket one wetted face, its back transparent to the water "
+                                   "(a 2D stand-in for a Pelton bucket's notch); > 0: a closed body this thick, "
+                                   "the water on both sides (not validated: the runs tried blew up, "
+                                   "docs/cases.md) (unset: 0)", ge=0)
     clearance: Optional[float] = F(None, "m", "a bucket at the bottom has its lead-in this far beyond the jet's "
                                    "edge (outside it for turn = 'inward'), parallel to the jet: the buckets before "
                                    "and after the bottom still reach across the whole jet (unset: 1 jet.width)",
                                    ge=0)
     lead_in: Optional[float] = F(None, "m", "straight part of each bucket ahead of its arc, parallel to the jet "
                                  "when the bucket is at the bottom (unset: 0, the bare arc: a lead-in lying below "
-                                 "the jet pulls it down onto itself; docs/validation.md)", ge=0)
+                                 "the jet pulls it down onto itself; docs/cases.md)", ge=0)
     lead_out: Optional[float] = F(None, "m", "straight part beyond each arc's tip, tangent to it (unset: "
                                   "1 jet.width)", ge=0)
     nozzle_gap: Optional[float] = F(None, "m", "the jet's inlet ends this far upstream of the circle the "
