@@ -19,9 +19,9 @@ import numpy as np
 
 import sphale.api as sph
 
-FIELDS = ("speed_ratio", "efficiency", "efficiency_theory", "efficiency_bound", "mean_torque", "power", "omega",
-          "torque_fluct", "jet_bypass_fraction", "mass_balance", "wall_crossings", "n_particles", "steps",
-          "wall_seconds", "status")
+FIELDS = ("speed_ratio", "efficiency", "efficiency_theory", "efficiency_bound", "efficiency_ideal", "mean_torque",
+          "power", "omega", "torque_fluct", "jet_bypass_fraction", "fluid_behind_buckets", "mass_balance",
+          "wall_crossings", "n_particles", "steps", "wall_seconds", "status")
 
 
 def peak(ratios, eff):
@@ -42,11 +42,16 @@ def main(argv=None):
     ap.add_argument("--ratios", type=float, nargs="+", default=[0.3, 0.4, 0.5, 0.6, 0.7], help="V/U values")
     ap.add_argument("--out", default="runs/pelton_sweep", help="folder for pelton_sweep.csv and .png")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="other case overrides (TOML values)")
+    ap.add_argument("--plot-only", metavar="CSV", help="no runs: redraw the plot (next to CSV) from a sweep's CSV")
     args = ap.parse_args(argv)
-    extra = {}
-    for item in args.set:
-        key, _, value = item.partition("=")
-        extra[key] = tomllib.loads(f"v = {value}")["v"]
+    if args.plot_only:
+        with open(args.plot_only) as f:
+            rows = [{k: _number(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        x_max, e_max = peak([r["speed_ratio"] for r in rows], [r["efficiency"] for r in rows])
+        _plot(rows, x_max, e_max, Path(args.plot_only).with_suffix(".png"), args.set)
+        print(f"maximum: efficiency {e_max:.4f} at V/U = {x_max:.3f}; wrote {Path(args.plot_only).with_suffix('.png')}")
+        return rows, (x_max, e_max)
+    extra = _overrides(args.set)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -74,12 +79,40 @@ def main(argv=None):
     print(f"maximum: efficiency {e_max:.4f} at V/U = {x_max:.3f} (parabola through the best three points; best "
           f"run V/U = {ratios[int(np.nanargmax(eff))]:.2f}); theory's bound (1 - cos theta)/2 = {bound:.4f} at "
           f"V/U = 0.5: {e_max / bound:.3f} of it")
-    _plot(rows, x_max, e_max, out / "pelton_sweep.png")
+    _plot(rows, x_max, e_max, out / "pelton_sweep.png", args.set)
     print(f"wrote {out / 'pelton_sweep.csv'} and {out / 'pelton_sweep.png'}")
     return rows, (x_max, e_max)
 
 
-def _plot(rows, x_max, e_max, path):
+def _number(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return v if v != "" else None
+
+
+def _overrides(items):
+    out = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        out[key] = tomllib.loads(f"v = {value}")["v"]
+    return out
+
+
+def _ideal_curve(extra, s):
+    """The lossless efficiency of the runner's geometry at each V/U (None where the water cannot reach the
+    exit), pelton_2d.ideal_efficiency."""
+    from sphale.cases import get_case_module
+
+    pm = get_case_module("pelton_2d")
+    out = []
+    for ratio in s:
+        e = pm.ideal_efficiency(sph.load_case("pelton-2d", {**extra, "runner.speed_ratio": float(ratio)}))
+        out.append(math.nan if e is None else e)
+    return np.array(out)
+
+
+def _plot(rows, x_max, e_max, path, sets=()):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -89,6 +122,8 @@ def _plot(rows, x_max, e_max, path):
     s = np.linspace(0.0, 1.0, 201)
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(s, 4.0 * bound * s * (1.0 - s), "k--", label=r"theory $2\,s(1-s)(1-\cos\theta)$")
+    si = np.linspace(0.05, 0.95, 37)
+    ax.plot(si, _ideal_curve(_overrides(sets), si), "k:", label="lossless, this geometry")
     ax.plot([r["speed_ratio"] for r in rows], [r["efficiency"] for r in rows], "o-", label="pelton-2d (SPH-ALE)")
     ax.plot([x_max], [e_max], "r*", ms=10, label=f"maximum {e_max:.3f} at V/U = {x_max:.2f}")
     ax.axvspan(0.42, 0.52, color="0.9", zorder=0, label="expected peak [0.42, 0.52]")

@@ -171,8 +171,9 @@ def test_summary_does_not_warn_on_a_plausible_runner(monkeypatch):
 
 
 # ---------------------------------------------------------------------- the sweep (slow)
-#: measured at the defaults (docs/validation.md, pelton-2d): the sweep's maximum, V/U
-MEASURED_PEAK = None
+#: measured at the defaults (docs/validation.md, pelton-2d): the sweep's maximum (V/U, efficiency), the parabola
+#: through the best three of V/U = 0.3 ... 0.7 (best run 0.40: 0.647)
+MEASURED_PEAK = (0.428, 0.654)
 
 
 @pytest.mark.slow
@@ -188,5 +189,7 @@ def test_sweep_peak_lies_where_a_pelton_wheel_peaks():
 
     with tempfile.TemporaryDirectory() as d:
         rows, (x_max, e_max) = mod.main(["--out", d])
-    assert all(r["mean_torque"] > 0 for r in rows)
-    assert 0.42 <= x_max <= 0.52, (x_max, e_max)
+    assert all(r["mean_torque"] > 0 and r["status"] == "completed" for r in rows)
+    assert all(abs(r["mass_balance"]) < 1e-12 for r in rows)
+    assert 0.42 <= x_max <= 0.52, (x_max, e_max, "measured before:", MEASURED_PEAK)
+    assert e_max < rows[0]["efficiency_bound"]
