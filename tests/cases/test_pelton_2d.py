@@ -28,6 +28,7 @@ B, U = 0.03, 10.0
     ({"runner.thickness": -0.01}, "runner.thickness"),
     ({"runner.turn": "sideways"}, "runner.turn"),
     ({"time.t_end": 0.002}, "time.t_end"),  # the run ends before the jet reaches the wheel
+    ({"runner.clearance": 0.3}, "runner.clearance"),  # the buckets lie outside the jet: it misses the wheel
     ({"time.t_end": 0.03, "jet.average_from": 0.04}, "time.t_end"),
     ({"jet.angle": 20.0}, "jet.angle"),
     ({"jet.start": "theory"}, "jet.start"),

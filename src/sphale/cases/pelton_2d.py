@@ -157,12 +157,15 @@ def _check_geometry(cfg):
             raise ConfigError(f"bad value for runner.buckets = {rn.buckets}: neighbouring buckets overlap (arc "
                               f"radius {rn.bucket_radius:.4g} m, lead-in {rn.lead_in:.4g}, lead-out "
                               f"{rn.lead_out:.4g} and thickness {rn.thickness:.4g} m on a pitch radius of "
-                              f"{rn.pitch_radius:.4g} m; closest {gap:.3g} m, under 2 dx): fewer buckets or a larger runner.pitch_radius",
-                              "runner.buckets")
-    r_out = swept_radius(cfg)
-    if r_out <= r_in + b:
-        raise ConfigError("bad value for runner.bucket_radius: the buckets do not reach across the jet",
-                          "runner.bucket_radius")
+                              f"{rn.pitch_radius:.4g} m; closest {gap:.3g} m, under 2 dx): fewer buckets or a larger "
+                              "runner.pitch_radius", "runner.buckets")
+    # the jet must meet the buckets: their faces must reach into the jet's radii [R - B/2, R + B/2] about the axis
+    radii = np.hypot(*_outline_points(walls[0]))
+    if radii.min() >= r_in + b or radii.max() <= r_in:
+        raise ConfigError(f"bad value for runner.clearance = {rn.clearance!r}: the buckets (from {radii.min():.4g} to "
+                          f"{radii.max():.4g} m from the axis) do not reach into the jet (from {r_in:.4g} to "
+                          f"{r_in + b:.4g} m): the jet misses the wheel; a smaller clearance or a larger "
+                          "runner.bucket_radius", "runner.clearance")
     period = bucket_period(cfg)
     upd = {}
     reach = arrival_time(cfg)
