@@ -160,3 +160,16 @@ def test_curved_walls_in_the_snapshot_series(tmp_path):
         assert np.allclose(drawn, world, atol=1e-12), t
     first, last = (meshio.read(moving / parts[k][1]).points for k in (0, -1))
     assert last[:, 0].mean() > first[:, 0].mean()  # translated along +x
+
+
+def test_a_one_row_velocity_table_is_the_constant_motion_bit_for_bit():
+    """`velocity_table = [[0, vx, vy, omega]]` and the keys velocity / omega without a ramp give the
+    same pose at every time, so the same run, bit for bit; a table that changes the motion changes it."""
+    base = {"discretisation.dx": 0.05, "time.t_end": 0.1, "output.vtk": False}
+    keys = sph.run(sph.load_case("curved-tank", {**base, "walls": _walls({"velocity": [0.2, 0.0], "omega": 0.3})}))
+    table = sph.run(sph.load_case("curved-tank", {**base, "walls": _walls({"velocity_table": [[0.0, 0.2, 0.0, 0.3]]})}))
+    ramp = sph.run(sph.load_case("curved-tank", {**base, "walls": _walls(
+        {"velocity_table": [[0.0, 0.0, 0.0, 0.0], [0.05, 0.2, 0.0, 0.3]]})}))
+    for k in ("x", "mv", "m"):
+        assert np.array_equal(keys.fields[k], table.fields[k]), k
+    assert not np.array_equal(keys.fields["mv"], ramp.fields["mv"])

@@ -122,6 +122,31 @@ def test_moving_arc_pose_and_wall_velocity():
     np.testing.assert_allclose(r[7:9, 0], u, atol=1e-12)
 
 
+def test_velocity_table_pose_is_the_exact_integral():
+    """A table (t, vx, vy, omega), linear between rows and held after the last: its pose is the
+    exact integral (against a fine trapezoid sum of the interpolated velocity), and a one-row table
+    is the constant motion of the velocity / omega keys without a ramp."""
+    tab = np.array([[0.0, 0.0, 0.0, 0.0], [0.2, 0.5, -0.1, 1.0], [0.5, 0.5, 0.3, -2.0], [0.6, 0.0, 0.0, 0.0]])
+    mo = WallMotion(center=np.array([1.0, 2.0]), table=tab)
+    ts = np.linspace(0.0, 0.8, 80001)
+    v = np.array([mo.pose(t)[6:9] for t in ts[::100]])
+    for c in range(3):  # the velocity itself: the table's linear interpolation
+        np.testing.assert_allclose(v[:, c], np.interp(ts[::100], tab[:, 0], tab[:, c + 1]), atol=1e-12)
+    fine = np.array([np.interp(ts, tab[:, 0], tab[:, c + 1]) for c in range(3)])
+    integ = np.concatenate([np.zeros((3, 1)), np.cumsum(0.5 * (fine[:, 1:] + fine[:, :-1]) * np.diff(ts), axis=1)],
+                           axis=1)
+    for j in (0, 20000, 35000, 50000, 55000, 80000):
+        p = mo.pose(ts[j])
+        np.testing.assert_allclose(p[4:6], integ[:2, j], atol=1e-9)
+        assert math.atan2(p[1], p[0]) == pytest.approx(math.atan2(math.sin(integ[2, j]), math.cos(integ[2, j])),
+                                                       abs=1e-9)
+    assert mo.moving and mo.max_speed(2.0) == pytest.approx(math.hypot(0.5, 0.3) + 4.0)
+    one = WallMotion(center=np.zeros(2), table=np.array([[0.0, 0.3, -0.1, 2.0]]))
+    ref = WallMotion(np.array([0.3, -0.1]), 2.0, np.zeros(2), 0.0)
+    for t in (0.0, 0.37, 1.5):
+        np.testing.assert_allclose(one.pose(t), ref.pose(t), atol=1e-14)
+
+
 BAD_WALLS = [
     ({"shape": "arc", "center": [0.0, 0.0], "radius": 0.0, "start_angle": 0.0, "end_angle": 90.0}, "walls.0.radius"),
     ({"shape": "arc", "center": [0.0, 0.0], "radius": -1.0, "start_angle": 0.0, "end_angle": 90.0}, "walls.0.radius"),
@@ -136,6 +161,14 @@ BAD_WALLS = [
     ({"shape": "polyline", "points": [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]]}, "walls.0.points"),
     ({"shape": "polyline", "points": [[0.0, 0.0], [1.0, 0.0]], "name": "2bad"}, "walls.0.name"),
     ({"shape": "polyline", "points": [[0.0, 0.0], [1.0, 0.0]], "velocity": [1.0]}, "walls.0.velocity"),
+    ({"shape": "polyline", "points": [[0.0, 0.0], [1.0, 0.0]], "velocity_table": [[0.1, 1.0, 0.0, 0.0]]},
+     "walls.0.velocity_table"),
+    ({"shape": "polyline", "points": [[0.0, 0.0], [1.0, 0.0]],
+      "velocity_table": [[0.0, 1.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]}, "walls.0.velocity_table"),
+    ({"shape": "arc", "center": [0.0, 0.0], "radius": 1.0, "start_angle": 0.0, "end_angle": 90.0, "omega": 1.0,
+      "velocity_table": [[0.0, 1.0, 0.0, 0.0]]}, "walls.0.velocity_table"),
+    ({"shape": "arc", "center": [0.0, 0.0], "radius": 1.0, "start_angle": 0.0, "end_angle": 90.0,
+      "velocity_table": [[0.0, 1.0, 0.0]]}, "walls.0.velocity_table"),
 ]
 
 

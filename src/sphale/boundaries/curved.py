@@ -56,17 +56,40 @@ def ramp_integral(t, t_ramp):
     return t_ramp * (s**3 - 0.5 * s**4)
 
 
+def table_state(table, t):
+    r"""(v_x, v_y, omega) and their integrals from 0 to t of a velocity table (rows t_k, v_x,
+    v_y, omega; t_0 = 0), linear between rows and held after the last: the integrals are exact
+    (trapezoids of the whole intervals, then the part of the current one)."""
+    ts, vals = table[:, 0], table[:, 1:]
+    t = max(t, 0.0)
+    k = int(np.searchsorted(ts, t, side="right")) - 1  # the row at or before t
+    whole = 0.5 * ((vals[1:k + 1] + vals[:k]) * (ts[1:k + 1] - ts[:k])[:, None]).sum(axis=0)
+    if k + 1 < ts.size:
+        a = (t - ts[k]) / (ts[k + 1] - ts[k])
+        now = vals[k] + a * (vals[k + 1] - vals[k])
+    else:
+        now = vals[k]
+    return now, whole + 0.5 * (vals[k] + now) * (t - ts[k])
+
+
 @dataclass(frozen=True)
 class WallMotion:
-    """Prescribed rigid motion: translation velocity, angular velocity about ``center``, ramp."""
+    """Prescribed rigid motion: translation velocity, angular velocity about ``center``, ramp;
+    or a table in time (rows t, v_x, v_y, omega: :func:`table_state`) instead."""
 
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
     omega: float = 0.0
     center: np.ndarray = field(default_factory=lambda: np.zeros(2))
     ramp_time: float = 0.0
+    table: np.ndarray | None = None
 
     def pose(self, t):
         """(cos theta, sin theta, c_x, c_y, s_x, s_y, sdot_x, sdot_y, thetadot) at time t."""
+        if self.table is not None:
+            now, integral = table_state(self.table, t)
+            th = integral[2]
+            return np.array([math.cos(th), math.sin(th), self.center[0], self.center[1], integral[0], integral[1],
+                             now[0], now[1], now[2]])
         big_s = ramp_integral(t, self.ramp_time)
         r = ramp(t, self.ramp_time)
         th = self.omega * big_s
@@ -76,9 +99,13 @@ class WallMotion:
 
     @property
     def moving(self):
+        if self.table is not None:
+            return bool(np.any(self.table[:, 1:] != 0.0))
         return bool(np.any(self.velocity != 0.0) or self.omega != 0.0)
 
     def max_speed(self, extent):
+        if self.table is not None:
+            return float((np.hypot(self.table[:, 1], self.table[:, 2]) + np.abs(self.table[:, 3]) * extent).max())
         return float(np.linalg.norm(self.velocity) + abs(self.omega) * extent)
 
 

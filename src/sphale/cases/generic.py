@@ -166,13 +166,14 @@ def make_particles(cfg):
 def wall_motion(w):
     """The WallMotion of an arc or polyline [[walls]] entry (None when it does not move)."""
     vel = np.zeros(2) if w.velocity is None else np.asarray(w.velocity, float)
-    if not vel.any() and w.omega == 0.0:
+    table = None if w.velocity_table is None else np.asarray(w.velocity_table, float)
+    if not vel.any() and w.omega == 0.0 and (table is None or not table[:, 1:].any()):
         return None
     if w.center_of_rotation is not None:
         c = np.asarray(w.center_of_rotation, float)
     else:
         c = np.asarray(w.center if w.shape == "arc" else w.points[0], float)
-    return WallMotion(vel, float(w.omega), c, float(w.ramp_time))
+    return WallMotion(vel, float(w.omega), c, float(w.ramp_time), table)
 
 
 def curved_wall(w):

@@ -218,7 +218,19 @@ MOTION_DOC = ("rigid motion of the body: the geometry is given at t = 0, its rot
               "translates at 'velocity' and the body turns about it at 'omega', both ramped over 'ramp_time'")
 
 
-class ArcWall(Section):
+class _RigidMotion(Section):
+    """The rigid-motion keys of a curved wall (arc, polyline)."""
+
+    velocity: Optional[Vec] = F(None, "m/s", "translation velocity (unset: at rest); " + MOTION_DOC)
+    omega: float = F(0.0, "rad/s", "angular velocity about 'center_of_rotation' (counter-clockwise > 0)")
+    ramp_time: float = F(0.0, "s", "velocity and omega ramped smoothly from 0 over this time (0: "
+                         "impulsive)", ge=0)
+    velocity_table: Optional[tuple[tuple[float, float, float, float], ...]] = F(
+        None, "s, m/s, m/s, rad/s", "the motion as a table in time instead of velocity / omega / ramp_time: "
+        "rows [t, vx, vy, omega], t from 0 increasing; linear between rows, the last row held after it")
+
+
+class ArcWall(_RigidMotion):
     shape: Literal["arc"] = F("arc", "", "2D circular arc, local-mirror free-slip wall, fluid on one side")
     center: Vec = F(..., "m", "arc centre (2D)")
     radius: float = F(..., "m", "arc radius", gt=0)
@@ -231,14 +243,10 @@ class ArcWall(Section):
                             "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
     torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
                                     "rotation centre of a moving wall, else the origin)")
-    velocity: Optional[Vec] = F(None, "m/s", "translation velocity (unset: at rest); " + MOTION_DOC)
-    omega: float = F(0.0, "rad/s", "angular velocity about 'center_of_rotation' (counter-clockwise > 0)")
     center_of_rotation: Optional[Vec] = F(None, "m", "rotation centre at t = 0 (unset: the arc's centre)")
-    ramp_time: float = F(0.0, "s", "velocity and omega ramped smoothly from 0 over this time (0: "
-                         "impulsive)", ge=0)
 
 
-class PolylineWall(Section):
+class PolylineWall(_RigidMotion):
     shape: Literal["polyline"] = F("polyline", "", "2D chain of segments, local-mirror free-slip wall, "
                                    "fluid on one side (closed when the last point repeats the first)")
     points: tuple[Vec, ...] = F(..., "m", "the vertices in order, at least two, 2D")
@@ -248,11 +256,7 @@ class PolylineWall(Section):
                             "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
     torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
                                     "rotation centre of a moving wall, else the origin)")
-    velocity: Optional[Vec] = F(None, "m/s", "translation velocity (unset: at rest); " + MOTION_DOC)
-    omega: float = F(0.0, "rad/s", "angular velocity about 'center_of_rotation' (counter-clockwise > 0)")
     center_of_rotation: Optional[Vec] = F(None, "m", "rotation centre at t = 0 (unset: the first point)")
-    ramp_time: float = F(0.0, "s", "velocity and omega ramped smoothly from 0 over this time (0: "
-                         "impulsive)", ge=0)
 
 
 Wall = Annotated[Union[SegmentWall, BoxWall, PlaneWall, ArcWall, PolylineWall], Field(discriminator="shape")]
@@ -627,6 +631,18 @@ class Config(Section):
             vec(f"{key}.center_of_rotation", w.center_of_rotation)
         if not math.isfinite(w.omega):
             raise ConfigError(f"bad value for {key}.omega = {w.omega!r}: must be finite", f"{key}.omega")
+        if w.velocity_table is not None:
+            tab = w.velocity_table
+            k = f"{key}.velocity_table"
+            if w.velocity is not None or w.omega != 0.0 or w.ramp_time != 0.0:
+                raise ConfigError(f"bad value for {k}: give the motion either as a table or by velocity / omega / "
+                                  "ramp_time, not both", k)
+            if not tab or not all(math.isfinite(x) for row in tab for x in row):
+                raise ConfigError(f"bad value for {k}: at least one row [t, vx, vy, omega], all finite", k)
+            ts = [row[0] for row in tab]
+            if ts[0] != 0.0 or any(b <= a for a, b in zip(ts, ts[1:])):
+                raise ConfigError(f"bad value for {k}: the times (first column) must start at 0 and increase, "
+                                  f"got {ts}", k)
         if any(getattr(v, "slip", "free") == "no_slip" for v in self.walls):
             raise ConfigError(f"bad value for {key}.shape = '{w.shape}' with a no-slip wall in the case: curved "
                               "walls are free-slip and cannot be combined with slip = 'no_slip' yet", f"{key}.shape")
