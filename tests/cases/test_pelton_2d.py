@@ -8,6 +8,7 @@ import pytest
 
 import sphale.api as sph
 from sphale.cases import get_case_module
+from sphale.cases import averaging
 
 B, U = 0.03, 10.0
 
@@ -158,14 +159,14 @@ def _fake(torque, bypass=0.0, ratio=0.5):
 ])
 def test_summary_warns_where_the_answer_is_wrong(torque, bypass, match, monkeypatch):
     pm, state, solver = _fake(torque, bypass)
-    monkeypatch.setattr(pm, "_fluid_mass", lambda pa: 0.0)
+    monkeypatch.setattr(averaging, "fluid_mass", lambda pa: 0.0)
     s = pm.summary(state, solver)
     assert any(match in w for w in s["warnings"]), s.get("warnings")
 
 
 def test_summary_does_not_warn_on_a_plausible_runner(monkeypatch):
     pm, state, solver = _fake(300.0)
-    monkeypatch.setattr(pm, "_fluid_mass", lambda pa: 0.0)
+    monkeypatch.setattr(averaging, "fluid_mass", lambda pa: 0.0)
     s = pm.summary(state, solver)
     assert "warnings" not in s
     assert s["efficiency"] == pytest.approx(300.0 * solver.cfg.runner.omega / (0.5 * 1000.0 * U**3 * B))

@@ -14,7 +14,6 @@ import math
 import numpy as np
 
 from ..boundaries import Boundaries
-from ..boundaries.curved import arc_wall
 from ..boundaries.sampling import shepard_at
 from ..particles.arrays import FLUID, ParticleArrays
 from . import generic

@@ -49,6 +49,7 @@ from ..kernels import KAPPA
 from ..neighbours import NeighbourList, plan_blocks
 from ..particles.arrays import FLUID, GHOST_WALL, INLET
 from ..refinement.hapr import material_mask
+from .averaging import mass_balance, window_start
 from ..solver import FULL_SUPPORT
 from . import jet_theory
 from .lattice import lattice, particles_from_pressure
@@ -376,10 +377,6 @@ def init_case_state(state, solver):
             "plate": z(4)}  # plate load: samples, sum F_n, sum F_n^2, sum F_t (over rho U^2 B)
 
 
-def _fluid_mass(pa):
-    """Mass of the material fluid (HAPR: role SPH, all levels; guards, hybrids and dormant
-    mothers carry none of the flow's mass)."""
-    return float(pa.m[: pa.n_real][material_mask(pa)].sum())
 
 
 def _sample_cp_3d(state, solver):
@@ -525,8 +522,7 @@ def on_step(state, solver):
     cs = state.case_state
     pa = state.particles
     if cs["n_samples"][0] == 0:
-        c = state.counters
-        cs["window"][:] = (state.t, _fluid_mass(pa), c.get("mass_in", 0.0), c.get("mass_out", 0.0))
+        cs["window"][:] = window_start(state)
     cp = sample_cp(state, solver)
     cs["cp_sum"] += cp
     cs["cp_sq"] += cp * cp
@@ -614,16 +610,13 @@ def summary(state, solver):
     xb, mean, std, theory = _profile(state, solver)
     near = np.abs(xb) <= 2.0 + 1e-9
     fmean = cs["force"][0] / ns
-    t0, m0, in0, out0 = cs["window"]
-    inflow = c.get("mass_in", 0.0) - in0
-    outflow = c.get("mass_out", 0.0) - out0
-    dm = _fluid_mass(state.particles) - m0
+    t0 = cs["window"][0]
     out.update({
         "cp_fluct": float(std[near].mean()),
         "force_ratio": float(fmean),
         "force_fluct": float(np.sqrt(max(cs["force"][1] / ns - fmean**2, 0.0))),
         "cp0": float(mean[np.argmin(np.abs(xb))]),
-        "mass_balance": float((inflow - outflow - dm) / inflow) if inflow > 0 else None,
+        "mass_balance": mass_balance(state, cs["window"]),
         "disorder": float(cs["disorder"][0] / cs["disorder"][1]) if cs["disorder"][1] else None,
         "average_window_s": [float(t0), float(state.t)],
     })
@@ -644,7 +637,6 @@ def _summary_3d(state, solver, out):
     ``cp0_theory`` = 1 and ``jet_area_m2`` = A."""
     cfg = solver.cfg
     cs = state.case_state
-    c = state.counters
     ns = cs["n_samples"][0]
     if cfg.jet.shape == "round":
         _summary_round(state, solver, out)
@@ -659,14 +651,11 @@ def _summary_3d(state, solver, out):
             "force_ratio": float(fmean),
             "force_fluct": float(np.sqrt(max(cs["force"][1] / ns - fmean**2, 0.0))),
         })
-    t0, m0, in0, out0 = cs["window"]
-    inflow = c.get("mass_in", 0.0) - in0
-    outflow = c.get("mass_out", 0.0) - out0
-    dm = _fluid_mass(state.particles) - m0
+    t0 = cs["window"][0]
     area = jet_area(cfg)
     load = cfg.fluid.rho0 * cfg.jet.speed**2 * area
     out.update({
-        "mass_balance": float((inflow - outflow - dm) / inflow) if inflow > 0 else None,
+        "mass_balance": mass_balance(state, cs["window"]),
         "disorder": float(cs["disorder"][0] / cs["disorder"][1]) if cs["disorder"][1] else None,
         "average_window_s": [float(t0), float(state.t)],
         "cp0_theory": 1.0,

@@ -41,7 +41,7 @@ from ..config.schema import ConfigError
 from ..kernels import KAPPA
 from ..loads import wall_groups, wall_loads
 from ..particles.arrays import INLET
-from ..refinement.hapr import material_mask
+from .averaging import mass_balance, window_start
 from .lattice import lattice, particles_from_pressure
 
 NAME = "jet-vane"
@@ -203,8 +203,6 @@ def init_case_state(state, solver):
             "window": z(5)}  # t, fluid mass, mass_in, mass_out at the start of averaging, started
 
 
-def _fluid_mass(pa):
-    return float(pa.m[: pa.n_real][material_mask(pa)].sum())
 
 
 def _reference(cfg):
@@ -218,8 +216,7 @@ def on_step(state, solver):
         return
     cs = state.case_state
     if cs["window"][4] == 0.0:
-        c = state.counters
-        cs["window"][:] = (state.t, _fluid_mass(state.particles), c.get("mass_in", 0.0), c.get("mass_out", 0.0), 1.0)
+        cs["window"][:] = (*window_start(state), 1.0)
     if state.step % LOAD_EVERY == 0:
         groups = [g for g in wall_groups(solver.bnd) if g[0] == "vane"]
         fx, fy, tz = wall_loads(state, solver, groups)[0]
@@ -239,10 +236,7 @@ def summary(state, solver):
     ref = _reference(cfg)
     ns = ld[0]
     fx, fy = ld[1] / ns, ld[2] / ns
-    t0, m0, in0, out0, _ = cs["window"]
-    inflow = c.get("mass_in", 0.0) - in0
-    outflow = c.get("mass_out", 0.0) - out0
-    dm = _fluid_mass(state.particles) - m0
+    t0 = cs["window"][0]
     out.update({
         "force_x": float(fx), "force_y": float(fy), "torque": float(ld[5] / ns),
         "force_along": float(-fy), "force_across": float(-fx),
@@ -251,7 +245,7 @@ def summary(state, solver):
         "force_along_ratio": float(-fy / (ref * (1.0 - math.cos(theta)))),
         "force_across_ratio": float(-fx / (ref * math.sin(theta))),
         "force_along_fluct": float(math.sqrt(max(ld[4] / ns - fy * fy, 0.0)) / (ref * (1.0 - math.cos(theta)))),
-        "mass_balance": float((inflow - outflow - dm) / inflow) if inflow > 0 else None,
+        "mass_balance": mass_balance(state, cs["window"]),
         "average_window_s": [float(t0), float(state.t)],
     })
     return out

@@ -52,7 +52,7 @@ from ..config.schema import ConfigError
 from ..kernels import KAPPA
 from ..loads import wall_groups, wall_loads
 from ..particles.arrays import FLUID, INLET
-from ..refinement.hapr import material_mask
+from .averaging import mass_balance, window_start
 from .lattice import lattice, particles_from_pressure
 
 NAME = "pelton-2d"
@@ -386,8 +386,6 @@ def init_case_state(state, solver):
             "back": z(2)}  # samples, sum of the shares of the fluid behind a bucket face
 
 
-def _fluid_mass(pa):
-    return float(pa.m[: pa.n_real][material_mask(pa)].sum())
 
 
 def _bypass_flux(state, cfg):
@@ -427,8 +425,7 @@ def on_step(state, solver):
     cs = state.case_state
     ld = cs["load"]
     if cs["window"][4] == 0.0:
-        c = state.counters
-        cs["window"][:] = (state.t, _fluid_mass(state.particles), c.get("mass_in", 0.0), c.get("mass_out", 0.0), 1.0)
+        cs["window"][:] = (*window_start(state), 1.0)
         ld[4] = state.t
     if state.step % LOAD_EVERY == 0:
         groups = [g for g in wall_groups(solver.bnd) if g[0] == "runner"]
@@ -507,10 +504,7 @@ def summary(state, solver):
     power = torque * float(rn.omega)
     flux_ke = 0.5 * cfg.fluid.rho0 * j.speed**3 * j.width
     eff = power / flux_ke
-    t0, m0, in0, out0, _ = cs["window"]
-    inflow = c.get("mass_in", 0.0) - in0
-    outflow = c.get("mass_out", 0.0) - out0
-    dm = _fluid_mass(state.particles) - m0
+    t0 = cs["window"][0]
     bypass = ld[5] / span / (cfg.fluid.rho0 * j.speed * j.width)
     out.update({
         "mean_torque": float(torque), "power": float(power), "efficiency": float(eff),
@@ -519,7 +513,7 @@ def summary(state, solver):
         "jet_kinetic_energy_flux": float(flux_ke),
         "jet_bypass_fraction": float(bypass),
         "fluid_behind_buckets": float(cs["back"][1] / cs["back"][0]) if cs["back"][0] else None,
-        "mass_balance": float((inflow - outflow - dm) / inflow) if inflow > 0 else None,
+        "mass_balance": mass_balance(state, cs["window"]),
         "average_window_s": [float(t0), float(state.t)],
         "average_periods": float((state.t - t0) / bucket_period(cfg)),
     })
