@@ -65,18 +65,23 @@ def _bdf_target(c, i, y_n, y_nm1, bdf2):
 
 
 @njit(inline="always")
+def _residual(c, i, y, y_n, y_nm1, k, inv_dt_eff, bdf2):
+    """F = R - (Psi - target) coef/dt of component c of particle i (the implicit step's residual)."""
+    return k[0, c, i] - (y[c, i] - _bdf_target(c, i, y_n, y_nm1, bdf2)) * inv_dt_eff
+
+
+@njit(inline="always")
 def _update_field(i, mode, y, y_n, y_nm1, k, dtau, inv_dt_eff, bdf2, scale, acc):
     """mode 0: residual only; 1: pseudo-time update; 2: final (conservative) physical update.
 
     Returns the accumulated squared scaled residual F/dt = R - (Psi - target) coef/dt.
     """
     for c in range(y.shape[0]):
-        target = _bdf_target(c, i, y_n, y_nm1, bdf2)
-        f = k[0, c, i] - (y[c, i] - target) * inv_dt_eff
+        f = _residual(c, i, y, y_n, y_nm1, k, inv_dt_eff, bdf2)
         if mode == 1:
             y[c, i] += dtau * f
         elif mode == 2:
-            y[c, i] = target + k[0, c, i] / inv_dt_eff
+            y[c, i] = _bdf_target(c, i, y_n, y_nm1, bdf2) + k[0, c, i] / inv_dt_eff
         acc += (f * scale) ** 2
     return acc
 
@@ -146,11 +151,10 @@ def _nk_residual(n, kind, h, c0, dt, bdf2, x, w, m, mv, x_n, w_n, m_n, mv_n, x_n
                 g[c, i] = 0.0
             continue
         for a in range(dim):
-            g[a, i] = -(k_x[0, a, i] - (x[a, i] - _bdf_target(a, i, x_n, x_nm1, bdf2)) * inv) / c0
-            g[dim + 2 + a, i] = -(k_mv[0, a, i] - (mv[a, i] - _bdf_target(a, i, mv_n, mv_nm1, bdf2)) * inv) \
-                * h[i] / (c0 * c0 * m_n[0, i])
-        g[dim, i] = -(k_w[0, 0, i] - (w[0, i] - _bdf_target(0, i, w_n, w_nm1, bdf2)) * inv) * h[i] / (c0 * w_n[0, i])
-        g[dim + 1, i] = -(k_m[0, 0, i] - (m[0, i] - _bdf_target(0, i, m_n, m_nm1, bdf2)) * inv) * h[i] / (c0 * m_n[0, i])
+            g[a, i] = -_residual(a, i, x, x_n, x_nm1, k_x, inv, bdf2) / c0
+            g[dim + 2 + a, i] = -_residual(a, i, mv, mv_n, mv_nm1, k_mv, inv, bdf2) * h[i] / (c0 * c0 * m_n[0, i])
+        g[dim, i] = -_residual(0, i, w, w_n, w_nm1, k_w, inv, bdf2) * h[i] / (c0 * w_n[0, i])
+        g[dim + 1, i] = -_residual(0, i, m, m_n, m_nm1, k_m, inv, bdf2) * h[i] / (c0 * m_n[0, i])
 
 
 _BLAS = []
@@ -292,7 +296,7 @@ class DualTime:
                     sweep(2)
                     continue
             if self.converged(m_iter, r, r0, history):
-                if self.fallback and self.fixed is None and r > self.tol * r0 and r > self.atol:
+                if self.fallback and r > self.tol * r0 and r > self.atol:
                     # not converged (stalled or out of iterations): Newton-Krylov from this
                     # iterate, with its own budget, instead of a smaller physical step
                     n_nk, r, _ = self._newton_krylov(solver, pa, n, dt, have_prev, y_nm1, sweep, r0)
