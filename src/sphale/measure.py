@@ -140,6 +140,14 @@ class Measurements:
         bnd = getattr(solver, "bnd", None)
         self.wall_groups = wall_groups(bnd) if bnd is not None and dim == 2 else []
         self._solver = solver
+        # a distributed run: each rank sums its own particles, the sums are reduced over the ranks
+        self._reduce = solver.allreduce if getattr(solver, "comm", None) is not None else None
+        if self.wall_groups and self._reduce is not None:
+            from .config.schema import ConfigError
+
+            raise ConfigError("bad value for walls.name under mpiexec: the wall loads (forces.csv) are computed on "
+                              "one process only for now; remove the walls' names or run without mpiexec",
+                              "walls.name")
         if self.wall_groups:
             self.columns[FORCES_FILE] = ["t"] + force_columns(self.wall_groups)
         self.pending = {f: [] for f in self.columns}
@@ -165,6 +173,9 @@ class Measurements:
         t = float(state.t)
         mat = self._material(pa) if self._material is not None else material_mask(pa, inlet=True)
         ke, vmax, count, mass = _history_sums(n, np.ascontiguousarray(mat), pa.m, pa.v)
+        if self._reduce is not None:
+            ke, count, mass = self._reduce(np.array([ke, count, mass]))
+            vmax = self._reduce(vmax, "max")
         self.pending[HISTORY_FILE].append(format_row([t, ke, vmax, int(count), mass]))
         if self.points.shape[1]:
             p, v, frac = self._sample_fluid(pa)
@@ -198,12 +209,12 @@ class Measurements:
         summed over the points' periodic images."""
         fluid = np.flatnonzero(material_mask(pa))
         n_pt, n_im = self.points.shape[1], self.shifts.shape[1]
-        if not fluid.size:
+        if not fluid.size and self._reduce is None:
             return np.full(n_pt, np.nan), np.full(self.points.shape, np.nan), np.zeros(n_pt)
         if n_im == 1:
-            return sample_points(self.points, pa.x, pa.w, pa.h, pa.p, pa.v, fluid, self.kid)
+            return self._points(self.points, pa, fluid)
         pts = (self.points[:, :, None] + self.shifts[:, None, :]).reshape(self.dim, n_pt * n_im)
-        p_i, v_i, s_i = sample_points(pts, pa.x, pa.w, pa.h, pa.p, pa.v, fluid, self.kid)
+        p_i, v_i, s_i = self._points(pts, pa, fluid)
         s_i = s_i.reshape(n_pt, n_im)
         wet = s_i > 0.0
         frac = s_i.sum(axis=1)
@@ -211,6 +222,25 @@ class Measurements:
             p = np.where(wet, p_i.reshape(n_pt, n_im) * s_i, 0.0).sum(axis=1) / frac
             v = np.where(wet[None], v_i.reshape(self.dim, n_pt, n_im) * s_i[None], 0.0).sum(axis=2) / frac[None]
         return p, v, frac
+
+    def _points(self, pts, pa, fluid):
+        """Shepard p, v and S at the points; in a distributed run from the sums of all ranks:
+        sum_j w_j phi_j W_j (= phi S) and S = sum_j w_j W_j, each summed over the ranks."""
+        if self._reduce is None:
+            return sample_points(pts, pa.x, pa.w, pa.h, pa.p, pa.v, fluid, self.kid)
+        n = pts.shape[1]
+        if fluid.size:
+            p, v, s = sample_points(pts, pa.x, pa.w, pa.h, pa.p, pa.v, fluid, self.kid)
+        else:
+            p, v, s = np.zeros(n), np.zeros((self.dim, n)), np.zeros(n)
+        wet = s > 0.0
+        sums = np.concatenate([np.where(wet, p * s, 0.0), np.where(wet[None], v * s[None], 0.0).ravel(), s])
+        tot = self._reduce(sums)
+        s = tot[-n:]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            p = np.where(s > 0.0, tot[:n] / s, np.nan)
+            v = np.where(s[None] > 0.0, tot[n: -n].reshape(self.dim, n) / s[None], np.nan)
+        return p, v, s
 
     # -- files --------------------------------------------------------------------
     def start(self, out_dir, fresh: bool) -> None:

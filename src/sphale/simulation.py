@@ -140,7 +140,12 @@ class Simulation:
     def __init__(self, cfg: Config, out_dir=None, *, solver_cls=None, progress: Callable | None = None,
                  quiet: bool = True, threads: int | None = None, _checkpoint=None):
         from .cases import get_case_module
+        from .parallel.comm import world
 
+        self.comm = world()  # None on one process (no mpiexec): the serial path
+        self.writer = self.comm is None or self.comm.rank == 0  # the rank that writes files and talks
+        if not self.writer:
+            quiet = True
         self.cfg = cfg
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.case_module = get_case_module(cfg.case.template)
@@ -246,10 +251,22 @@ class Simulation:
         os.replace(tmp, self._p(CONFIG_FILE))
 
     # -- output ---------------------------------------------------------------
+    def _out(self, state):
+        """The state the outputs read: the whole flow (on the writing rank; None on the others,
+        gathered from all: collective) in a distributed run, the state itself on one process."""
+        if self.comm is None:
+            return state
+        return self._solver.gathered(state)
+
     def _snapshot(self, state) -> None:
         if self.out_dir is None or not self.cfg.output.vtk:
             return
         from .io.vtk import write_pvd, write_vtu
+
+        state = self._out(state)
+        if state is None:
+            self.snap_index += 1
+            return
 
         rel = f"{SNAPSHOT_DIR}/snap_{self.snap_index:05d}.vtu"
         write_vtu(self._p(rel), state.particles)
@@ -272,6 +289,11 @@ class Simulation:
             return
         from .io.vtk import wall_clip_box, write_walls
 
+        state = self._out(state)
+        if state is None:
+            self.statics = [WALLS_FILE]
+            return
+
         path = self._p(WALLS_FILE)
         path.parent.mkdir(parents=True, exist_ok=True)  # a resumed folder may have lost snapshots/
         lo_hi = wall_clip_box(bnd.walls, state.particles.real("x"), bnd.domain)
@@ -280,7 +302,11 @@ class Simulation:
 
     def _flush_measurements(self) -> None:
         if self.meas is not None and self.out_dir is not None:
-            self.meas.flush(self.out_dir)
+            if self.writer:
+                self.meas.flush(self.out_dir)
+            else:  # the writing rank has the same rows
+                for lines in self.meas.pending.values():
+                    lines.clear()
 
     def _checkpoint(self, state) -> None:
         if self.out_dir is None:
@@ -288,6 +314,12 @@ class Simulation:
         from .io.hdf5 import write_checkpoint
 
         self._flush_measurements()  # first: the row counts the checkpoint stores are on disk
+        full = self._out(state)
+        if full is None:  # another rank writes it
+            self.last_checkpoint = (int(state.step), float(state.t))
+            self._last_ck_wall = time.monotonic()
+            return
+        state = full
         sim = {
             "snapshots_json": [[t, f] for t, f in self.snapshots],
             "snap_index": int(self.snap_index),
@@ -321,6 +353,12 @@ class Simulation:
             layer = str(numba.config.THREADING_LAYER)
         out: dict[str, Any] = {"case": self.cfg.case.name, "template": self.cfg.case.template,
                                "status": status}
+        full = self._out(state)
+        if full is None:  # the writing rank reports
+            return out
+        state = full
+        if self.comm is not None:
+            out["ranks"] = self.comm.size
         if message:
             out["message"] = message
         notes = self._notes()
@@ -345,7 +383,7 @@ class Simulation:
         return out
 
     def _write_summary(self, summary: dict) -> None:
-        if self.out_dir is None:
+        if self.out_dir is None or not self.writer:
             return
         tmp = self._p(SUMMARY_FILE + ".tmp")
         tmp.write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
@@ -392,13 +430,20 @@ class Simulation:
         ck_secs = float(cfg.output.checkpoint_every_seconds)
 
         # Solver and initial state
-        solver = self.solver_cls(cfg, self.case_module)
+        if self.comm is None:
+            solver = self.solver_cls(cfg, self.case_module)
+        else:
+            from .parallel.solver import DistributedSolver
+
+            solver = DistributedSolver(cfg, self.case_module, self.comm)
+        self._solver = solver
         if self.out_dir is not None:
             from .measure import Measurements
 
             self.meas = Measurements(cfg, solver)
         if self._ck is None:
-            self._prepare_out_dir(fresh=True)
+            if self.writer:
+                self._prepare_out_dir(fresh=True)
             state = solver.initial_state()
             self._check_state(solver, state, "initial state")
             self._write_walls(solver, state)
@@ -406,16 +451,21 @@ class Simulation:
             self._snapshot(state)
             self.snap_k = 1
             if self.meas is not None:
-                self.meas.start(self.out_dir, fresh=True)
+                if self.writer:
+                    self.meas.start(self.out_dir, fresh=True)
                 self.meas.sample(state)
             self._checkpoint(state)
         else:
             state = self._restore(solver)
-            self._prepare_out_dir(fresh=False)
+            if self.writer:
+                self._prepare_out_dir(fresh=False)
             if self.meas is not None:  # rows written after the checkpoint are written again
                 self.meas.load(self._ck.simulation.get("measure_json"), float(state.t))
-                self.meas.start(self.out_dir, fresh=False)
-        self._say(f"[bold]sphale[/bold] {cfg.case.name}: {state.particles.n_real} particles, "
+                if self.writer:
+                    self.meas.start(self.out_dir, fresh=False)
+        n_all = state.particles.n_real if self.comm is None else solver.n_global
+        ranks = "" if self.comm is None else f" on {self.comm.size} MPI ranks"
+        self._say(f"[bold]sphale[/bold] {cfg.case.name}: {n_all} particles{ranks}, "
                   f"dim {cfg.case.dim}, t = {state.t:.6g} -> {t_end:.6g} s"
                   + (f", output {self.out_dir}" if self.out_dir else ""))
         for line in self._notes():
@@ -434,6 +484,9 @@ class Simulation:
                 if max_steps is not None and state.step >= max_steps:
                     stop = "max_steps"
                     break
+                if self.comm is not None:  # one decision: every rank stops at the same step
+                    sig = int(self.comm.max(float(self._signal or 0)))
+                    self._signal = sig or None
                 if self._signal is not None:
                     self._interrupt(solver, state)
 
@@ -444,7 +497,7 @@ class Simulation:
                 last = dt >= remaining * (1.0 - _EPS) or remaining - dt < 1e-6 * dt
                 if last:
                     dt = remaining
-                n = state.particles.n_real
+                n = state.particles.n_real if self.comm is None else solver.n_global
                 status = solver.step(state, dt)
                 if not status.ok:
                     self._blowup(solver, state, status.message or "the solver step failed")
@@ -466,13 +519,15 @@ class Simulation:
 
                 window.append((now, state.t, state.step))
                 if self.progress_cb is not None or bar is not None:
-                    if now - metric_wall > 0.5:
+                    if now - metric_wall > 0.5 and self.comm is None:  # (a rank's metric is not the flow's)
                         metric = solver.live_metric(state)
                         counts = getattr(solver, "level_counts", None)
                         by_level = counts(state) if counts is not None else None
                         metric_wall = now
                     p = _progress(window, state, t_end, dt, metric, self._leg_wall())
                     p.n_inner = int(getattr(status, "n_inner", 0) or 0)
+                    if self.comm is not None:
+                        p.n_particles = solver.n_global
                     p.by_level = by_level
                     if bar is not None:
                         bar.update(p)
@@ -481,8 +536,7 @@ class Simulation:
         finally:
             if bar is not None:
                 try:
-                    bar.update(_progress(window, state, t_end, 0.0, solver.live_metric(state),
-                                         self._leg_wall()), force=True)
+                    bar.update(_progress(window, state, t_end, 0.0, metric, self._leg_wall()), force=True)
                 except Exception:  # never mask the reason the loop ended
                     pass
                 bar.close()
@@ -493,17 +547,22 @@ class Simulation:
         if self.meas is not None and stop == "t_end" and self.meas.due(state.t, t_end):
             self.meas.sample(state)
         self._checkpoint(state)
-        if self.out_dir is not None:
-            solver.write_case_outputs(state, self.out_dir)
+        full = self._out(state) if self.out_dir is not None else None
+        if self.out_dir is not None and full is not None:
+            solver.write_case_outputs(full, self.out_dir)
         status = "completed" if stop == "t_end" else "max_steps"
         summary = self._summary(solver, state, status)
         if summary.get("warnings") and status == "completed":
             summary["status"] = "completed_with_warnings"  # never a plain success (README)
         self._write_summary(summary)
         if self.progress_cb is not None:
-            self.progress_cb(_progress(window, state, t_end, 0.0, solver.live_metric(state),
+            self.progress_cb(_progress(window, state, t_end, 0.0, metric if self.comm else solver.live_metric(state),
                                        self._leg_wall()))
-        self._say(_final_message(summary, self.out_dir, stop, max_steps))
+        if self.writer:
+            self._say(_final_message(summary, self.out_dir, stop, max_steps))
+        if self.comm is not None:
+            full = self._out(state)
+            state = full if full is not None else state
         return Result(config=cfg, summary=summary, fields=real_fields(state.particles),
                       out_dir=self.out_dir, state=state)
 
@@ -536,6 +595,10 @@ class Simulation:
         msg = solver.diagnose(state)
         if msg is None:
             msg = _nan_message(state)
+        if self.comm is not None:  # every rank learns of a blow-up anywhere (the report is collective)
+            msgs = self.comm.allgather(msg)
+            bad = [(r, m) for r, m in enumerate(msgs) if m is not None]
+            msg = None if not bad else bad[0][1] + (f" (on rank {bad[0][0]})" if bad[0][0] else "")
         if msg is not None:
             if when:
                 msg = f"{when}: {msg}"
@@ -552,7 +615,9 @@ class Simulation:
                 try:  # the bad state, for inspection; not part of the series
                     from .io.vtk import write_vtu
 
-                    write_vtu(self._p(f"{SNAPSHOT_DIR}/blowup.vtu"), state.particles)
+                    full = self._out(state)
+                    if full is not None:
+                        write_vtu(self._p(f"{SNAPSHOT_DIR}/blowup.vtu"), full.particles)
                     lines.append(f"  bad state written to {self._p(SNAPSHOT_DIR + '/blowup.vtu')}")
                 except Exception:
                     pass

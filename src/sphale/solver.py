@@ -296,6 +296,7 @@ class Solver:
             self.ghost_frame = np.zeros((6, pa.n_real + pa.n_ghost))  # refresh_curved fills it
             self.ghost_frame[5] = 1.0
         self.sync_ghosts(pa)
+        self.exchange_halo(pa, "build")  # a distributed run: the other ranks' entries as ghosts
         # half Verlet list: each real-real pair once (j > i), every real-ghost pair; the
         # pair-symmetric loops skip the skin pairs with a distance test
         if self.hapr is None:
@@ -408,6 +409,16 @@ class Solver:
                 refresh_local_mirrors(g0, g1, pa.src, pa.x, a0, b0, cw.ptype, cw.prm, cw.sign, cw.closed,
                                       cw.pose(self.wall_t), pa.ga, pa.gb, self.ghost_gu, self.ghost_frame)
 
+    def allreduce(self, value, op: str = "sum"):
+        """A case's reduction of a number or array over the ranks of a distributed run (``op``:
+        sum, max, min): on one process, the value itself."""
+        return value
+
+    def exchange_halo(self, pa, what: str) -> None:
+        """A distributed run's halo messages (:mod:`sphale.parallel`): ``build`` after the
+        ghosts are made, ``state`` before the gradient pass, ``gradients`` before the flux pass.
+        One process: nothing to exchange."""
+
     # ------------------------------------------------------------------ residual
     def update_primitives(self, pa):
         """rho, v, p (and the transport velocity v0) of the real particles from w, m, mv."""
@@ -416,7 +427,7 @@ class Solver:
 
     def sync_ghosts(self, pa):
         """Ghost fields from their sources (after any change of the real particles' fields)."""
-        update_ghosts(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.gb, pa.kind, pa.x, pa.v, pa.v0, pa.w, pa.rho,
+        update_ghosts(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.gb, pa.kind, pa.x, pa.v, pa.v0, pa.w, pa.rho,
                        pa.p, pa.h, self.ghost_gravity, self.rho0, self.c0, self.gamma, self.p0)
         if self.moving_walls:
             add_ghost_velocity(pa.n_real, pa.n_real + pa.n_ghost, self.ghost_gu, pa.v, pa.v0)
@@ -434,7 +445,7 @@ class Solver:
                                   self.pairs.idx, bl.start, bl.off, buf)
         update_gradients(pa.n_real, self.kid, pa.h, pa.w, self.det_min, bl.start, bl.off, bl.first, buf,
                           wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.shepard_nb, wk.det_m)
-        update_ghost_gradients(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.kind, pa.rho, self.ghost_gravity, self.rho0,
+        update_ghost_gradients(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.kind, pa.rho, self.ghost_gravity, self.rho0,
                                 self.c0, self.gamma, wk.grad_rho, wk.grad_v)
         if self.curved:  # curved-wall ghosts: the curvilinear mirror of the velocity gradient
             for j, g0, g1, a0, b0 in self.ghost_info.get("curved", ()):
@@ -456,6 +467,7 @@ class Solver:
             self.wall_t = t0 + float(self.tableau.c[s]) * dt
             self.refresh_curved(pa)
         self.sync_ghosts(pa)
+        self.exchange_halo(pa, "state")
         self.gradients(pa)
         if self.motion_corr:
             if self.freeze_motion:
@@ -473,11 +485,12 @@ class Solver:
                     limit_curved_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, cw.ptype, cw.prm, cw.sign,
                                           cw.closed, cw.pose(self.wall_t), 0.25 * self.dx, 0.5 * self.dx)
         if self.motion_corr or self.wall_guard or self.curved_guard:  # the ghosts' v0 from their sources' new v0
-            update_ghost_v0(pa.n_real, pa.n_ghost, pa.src, pa.ga, pa.v0)
+            update_ghost_v0(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.v0)
             if self.moving_walls:
                 add_ghost_transport_velocity(pa.n_real, pa.n_real + pa.n_ghost, self.ghost_gu, pa.v0)
         if self.grad_corr:
             restrict_correction(pa.n_real, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
+        self.exchange_halo(pa, "gradients")
         k = wk.k
         bl = self.blocks
         buf = wk.buffer(bl.n_rows, flux_columns(self.dim))

@@ -130,7 +130,7 @@ def make_ghosts(pa, bnd, r_g, t=0.0, info=None):
         append(sel, a_new, b_new, pos_new, np.ones(sel.size, dtype=bool), v_new, which=len(bnd.walls) + j)
 
     n_ghost = src.size - n_first
-    pa.n_ghost = 0
+    pa.n_ghost = pa.n_halo = 0
     pa.ensure_capacity(n + n_ghost)
     pa.n_ghost = n_ghost
     g = slice(n, n + n_ghost)

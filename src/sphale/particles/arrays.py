@@ -4,7 +4,9 @@ Layout of every field (scalars ``(capacity,)``, vectors ``(dim, capacity)``)::
 
     [0, n_real)                 real particles (fluid, inlet buffer, ...)
     [n_real, n_real + n_ghost)  ghosts (periodic images, wall mirrors), rebuilt
-                                at each neighbour update
+                                at each neighbour update; in a distributed run the
+                                last ``n_halo`` of them are the halo (other ranks'
+                                particles and ghosts, :mod:`sphale.parallel.halo`)
     [n_real + n_ghost, cap)     free
 
 Ghost ``g`` is the affine image of real particle ``src[g]``:
@@ -70,6 +72,7 @@ class ParticleArrays:
     capacity: int
     n_real: int = 0
     n_ghost: int = 0
+    n_halo: int = 0  # the last n_halo ghosts: other ranks' entries (0 on one rank)
     next_gid: int = 0
     data: dict = field(default_factory=dict)
 
@@ -119,7 +122,7 @@ class ParticleArrays:
         """
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         n_new = x.shape[1]
-        self.n_ghost = 0
+        self.n_ghost = self.n_halo = 0
         start = self.n_real
         self.ensure_capacity(start + n_new)
         sl = slice(start, start + n_new)
@@ -147,7 +150,7 @@ class ParticleArrays:
         """Reorder the real particles: new particle k is old particle ``order[k]``."""
         n = self.n_real
         assert order.shape == (n,)
-        self.n_ghost = 0
+        self.n_ghost = self.n_halo = 0
         for arr in self.data.values():
             arr[..., :n] = arr[..., order]
 
@@ -159,7 +162,7 @@ class ParticleArrays:
         idx = np.flatnonzero(mask[: self.n_real])
         removed = self.n_real - idx.size
         if removed:
-            self.n_ghost = 0
+            self.n_ghost = self.n_halo = 0
             for arr in self.data.values():
                 arr[..., : idx.size] = arr[..., idx]
             self.n_real = idx.size

@@ -1,0 +1,118 @@
+r"""Halos: the particles of other ranks that this rank's particles interact with.
+
+A rank stores, after its own real particles ``[0, n_real)`` and their ghosts (periodic images,
+wall mirrors), the **halo**: copies of the real particles *and ghosts* of other ranks whose
+reference positions lie within the support radius plus the skin of its box. They sit at the end
+of the ghost block, ``[n_real + n_ghost - n_halo, n_real + n_ghost)``, so that every pair loop
+treats them as it treats a ghost: a neighbour of the real particles, with no rates of its own;
+and the ghosts of other ranks' particles (a wall mirror or a periodic image across a rank
+boundary) arrive as made by their owner, which alone knows their source.
+
+Why one support radius plus the skin is enough: a neighbour j of a particle i owned here is
+within r_list = kappa h + skin of it at the last build (the Verlet list), and i was inside
+this rank's box then. What halos need beyond their positions and states, their gradients
+(MUSCL's second pass reads grad_j), comes from their owner, which has every neighbour of j:
+two messages per residual evaluation,
+
+1. ``state``: x, v, v0, w, rho, p, after the stage's primitives and ghosts (before the
+   gradient pass);
+2. ``gradients``: grad rho, grad v, and v0 again (the motion correction and the wall-approach
+   limit change it in the gradient pass), b and the Shepard sums with the kernel-gradient
+   correction (before the flux pass).
+
+The send lists are made at each neighbour build (``build``: the whole records) and reused,
+in the same order, by the two per-stage exchanges (non-blocking point-to-point messages to
+the ranks that share a halo).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: float fields of a halo record at a build (components read from the arrays' leading axes)
+BUILD_FLOATS = ("x", "x_ref", "v", "v0", "w", "m", "mv", "rho", "p", "h")
+BUILD_INTS = ("kind", "level", "gid")
+STATE_FIELDS = ("x", "v", "v0", "w", "rho", "p")
+
+
+def _rows(arr, idx):
+    """The values of ``arr`` (..., cap) at columns ``idx`` as a (components, n) float array."""
+    return arr[..., idx].reshape(_ncomp(arr), idx.size)
+
+
+def _ncomp(arr) -> int:
+    """Components per particle of a (..., cap) field."""
+    return int(np.prod(arr.shape[:-1], dtype=np.int64))
+
+
+class Halo:
+    """Send lists and receive slots of one rank (module docstring)."""
+
+    def __init__(self, comm):
+        self.comm = comm
+        self.send: dict[int, np.ndarray] = {}
+        self.recv: dict[int, tuple[int, int]] = {}  # rank -> (first slot, count)
+        self.bytes_per_stage = 0
+        self.n_halo = 0
+
+    def build(self, pa, dec, r_halo: float) -> None:
+        """New halo after the owned particles' ghosts are made (``pa.n_halo`` must be 0):
+        select, send and append (module docstring). ``dec``: the :class:`Decomposition`."""
+        comm = self.comm
+        me = comm.rank
+        n_own = pa.n_real + pa.n_ghost  # the reals and the ghosts this rank made
+        pos = pa.x_ref[:, :n_own]
+        self.send = {}
+        counts = np.zeros(comm.size, dtype=np.int64)
+        for q in range(comm.size):
+            if q == me:
+                continue
+            idx = np.flatnonzero(dec.expanded_contains(q, pos, r_halo))
+            if idx.size:
+                self.send[q] = idx
+                counts[q] = idx.size
+        got = comm.alltoall_counts(counts)
+        order = [r for r in range(comm.size) if got[r] > 0]
+        n_recv = int(got.sum())
+        pa.ensure_capacity(n_own + n_recv)
+        self.recv = {}
+        first = n_own
+        for r in order:
+            self.recv[r] = (first, int(got[r]))
+            first += int(got[r])
+        floats = {q: np.concatenate([_rows(getattr(pa, f), idx).ravel() for f in BUILD_FLOATS])
+                  for q, idx in self.send.items()}
+        ints = {q: np.concatenate([getattr(pa, f)[idx].astype(np.int64) for f in BUILD_INTS])
+                for q, idx in self.send.items()}
+        nf = sum(_ncomp(getattr(pa, f)) for f in BUILD_FLOATS)
+        rf = comm.exchange(floats, {r: c * nf for r, (_, c) in self.recv.items()}, tag=11)
+        ri = comm.exchange(ints, {r: c * len(BUILD_INTS) for r, (_, c) in self.recv.items()}, np.int64, tag=12)
+        for r, (a, c) in self.recv.items():
+            self._scatter(pa, BUILD_FLOATS, rf[r], a, c)
+            vals = ri[r].reshape(len(BUILD_INTS), c)
+            for k, f in enumerate(BUILD_INTS):
+                getattr(pa, f)[a: a + c] = vals[k]
+        pa.src[n_own: n_own + n_recv] = -1  # no source here: filled by messages
+        pa.n_ghost += n_recv
+        pa.n_halo = n_recv
+        self.n_halo = n_recv
+
+    @staticmethod
+    def _scatter(pa_or_arrays, names, flat, a, c):
+        off = 0
+        for f in names:
+            arr = getattr(pa_or_arrays, f) if not isinstance(pa_or_arrays, dict) else pa_or_arrays[f]
+            ncomp = _ncomp(arr)
+            block = flat[off: off + ncomp * c].reshape(arr.shape[:-1] + (c,))
+            arr[..., a: a + c] = block
+            off += ncomp * c
+
+    def refresh(self, arrays: dict, tag: int) -> None:
+        """Send the named arrays (name -> (..., cap) array) at the send lists, receive into the
+        halo slots: the per-stage exchanges."""
+        names = tuple(arrays)
+        sends = {q: np.concatenate([_rows(arrays[f], idx).ravel() for f in names]) for q, idx in self.send.items()}
+        per = sum(_ncomp(arrays[f]) for f in names)
+        got = self.comm.exchange(sends, {r: c * per for r, (_, c) in self.recv.items()}, tag=tag)
+        for r, (a, c) in self.recv.items():
+            self._scatter(arrays, names, got[r], a, c)
+        self.bytes_per_stage = 8 * per * sum(idx.size for idx in self.send.values())

@@ -1,0 +1,265 @@
+"""The solver of a distributed run: each rank the particles of its box, plus the halo.
+
+:class:`DistributedSolver` is :class:`sphale.solver.Solver` with the collective points of a
+step made collective, and nothing else changed in the numerics:
+
+* the **start** (``initial_state``, ``prepare``): every rank makes (or reads) the whole initial
+  state, so that counters and case state (mass0, KE0, ...) are those of the whole flow; the
+  boxes come from a recursive coordinate bisection of it (:mod:`.decomposition`), and each rank
+  keeps its own particles;
+* the **neighbour builds**: particles move to the rank of the box they are in (migration), the
+  boxes are recomputed from the pair counts when the load has drifted past
+  ``REBALANCE_IMBALANCE``, ghosts are made by the owners, and the halo follows (:mod:`.halo`);
+  every rank rebuilds when any rank must (one decision, the one a single process would take);
+* each **residual evaluation**: the halo's state before the gradient pass and its gradients
+  before the flux pass (the two hooks of ``Solver.rates``);
+* **reductions**: the time step (min), the rebuild test (any), the open boundaries' particle
+  changes (any), the counters that sum over particles (``ADDITIVE``, summed each step: every rank
+  holds the global values), and the health check (every rank learns a blow-up anywhere).
+
+Inlets spawn their rows on every rank from the same replicated counters, with the same particle
+ids a single process would give them; each rank keeps those in its box.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..config.schema import ConfigError
+from ..kernels import KAPPA
+from ..neighbours import cell_order
+from ..particles.arrays import FIELDS, ParticleArrays
+from ..solver import Solver, State
+from .decomposition import rcb
+from .halo import Halo
+
+#: counters that sum a quantity over the particles (each rank adds its own): reduced each step
+ADDITIVE = ("mass_in", "mass_out", "n_removed", "wall_crossings")
+
+#: rebalance at a neighbour build when the most loaded rank has this much more than the mean
+#: (load: neighbour pairs of its particles)
+REBALANCE_IMBALANCE = 1.10
+
+#: fields a migrating particle carries (the stored ones and its transport velocity)
+_MIGRATE = tuple(name for name, (_, _, stored) in FIELDS.items() if stored) + ("v0",)
+
+
+class DistributedSolver(Solver):
+    """Solver over the particles of one rank's box (module docstring)."""
+
+    def __init__(self, cfg, case, comm):
+        super().__init__(cfg, case)
+        self.comm = comm
+        self.halo = Halo(comm)
+        self.dec = None
+        self.n_global = 0
+        self.rebalances = 0
+        self._refuse(cfg)
+
+    def _refuse(self, cfg) -> None:
+        """What the distributed run does not cover yet: refused before compute, naming the key."""
+        n = self.comm.size
+        if self.hapr is not None:
+            raise ConfigError(f"bad value for refinement under mpiexec -n {n}: HAPR refinement runs on one "
+                              "process only for now (run without mpiexec, or remove [refinement])", "refinement")
+        if self.dual is not None:
+            raise ConfigError(f"bad value for time.integrator = 'dts' under mpiexec -n {n}: dual time runs on one "
+                              "process only for now; use time.integrator = 'rk3' or run without mpiexec",
+                              "time.integrator")
+        if self.curved:
+            raise ConfigError(f"bad value for walls under mpiexec -n {n}: curved walls (arc, polyline) run on "
+                              "one process only for now", "walls")
+        if self.ghost_gv is not None or any(getattr(wl, "no_slip", False) for wl in self.bnd.walls):
+            raise ConfigError(f"bad value for walls under mpiexec -n {n}: no-slip walls run on one process "
+                              "only for now", "walls")
+
+    # ------------------------------------------------------------------ reductions
+    def stable_dt(self, state: State) -> float:
+        return self.comm.min(super().stable_dt(state))
+
+    def needs_rebuild(self, pa: ParticleArrays) -> bool:
+        return self.comm.any(super().needs_rebuild(pa))
+
+    def allreduce(self, value, op: str = "sum"):
+        """A reduction of a value (a number or an array) over the ranks (``Solver.allreduce``)."""
+        a = np.asarray(value, float)
+        out = (self.comm.max_array(a) if op == "max" else -self.comm.max_array(-a) if op == "min"
+               else self.comm.sum_array(a)).reshape(a.shape)
+        return float(out) if out.ndim == 0 else out
+
+    def step(self, state: State, dt: float):
+        c = state.counters
+        before = np.array([c.get(k, 0.0) for k in ADDITIVE])
+        present = np.array([1.0 if k in c else 0.0 for k in ADDITIVE])
+        status = super().step(state, dt)
+        delta = np.array([c.get(k, 0.0) for k in ADDITIVE]) - before
+        present = np.maximum(present, [1.0 if k in c else 0.0 for k in ADDITIVE])
+        tot = self.comm.sum_array(np.concatenate([delta, present, [0.0 if status.ok else 1.0]]))
+        m = len(ADDITIVE)
+        for k, name in enumerate(ADDITIVE):
+            if tot[m + k] > 0.0:
+                c[name] = float(before[k] + tot[k])
+        if tot[-1] > 0.0 and status.ok:
+            status.ok = False
+            status.message = "the step failed on another rank"
+        return status
+
+    # ------------------------------------------------------------------ start
+    def initial_state(self) -> State:
+        state = super().initial_state()  # the whole flow, on every rank (self.dec is None: serial)
+        self._partition(state)
+        self.rebuild(state)
+        state.counters["rebuilds"] -= 1.0  # the serial build of the whole set above is not a step's
+        return state
+
+    def prepare(self, state: State) -> None:
+        """A checkpoint (the whole flow, on every rank): this rank's particles, then its build."""
+        self._partition(state, by_ref=True)
+        super().prepare(state)
+
+    def _partition(self, state: State, by_ref: bool = False) -> None:
+        pa = state.particles
+        n = pa.n_real
+        pos = (pa.x_ref if by_ref else pa.x)[:, :n]
+        self.dec = rcb(np.ascontiguousarray(pos), self.comm.size)
+        owner = self.dec.owner(pos)
+        mine = owner == self.comm.rank
+        counts = np.bincount(owner, minlength=self.comm.size)
+        if (counts == 0).any():
+            empty = np.flatnonzero(counts == 0).tolist()
+            raise ConfigError(f"mpiexec -n {self.comm.size}: rank(s) {empty} would get no particle ({n} particles in "
+                              "all); run on fewer ranks", "mpiexec")
+        pa.keep(mine)
+        pa.n_ghost = pa.n_halo = 0
+        self.nl = None  # the whole set's list: no pair counts of this rank's particles
+        self.n_global = n
+
+    # ------------------------------------------------------------------ builds
+    def open_boundaries(self, state: State, rebuild_due: bool = True) -> bool:
+        """As on one process, with one decision for all ranks: inlets and the wall safety net,
+        then (if any rank changed or a build is due) the outlets."""
+        from ..boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
+        from ..physics.eos import tait_rho
+
+        pa = state.particles
+        c = state.counters
+        changed = False
+        if self.bnd.inlets:
+            moved = state.t - c.get("inlet_t", 0.0)
+            c["inlet_t"] = state.t
+            rho_in = tait_rho(self.p0, self.rho0, self.c0, self.gamma, self.p0)
+            first_new = pa.next_gid
+            changed |= apply_inlets(pa, self.bnd.inlets, c, self.dx, self.h0, rho_in, self.p0, moved, state.t)
+            new = pa.gid[: pa.n_real] >= first_new
+            if new.any():  # every rank spawned the same rows: each keeps those in its box
+                pa.keep(~new | (self.dec.owner(pa.x[:, : pa.n_real]) == self.comm.rank))
+        if self.bnd.walls:
+            changed |= enforce_walls(pa, self.bnd.walls, c) > 0
+        changed = self.comm.any(changed)
+        if (self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None) and (changed or rebuild_due):
+            changed |= self.comm.any(apply_outlets(pa, self.bnd, c))
+        return changed
+
+    def rebuild(self, state: State) -> None:
+        """Migration, (re)balance, the cell order, ghosts, halo, neighbour list."""
+        if self.dec is None:  # the serial build of the whole initial set
+            return super().rebuild(state)
+        pa = state.particles
+        n = pa.n_real
+        if self.bnd.periodic is not None:
+            self.bnd.periodic.wrap(pa.x[:, :n])
+        self._maybe_rebalance(pa)
+        self._migrate(pa)
+        n = pa.n_real
+        pa.x_ref[:, :n] = pa.x[:, :n]
+        self.wall_t_build = self.wall_t = float(state.t)
+        pa.permute(cell_order(pa.x_ref, pa.h, n, KAPPA, self.skin))
+        self._build(pa)
+        state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
+        self.n_global = int(self.comm.sum_array(np.array([float(n)]))[0])
+
+    def _maybe_rebalance(self, pa) -> None:
+        """New boxes from the pair counts of the last list when the load has drifted."""
+        n = pa.n_real
+        nl = self.nl
+        if nl is None or nl.ptr.size < n + 1:
+            return
+        pairs = np.diff(nl.ptr[: n + 1]).astype(float) + 1.0
+        loads = self.comm.sum_array(np.eye(self.comm.size)[self.comm.rank] * pairs.sum())
+        if loads.max() <= REBALANCE_IMBALANCE * loads.mean():
+            return
+        self.dec = rcb(np.ascontiguousarray(pa.x[:, :n]), self.comm.size, weight=pairs, comm=self.comm)
+        self.rebalances += 1
+
+    def _migrate(self, pa) -> None:
+        """Send the particles outside this rank's box to their owners."""
+        comm = self.comm
+        n = pa.n_real
+        owner = self.dec.owner(pa.x[:, :n])
+        leave = owner != comm.rank
+        counts = np.bincount(owner[leave], minlength=comm.size).astype(np.int64)
+        got = comm.alltoall_counts(counts)
+        if not (counts.any() or got.any()):
+            return
+        sends_f, sends_i = {}, {}
+        for q in np.flatnonzero(counts):
+            idx = np.flatnonzero(owner == q)
+            sends_f[int(q)] = np.concatenate([getattr(pa, f)[..., idx].ravel() for f in _MIGRATE
+                                              if getattr(pa, f).dtype == np.float64])
+            sends_i[int(q)] = np.concatenate([getattr(pa, f)[..., idx].astype(np.int64).ravel() for f in _MIGRATE
+                                              if getattr(pa, f).dtype != np.float64])
+        floats = [f for f in _MIGRATE if getattr(pa, f).dtype == np.float64]
+        ints = [f for f in _MIGRATE if getattr(pa, f).dtype != np.float64]
+        nf = sum(int(np.prod(getattr(pa, f).shape[:-1], dtype=np.int64)) for f in floats)
+        ni = sum(int(np.prod(getattr(pa, f).shape[:-1], dtype=np.int64)) for f in ints)
+        recv = {int(r): int(c) for r, c in enumerate(got) if c}
+        rf = comm.exchange(sends_f, {r: c * nf for r, c in recv.items()}, tag=21)
+        ri = comm.exchange(sends_i, {r: c * ni for r, c in recv.items()}, np.int64, tag=22)
+        pa.keep(~leave)
+        for r, c in recv.items():
+            a = pa.n_real
+            pa.ensure_capacity(a + c)
+            self.halo._scatter(pa, floats, rf[r], a, c)
+            off = 0
+            for f in ints:
+                arr = getattr(pa, f)
+                k = int(np.prod(arr.shape[:-1], dtype=np.int64))
+                arr[..., a: a + c] = ri[r][off: off + k * c].reshape(arr.shape[:-1] + (c,)).astype(arr.dtype)
+                off += k * c
+            pa.n_real += c
+        pa.n_ghost = pa.n_halo = 0
+
+    def exchange_halo(self, pa, what: str) -> None:
+        if self.dec is None:
+            return
+        if what == "build":
+            r_halo = KAPPA * self.comm.max(float(pa.real("h").max(initial=0.0))) + self.skin
+            self.halo.build(pa, self.dec, r_halo)
+        elif what == "state":
+            self.halo.refresh({f: getattr(pa, f) for f in ("x", "v", "v0", "w", "rho", "p")}, tag=31)
+        else:
+            wk = self.work
+            arrays = {"grad_rho": wk.grad_rho, "grad_v": wk.grad_v, "v0": pa.v0}
+            if self.grad_corr:
+                arrays.update(b=wk.b, shepard_nb=wk.shepard_nb)
+            self.halo.refresh(arrays, tag=32)
+
+    # ------------------------------------------------------------------ outputs
+    def gathered(self, state: State) -> State | None:
+        """The whole flow on rank 0 (particles in the order of their ids), None elsewhere: what
+        the outputs (snapshots, checkpoint, summary) read. Collective."""
+        pa = state.particles
+        parts = self.comm.gather(pa.to_dict())
+        if self.comm.rank != 0:
+            return None
+        n = sum(int(d["_meta"][1]) for d in parts)
+        out = {}
+        for name in parts[0]:
+            if name == "_meta":
+                continue
+            out[name] = np.concatenate([d[name] for d in parts], axis=-1)
+        order = np.argsort(out["gid"], kind="stable")
+        out = {k: v[..., order] for k, v in out.items()}
+        out["_meta"] = np.array([pa.dim, n, pa.next_gid], dtype=np.int64)
+        full = ParticleArrays.from_dict(out)
+        return State(particles=full, t=state.t, step=state.step, case_state=state.case_state,
+                     counters=state.counters)
