@@ -19,10 +19,14 @@ def fluid_mass(pa) -> float:
     return float(pa.m[: pa.n_real][material_mask(pa)].sum())
 
 
-def window_start(state) -> tuple[float, float, float, float]:
-    """(t, fluid mass, mass_in, mass_out) now: the record a window starts from."""
+def window_start(state, allreduce=None) -> tuple[float, float, float, float]:
+    """(t, fluid mass, mass_in, mass_out) now: the record a window starts from (``allreduce``:
+    the sum over the ranks of a distributed run, ``Solver.allreduce``)."""
     c = state.counters
-    return state.t, fluid_mass(state.particles), c.get("mass_in", 0.0), c.get("mass_out", 0.0)
+    m = fluid_mass(state.particles)
+    if allreduce is not None:
+        m = allreduce(m)
+    return state.t, m, c.get("mass_in", 0.0), c.get("mass_out", 0.0)
 
 
 def mass_balance(state, window) -> float | None:

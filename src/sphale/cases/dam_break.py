@@ -54,14 +54,21 @@ def read_reference():
     return data[:, 0], data[:, 1]
 
 
-def front(pa, dx):
-    """Front position: the largest x of the fluid particles on the bed (lowest 3 particle layers)."""
+def front(pa, dx, allreduce=None):
+    """Front position: the largest x of the fluid particles on the bed (lowest 3 particle layers).
+
+    ``allreduce(value, op)``: over the ranks of a distributed run (``Solver.allreduce``)."""
     n = pa.n_real
     fluid = pa.kind[:n] == FLUID
     x = pa.x[0, :n][fluid]
     y = pa.x[-1, :n][fluid]
-    bed = y < y.min() + 3.0 * dx
-    return float(x[bed].max()) if bed.any() else float("nan")
+    y_bed = float(y.min(initial=np.inf))
+    if allreduce is not None:
+        y_bed = allreduce(y_bed, "min")
+    x_front = float(x[y < y_bed + 3.0 * dx].max(initial=-np.inf))
+    if allreduce is not None:
+        x_front = allreduce(x_front, "max")
+    return x_front if np.isfinite(x_front) else float("nan")
 
 
 #: the files write_outputs makes (a new run in the same folder removes them first)
@@ -79,7 +86,8 @@ def on_step(state, solver):
     if cs["front_t"].size and state.t - cs["front_t"][-1] < t_end / 200.0:
         return
     cs["front_t"] = np.append(cs["front_t"], state.t)
-    cs["front_x"] = np.append(cs["front_x"], front(state.particles, float(solver.cfg.discretisation.dx)))
+    cs["front_x"] = np.append(cs["front_x"], front(state.particles, float(solver.cfg.discretisation.dx),
+                                                   solver.allreduce))
 
 
 def _dimensionless(state, solver):

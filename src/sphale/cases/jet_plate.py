@@ -405,10 +405,22 @@ def _sample_cp_3d(state, solver):
         sel = np.concatenate(sel)
         x = np.ascontiguousarray(np.concatenate(imgs, axis=1))
         w, p, hh = w[sel], p[sel], hh[sel]
-    val, _ = shepard_at(probes, x, w, p, hh, np.arange(x.shape[1]), solver.kid)
+    val, _ = _shepard(solver, probes, x, w, p, hh, np.arange(x.shape[1]))
     q = 0.5 * cfg.fluid.rho0 * cfg.jet.speed**2
     cp = np.nan_to_num((val - cfg.fluid.p0) / q, nan=0.0)
     return cp.reshape(s.size, -1).mean(axis=1) if plane else cp
+
+
+def _shepard(solver, probes, x, w, phi, h, cand):
+    """``shepard_at`` (value, Shepard sum) at the probes; in a distributed run from the sums of
+    all ranks (value times Shepard sum, and the Shepard sum, each summed over the ranks)."""
+    val, wsum = shepard_at(probes, x, w, phi, h, cand, solver.kid)
+    if getattr(solver, "comm", None) is None:
+        return val, wsum
+    m = wsum.size
+    tot = solver.allreduce(np.concatenate([np.where(wsum > 0.0, val * wsum, 0.0), wsum]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(tot[m:] > 0.0, tot[:m] / tot[m:], np.nan), tot[m:]
 
 
 def sample_cp(state, solver):
@@ -423,11 +435,13 @@ def sample_cp(state, solver):
     d = normal @ pa.x[:, :n]
     near = material_mask(pa) & (d < KAPPA * h * 1.01)
     levels = np.unique(pa.level[:n][near])
+    if getattr(solver, "comm", None) is not None:  # the same levels on every rank (a collective loop)
+        levels = np.arange(int(solver.allreduce(float(levels.max(initial=0)), "max")) + 1)
     p = np.full(probes.shape[1], np.nan)
     # each probe from the finest material level present there (refined zones), coarser elsewhere
     for lv in levels[::-1]:
         cand = np.flatnonzero(near & (pa.level[:n] == lv))
-        p_l, wsum = shepard_at(probes, pa.x, pa.w, pa.p, pa.h, cand, solver.kid)
+        p_l, wsum = _shepard(solver, probes, pa.x, pa.w, pa.p, pa.h, cand)
         take = np.isnan(p) & (wsum > (SUPPORT_SHARE if lv > levels[0] else 0.0))
         p[take] = p_l[take]
     q = 0.5 * cfg.fluid.rho0 * cfg.jet.speed**2
@@ -482,7 +496,7 @@ def plate_load(state, solver):
     if sc["work"] is None or sc["work"].shepard.size < pa.capacity:
         sc["work"] = type(solver.work).allocate(solver.dim, pa.capacity, 1)
     sub, bl, wk = sc["sub"], sc["blocks"], sc["work"]
-    if sub.n_pairs == 0:
+    if sub.n_pairs == 0 and getattr(solver, "comm", None) is None:
         return np.zeros(solver.dim)
     # the ghosts of this state (they hold the last stage's until the next step syncs them)
     g = slice(n, n + ng)
@@ -492,9 +506,11 @@ def plate_load(state, solver):
     solver.work = wk
     try:
         solver.sync_ghosts(pa)
+        solver.exchange_halo(pa, "state")  # a distributed run: the halo at this state
         solver.gradients(pa)
         if solver.grad_corr:
             restrict_correction(n, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
+        solver.exchange_halo(pa, "gradients")
         buf = wk.buffer(bl.n_rows, flux_columns(solver.dim))
         if solver.batched:
             interact_sph_ale_batched(n, solver.kid, solver.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v,
@@ -512,7 +528,7 @@ def plate_load(state, solver):
         solver.work = own
         for a, old in zip(ghost_fields, saved):
             a[..., g] = old
-    return k["mv"][0][:, :n].sum(axis=1)
+    return solver.allreduce(k["mv"][0][:, :n].sum(axis=1))
 
 
 def on_step(state, solver):
@@ -522,7 +538,7 @@ def on_step(state, solver):
     cs = state.case_state
     pa = state.particles
     if cs["n_samples"][0] == 0:
-        cs["window"][:] = window_start(state)
+        cs["window"][:] = window_start(state, solver.allreduce)
     cp = sample_cp(state, solver)
     cs["cp_sum"] += cp
     cs["cp_sq"] += cp * cp
@@ -537,7 +553,12 @@ def on_step(state, solver):
     n = pa.n_real
     wk = solver.work
     full = material_mask(pa) & (wk.shepard[:n] > 0.98)
-    if full.any():
+    if getattr(solver, "comm", None) is not None:  # the mean over all ranks' particles
+        hb = pa.h[:n][full] * np.sqrt((wk.b[:, :n][:, full] ** 2).sum(axis=0))
+        tot, cnt = solver.allreduce(np.array([hb.sum(), float(hb.size)]))
+        if cnt > 0:
+            cs["disorder"] += (float(tot / cnt), 1.0)
+    elif full.any():
         hb = pa.h[:n][full] * np.sqrt((wk.b[:, :n][:, full] ** 2).sum(axis=0))
         cs["disorder"] += (float(hb.mean()), 1.0)
     # the plate load, normal (into the plate) and tangential (along +tangent) components,

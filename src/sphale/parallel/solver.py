@@ -88,20 +88,26 @@ class DistributedSolver(Solver):
 
     def step(self, state: State, dt: float):
         c = state.counters
-        before = np.array([c.get(k, 0.0) for k in ADDITIVE])
-        present = np.array([1.0 if k in c else 0.0 for k in ADDITIVE])
+        self._counted = (np.array([c.get(k, 0.0) for k in ADDITIVE]), np.array([float(k in c) for k in ADDITIVE]))
         status = super().step(state, dt)
+        if self.comm.any(not status.ok) and status.ok:
+            status.ok = False
+            status.message = "the step failed on another rank"
+        return status
+
+    def _end_step(self, state: State, dt: float) -> None:
+        """The additive counters summed over the ranks first: the case's sampling reads them."""
+        c = state.counters
+        before, present = self._counted
         delta = np.array([c.get(k, 0.0) for k in ADDITIVE]) - before
-        present = np.maximum(present, [1.0 if k in c else 0.0 for k in ADDITIVE])
-        tot = self.comm.sum_array(np.concatenate([delta, present, [0.0 if status.ok else 1.0]]))
+        present = np.maximum(present, [float(k in c) for k in ADDITIVE])
+        tot = self.comm.sum_array(np.concatenate([delta, present]))
         m = len(ADDITIVE)
         for k, name in enumerate(ADDITIVE):
             if tot[m + k] > 0.0:
                 c[name] = float(before[k] + tot[k])
-        if tot[-1] > 0.0 and status.ok:
-            status.ok = False
-            status.message = "the step failed on another rank"
-        return status
+        self._counted = (np.array([c.get(k, 0.0) for k in ADDITIVE]), np.array([float(k in c) for k in ADDITIVE]))
+        super()._end_step(state, dt)
 
     # ------------------------------------------------------------------ start
     def initial_state(self) -> State:
@@ -181,9 +187,11 @@ class DistributedSolver(Solver):
         """New boxes from the pair counts of the last list when the load has drifted."""
         n = pa.n_real
         nl = self.nl
-        if nl is None or nl.ptr.size < n + 1:
-            return
-        pairs = np.diff(nl.ptr[: n + 1]).astype(float) + 1.0
+        # the pairs of each particle's row in the last list (the particles since then, which
+        # outlets and inlets removed and added, are off by a few: a load estimate only)
+        rows = 0 if nl is None else min(n, nl.ptr.size - 1)
+        pairs = np.ones(n)
+        pairs[:rows] += np.diff(nl.ptr[: rows + 1]) if rows else 0.0
         loads = self.comm.sum_array(np.eye(self.comm.size)[self.comm.rank] * pairs.sum())
         if loads.max() <= REBALANCE_IMBALANCE * loads.mean():
             return
