@@ -1,0 +1,90 @@
+"""Distributed (MPI) scaling of the RK3 step: Taylor-Green 2D, particles per rank fixed (weak)
+or total fixed (strong).
+
+    mpiexec -n R python benchmarks/mpi_scaling.py --per-rank 50000 [--steps 30] [--threads 1]
+    mpiexec -n R python benchmarks/mpi_scaling.py --total 100000
+
+Each invocation is one point (R ranks): it builds the initial state, takes ``--warm`` steps
+untimed, then times ``--steps`` steps between two barriers and prints one JSON line (rank 0):
+ranks, threads, particles, seconds per step, particle-steps/s, particle-steps/s per rank, the
+halo's size against the owned particles (mean over ranks), and the bytes one residual evaluation
+sends (both halo messages, all ranks). Weak-scaling efficiency = particle-steps/s per rank of R
+ranks over that of one rank (same particles per rank). ``--record FILE`` appends the line.
+Without mpiexec it is the one-process run (the serial solver, no mpi4py).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import numba
+import numpy as np
+
+import sphale.api as sph
+from sphale.bench import cpu_model
+from sphale.cases import get_case_module
+from sphale.parallel.comm import world
+from sphale.solver import Solver
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("--per-rank", type=int, help="particles per rank (weak scaling)")
+    g.add_argument("--total", type=int, help="particles in all (strong scaling)")
+    ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--warm", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--record", default=None)
+    args = ap.parse_args(argv)
+    numba.set_num_threads(args.threads)
+    comm = world()
+    ranks = 1 if comm is None else comm.size
+    total = args.per_rank * ranks if args.per_rank else args.total
+    n_side = int(round(math.sqrt(total)))
+    cfg = sph.load_case("taylor-green", {"taylor_green.n": n_side, "output.vtk": False})
+    case = get_case_module(cfg.case.template)
+    if comm is None:
+        solver = Solver(cfg, case)
+    else:
+        from sphale.parallel.solver import DistributedSolver
+
+        solver = DistributedSolver(cfg, case, comm)
+    state = solver.initial_state()
+    for _ in range(args.warm):
+        solver.step(state, solver.stable_dt(state))
+    if comm is not None:
+        comm.barrier()
+    t0 = time.perf_counter()
+    for _ in range(args.steps):
+        solver.step(state, solver.stable_dt(state))
+    if comm is not None:
+        comm.barrier()
+    wall = time.perf_counter() - t0
+    pa = state.particles
+    n_all = pa.n_real if comm is None else solver.n_global
+    halo = pa.n_halo / max(pa.n_real, 1)
+    sent = 0.0
+    if comm is not None:
+        halo = float(comm.sum_array(np.array([halo]))[0]) / ranks
+        # both messages of one evaluation: (x, v, v0: 3 dim; w, rho, p) + (grad rho, grad v, v0)
+        per = 3 * pa.dim + 3 + pa.dim + pa.dim * pa.dim + pa.dim
+        sent = float(comm.sum_array(np.array([8.0 * per * sum(i.size for i in solver.halo.send.values())]))[0])
+    rec = {"benchmark": "mpi_scaling", "mode": "weak" if args.per_rank else "strong", "ranks": ranks,
+           "threads": args.threads, "particles": int(n_all), "particles_per_rank": n_all / ranks,
+           "steps": args.steps, "seconds_per_step": wall / args.steps,
+           "particle_steps_per_s": n_all * args.steps / wall,
+           "particle_steps_per_s_per_rank": n_all * args.steps / wall / ranks,
+           "halo_over_owned": halo, "halo_bytes_per_evaluation": sent, "cpu": cpu_model()}
+    if comm is None or comm.rank == 0:
+        line = json.dumps(rec)
+        print(line)
+        if args.record:
+            with open(args.record, "a") as f:
+                f.write(line + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,182 @@
+"""Distributed runs (mpiexec -n 2 and -n 3) against one process: the same flow to round-off.
+
+Each run is a separate `mpiexec ... python -m sphale run` (the optional extra ``mpi``: mpi4py and
+MPICH); the checkpoints (the whole flow, gathered by rank 0) are compared particle by particle,
+matched by id. Skipped where mpi4py or mpiexec is missing (install: pip install -e '.[mpi]').
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sphale.config.schema import ConfigError
+from sphale.io.hdf5 import read_checkpoint
+from sphale.parallel.decomposition import rcb
+
+MPIEXEC = shutil.which("mpiexec", path=str(Path(sys.executable).parent) + os.pathsep + os.environ.get("PATH", ""))
+try:
+    import mpi4py  # noqa: F401
+    HAVE_MPI = MPIEXEC is not None
+except ImportError:
+    HAVE_MPI = False
+needs_mpi = pytest.mark.skipif(not HAVE_MPI, reason="mpi4py / mpiexec not installed (pip install -e '.[mpi]')")
+
+
+def _run(ranks, out, *args, command="run", timeout=600):
+    cmd = [sys.executable, "-m", "sphale", command, *args]
+    if ranks > 1:
+        cmd = [MPIEXEC, "-n", str(ranks)] + cmd
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads((Path(out) / "summary.json").read_text())
+
+
+def _compare(a_dir, b_dir):
+    """(max relative difference per field over the particles, relative difference of the totals)."""
+    a, b = (read_checkpoint(Path(d) / "checkpoint.h5") for d in (a_dir, b_dir))
+    pa, pb = a.particles, b.particles
+    oa, ob = np.argsort(pa["gid"]), np.argsort(pb["gid"])
+    assert np.array_equal(pa["gid"][oa], pb["gid"][ob]), "not the same particles"
+    assert a.step == b.step and a.t == b.t
+    per = {}
+    for f in ("x", "v", "rho", "p", "w", "m", "mv"):
+        xa, xb = pa[f][..., oa], pb[f][..., ob]
+        per[f] = float(np.abs(xa - xb).max() / max(np.abs(xa).max(), 1e-300))
+    mass = float(pa["m"].sum())
+    speed = float(np.sqrt((pa["v"] ** 2).sum(axis=0)).max())
+    tot = {"mass": abs(float(pa["m"].sum() - pb["m"].sum())) / mass,
+           # momentum against M U (its total is near zero in a closed box)
+           "momentum": float(np.abs(pa["mv"].sum(axis=1) - pb["mv"].sum(axis=1)).max()) / (mass * speed)}
+    return per, tot, a.counters, b.counters
+
+
+@pytest.fixture(scope="module")
+def tg_runs(tmp_path_factory):
+    base = tmp_path_factory.mktemp("mpi_tg")
+    args = ["--quiet", "--set", "taylor_green.n=20", "time.max_steps=200", "output.vtk=false"]
+    for n in (1, 2, 3):
+        _run(n, base / f"r{n}", "taylor-green", "--out", str(base / f"r{n}"), *args)
+    return base
+
+
+@needs_mpi
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_taylor_green_distributed_matches_one_rank(tg_runs, ranks):
+    per, tot, ca, cb = _compare(tg_runs / "r1", tg_runs / f"r{ranks}")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12 and tot["momentum"] <= 1e-12, tot
+    assert ca["rebuilds"] == cb["rebuilds"]
+    s = json.loads((tg_runs / f"r{ranks}" / "summary.json").read_text())
+    assert s["ranks"] == ranks and s["status"] == "max_steps" and s["n_particles"] == 400
+
+
+JET = ["--quiet", "--set", "discretisation.dx=0.003", "time.t_end=0.02", "jet.average_from=0.01", "output.vtk=false"]
+
+
+@pytest.fixture(scope="module")
+def jet_runs(tmp_path_factory):
+    """The jet at B/10 (walls, inlet, outlets, plate probes): 200 steps, and to 0.02 s."""
+    base = tmp_path_factory.mktemp("mpi_jet")
+    for n in (1, 2, 3):
+        _run(n, base / f"s{n}", "jet-plate", "--out", str(base / f"s{n}"), *JET, "time.max_steps=200")
+    full = {n: _run(n, base / f"f{n}", "jet-plate", "--out", str(base / f"f{n}"), *JET) for n in (1, 2)}
+    return base, full
+
+
+@needs_mpi
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_jet_distributed_matches_one_rank(jet_runs, ranks):
+    base, _ = jet_runs
+    per, tot, ca, cb = _compare(base / "s1", base / f"s{ranks}")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12 and tot["momentum"] <= 1e-12, tot
+    for k in ("mass_in", "mass_out"):  # summed over the ranks
+        assert abs(ca[k] - cb[k]) <= 1e-12 * ca[k], k
+    assert ca["n_removed"] == cb["n_removed"] > 0
+
+
+@needs_mpi
+def test_jet_distributed_metrics(jet_runs):
+    _, full = jet_runs
+    one, two = full[1], full[2]
+    assert two["status"] == "completed" and two["ranks"] == 2
+    assert abs(two["e_cp"] - one["e_cp"]) <= 0.02 * one["e_cp"]
+    assert abs(two["cp0"] - one["cp0"]) <= 1e-6
+    assert abs(two["mass_balance"]) <= 1e-12  # the counters summed before the window records them
+    assert two["wall_crossings"] == 0 and two["n_particles"] == one["n_particles"]
+
+
+@needs_mpi
+def test_resume_on_another_rank_count(jet_runs, tmp_path):
+    base, full = jet_runs
+    out = tmp_path / "jr"
+    _run(2, out, "jet-plate", "--out", str(out), *JET, "time.max_steps=600")
+    s = _run(3, out, str(out), "--quiet", command="resume")
+    assert s["status"] == "completed" and s["ranks"] == 3 and s["steps"] == full[1]["steps"]
+    assert abs(s["e_cp"] - full[1]["e_cp"]) <= 0.02 * full[1]["e_cp"]
+    s1 = _run(1, out, str(out), "--quiet", "--set", "time.t_end=0.021", command="resume")  # and back on one
+    assert s1["status"] == "completed" and "ranks" not in s1
+
+
+@needs_mpi
+def test_refused_features_say_so(tmp_path):
+    """What is not distributed yet is refused before compute, naming the key (no hang)."""
+    cmd = [MPIEXEC, "-n", "2", sys.executable, "-m", "sphale", "run", "jet-plate", "--quiet", "--out",
+           str(tmp_path / "r"), "--set", "discretisation.dx=0.003", "time.max_steps=2", "jet.refine_below=0.02"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "refinement" in r.stderr and "one process" in r.stderr
+
+
+# ---------------------------------------------------------------------- in-process units
+def test_rcb_balances_and_owner_matches_boxes():
+    rng = np.random.default_rng(3)
+    x = rng.random((2, 5000)) * [[3.0], [1.0]]
+    for size in (2, 3, 5):
+        dec = rcb(x, size)
+        own = dec.owner(x)
+        counts = np.bincount(own, minlength=size)
+        assert counts.max() - counts.min() <= 2, counts
+        for q in range(size):  # each particle inside its owner's box, and in no other
+            inside = np.all((x >= dec.lo[q][:, None]) & (x < dec.hi[q][:, None]), axis=0)
+            assert np.array_equal(inside, own == q)
+    # weights: the heavier half gets fewer particles
+    w = np.where(x[0] < 1.5, 3.0, 1.0)
+    dec = rcb(x, 2, weight=w)
+    own = dec.owner(x)
+    assert abs(w[own == 0].sum() - w[own == 1].sum()) <= 0.01 * w.sum()
+
+
+def test_launcher_without_mpi4py_is_a_clear_error(monkeypatch):
+    import sphale.parallel.comm as comm
+
+    monkeypatch.setenv("PMI_SIZE", "2")
+    monkeypatch.setitem(sys.modules, "mpi4py", None)  # import fails
+    monkeypatch.setattr(comm, "_WORLD", None)
+    with pytest.raises(ConfigError, match=r"pip install -e '\.\[mpi\]'"):
+        comm.world()
+    monkeypatch.delenv("PMI_SIZE")
+    monkeypatch.delenv("OMPI_COMM_WORLD_SIZE", raising=False)
+    assert comm.world() is None  # no launcher: the serial path, mpi4py never imported
+
+
+def test_a_rank_without_particles_is_a_clear_error():
+    """More ranks than the flow can share: refused at the start, on every rank alike."""
+    import sphale.api as sph
+    from sphale.cases import get_case_module
+    from sphale.parallel.solver import DistributedSolver
+
+    class Comm:  # the partition reads only rank and size
+        rank, size = 0, 100
+
+    cfg = sph.load_case("taylor-green", {"taylor_green.n": 8, "output.vtk": False})
+    solver = DistributedSolver(cfg, get_case_module(cfg.case.template), Comm())
+    with pytest.raises(ConfigError, match=r"would get no particle \(64 particles in all\); run on fewer ranks"):
+        solver.initial_state()
