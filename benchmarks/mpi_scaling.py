@@ -8,7 +8,8 @@ Each invocation is one point (R ranks): it builds the initial state, takes ``--w
 untimed, then times ``--steps`` steps between two barriers and prints one JSON line (rank 0):
 ranks, threads, particles, seconds per step, particle-steps/s, particle-steps/s per rank, the
 halo's size against the owned particles (mean over ranks), and the bytes one residual evaluation
-sends (both halo messages, all ranks). Weak-scaling efficiency = particle-steps/s per rank of R
+sends (both halo messages, all ranks), and the seconds per step of each message phase (halo
+build, migration, the state and gradient exchanges; the slowest rank's). Weak-scaling efficiency = particle-steps/s per rank of R
 ranks over that of one rank (same particles per rank). ``--record FILE`` appends the line.
 Without mpiexec it is the one-process run (the serial solver, no mpi4py).
 """
@@ -56,6 +57,7 @@ def main(argv=None) -> None:
     for _ in range(args.warm):
         solver.step(state, solver.stable_dt(state))
     if comm is not None:
+        solver.halo.seconds = dict.fromkeys(solver.halo.seconds, 0.0)
         comm.barrier()
     t0 = time.perf_counter()
     for _ in range(args.steps):
@@ -67,7 +69,11 @@ def main(argv=None) -> None:
     n_all = pa.n_real if comm is None else solver.n_global
     halo = pa.n_halo / max(pa.n_real, 1)
     sent = 0.0
+    phases = {}
     if comm is not None:
+        names = sorted(solver.halo.seconds)
+        worst = comm.max_array(np.array([solver.halo.seconds[k] for k in names]))
+        phases = {k: float(v) / args.steps for k, v in zip(names, worst)}
         halo = float(comm.sum_array(np.array([halo]))[0]) / ranks
         # both messages of one evaluation: (x, v, v0: 3 dim; w, rho, p) + (grad rho, grad v, v0)
         per = 3 * pa.dim + 3 + pa.dim + pa.dim * pa.dim + pa.dim
@@ -77,7 +83,8 @@ def main(argv=None) -> None:
            "steps": args.steps, "seconds_per_step": wall / args.steps,
            "particle_steps_per_s": n_all * args.steps / wall,
            "particle_steps_per_s_per_rank": n_all * args.steps / wall / ranks,
-           "halo_over_owned": halo, "halo_bytes_per_evaluation": sent, "cpu": cpu_model()}
+           "halo_over_owned": halo, "halo_bytes_per_evaluation": sent,
+           "message_seconds_per_step": phases, "cpu": cpu_model()}
     if comm is None or comm.rank == 0:
         line = json.dumps(rec)
         print(line)

@@ -115,6 +115,37 @@ def test_jet_distributed_metrics(jet_runs):
 
 
 @needs_mpi
+@pytest.mark.parametrize("case,args", [
+    ("taylor-green", ["--quiet", "--set", "taylor_green.n=20", "output.vtk=false"]),  # particles cross the cuts
+    ("jet-plate", JET),  # walls, inlet, outlets
+])
+def test_dual_time_distributed_matches_one_rank(tmp_path, case, args):
+    """Dual time (pseudo-time iterations with norms summed over the ranks, the BDF2 history by
+    particle id migrating with the particles): the same iterations per step and the same flow
+    as one process. Without the history's migration a particle that changes rank takes one BDF1
+    step: the Taylor-Green states then differ by far more than the bound below. (Round-off seeds
+    grow: Taylor-Green's pressure differs by 1e-13, 1.4e-12, 5.9e-11 and 4.7e-8 of its maximum
+    after 10, 30, 60 and 100 steps; hence 50 steps.)"""
+    args = [*args, "time.integrator=dts", "dual_time.solver=pseudo_time", "time.max_steps=50"]
+    one = _run(1, tmp_path / "d1", case, "--out", str(tmp_path / "d1"), *args)
+    two = _run(2, tmp_path / "d2", case, "--out", str(tmp_path / "d2"), *args)
+    per, tot, ca, cb = _compare(tmp_path / "d1", tmp_path / "d2")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12 and tot["momentum"] <= 1e-12, tot
+    for k in ("pseudo_iterations_per_step", "dts_bdf2_steps", "dts_steps_not_converged", "dts_solver"):
+        assert two[k] == one[k], k
+
+
+@needs_mpi
+def test_newton_krylov_refused_under_mpi(tmp_path):
+    cmd = [MPIEXEC, "-n", "2", sys.executable, "-m", "sphale", "run", "jet-plate", "--quiet", "--out",
+           str(tmp_path / "r"), "--set", "discretisation.dx=0.003", "time.max_steps=2", "time.integrator=dts",
+           "time.cfl=5"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "dual_time.solver" in r.stderr and "one process" in r.stderr
+
+
+@needs_mpi
 def test_resume_on_another_rank_count(jet_runs, tmp_path):
     base, full = jet_runs
     out = tmp_path / "jr"

@@ -54,10 +54,6 @@ class Decomposition:
             go_left = x[ax[inner], cols[inner]] < self.cut[k]
             node[inner] = np.where(go_left, self.left[k], self.right[k])
 
-    def expanded_contains(self, q: int, x: np.ndarray, r: float) -> np.ndarray:
-        """Mask of the positions within the box of rank q grown by r on every side."""
-        return np.all((x >= self.lo[q][:, None] - r) & (x < self.hi[q][:, None] + r), axis=0)
-
 
 def rcb(x: np.ndarray, size: int, weight: np.ndarray | None = None, comm=None) -> Decomposition:
     """Recursive coordinate bisection of the positions ``x`` (dim, n) into ``size`` boxes.

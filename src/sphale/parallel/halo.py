@@ -10,7 +10,8 @@ boundary) arrive as made by their owner, which alone knows their source.
 
 Why one support radius plus the skin is enough: a neighbour j of a particle i owned here is
 within r_list = kappa h + skin of it at the last build (the Verlet list), and i was inside
-this rank's box then. What halos need beyond their positions and states, their gradients
+the bounding box of this rank's particles then (what a rank sends another: its entries within
+r_list of the other's bounding box, exchanged at each build). What halos need beyond their positions and states, their gradients
 (MUSCL's second pass reads grad_j), comes from their owner, which has every neighbour of j:
 two messages per residual evaluation,
 
@@ -25,6 +26,8 @@ in the same order, by the two per-stage exchanges (non-blocking point-to-point m
 the ranks that share a halo).
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -53,20 +56,29 @@ class Halo:
         self.recv: dict[int, tuple[int, int]] = {}  # rank -> (first slot, count)
         self.bytes_per_stage = 0
         self.n_halo = 0
+        self.seconds = {"build": 0.0, "state": 0.0, "gradients": 0.0}  # wall time in each message phase
 
-    def build(self, pa, dec, r_halo: float) -> None:
+    def build(self, pa, r_halo: float) -> None:
         """New halo after the owned particles' ghosts are made (``pa.n_halo`` must be 0):
-        select, send and append (module docstring). ``dec``: the :class:`Decomposition`."""
+        select, send and append (module docstring)."""
+        t0 = time.perf_counter()
         comm = self.comm
         me = comm.rank
         n_own = pa.n_real + pa.n_ghost  # the reals and the ghosts this rank made
         pos = pa.x_ref[:, :n_own]
+        # where each rank's particles are now: their bounding box (not the rank's box: between
+        # migrations, which only a build at a step's start makes, dual time's builds inside a
+        # step find particles that have drifted out of their box)
+        ref = pa.x_ref[:, : pa.n_real]
+        box = np.concatenate([ref.min(axis=1, initial=np.inf), ref.max(axis=1, initial=-np.inf)])
+        boxes = comm.allgather(box)
         self.send = {}
         counts = np.zeros(comm.size, dtype=np.int64)
         for q in range(comm.size):
             if q == me:
                 continue
-            idx = np.flatnonzero(dec.expanded_contains(q, pos, r_halo))
+            lo, hi = boxes[q][: pa.dim], boxes[q][pa.dim:]
+            idx = np.flatnonzero(np.all((pos >= lo[:, None] - r_halo) & (pos <= hi[:, None] + r_halo), axis=0))
             if idx.size:
                 self.send[q] = idx
                 counts[q] = idx.size
@@ -95,6 +107,7 @@ class Halo:
         pa.n_ghost += n_recv
         pa.n_halo = n_recv
         self.n_halo = n_recv
+        self.seconds["build"] += time.perf_counter() - t0
 
     @staticmethod
     def _scatter(pa_or_arrays, names, flat, a, c):
@@ -106,9 +119,10 @@ class Halo:
             arr[..., a: a + c] = block
             off += ncomp * c
 
-    def refresh(self, arrays: dict, tag: int) -> None:
+    def refresh(self, arrays: dict, phase: str, tag: int) -> None:
         """Send the named arrays (name -> (..., cap) array) at the send lists, receive into the
-        halo slots: the per-stage exchanges."""
+        halo slots: the per-stage exchanges (``phase``: "state" or "gradients")."""
+        t0 = time.perf_counter()
         names = tuple(arrays)
         sends = {q: np.concatenate([_rows(arrays[f], idx).ravel() for f in names]) for q, idx in self.send.items()}
         per = sum(_ncomp(arrays[f]) for f in names)
@@ -116,3 +130,4 @@ class Halo:
         for r, (a, c) in self.recv.items():
             self._scatter(arrays, names, got[r], a, c)
         self.bytes_per_stage = 8 * per * sum(idx.size for idx in self.send.values())
+        self.seconds[phase] += time.perf_counter() - t0

@@ -22,6 +22,8 @@ ids a single process would give them; each rank keeps those in its box.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..config.schema import ConfigError
@@ -53,6 +55,7 @@ class DistributedSolver(Solver):
         self.dec = None
         self.n_global = 0
         self.rebalances = 0
+        self._step_start = False
         self._refuse(cfg)
 
     def _refuse(self, cfg) -> None:
@@ -61,10 +64,16 @@ class DistributedSolver(Solver):
         if self.hapr is not None:
             raise ConfigError(f"bad value for refinement under mpiexec -n {n}: HAPR refinement runs on one "
                               "process only for now (run without mpiexec, or remove [refinement])", "refinement")
+        if self.dual is not None and self.dual.newton:
+            raise ConfigError(f"bad value for dual_time.solver under mpiexec -n {n}: the Newton-Krylov solve of the "
+                              "implicit step (dual_time.solver = 'newton_krylov', or 'auto' above time.cfl = 2) runs "
+                              "on one process only for now; use time.cfl <= 2 or dual_time.solver = 'pseudo_time'",
+                              "dual_time.solver")
         if self.dual is not None:
-            raise ConfigError(f"bad value for time.integrator = 'dts' under mpiexec -n {n}: dual time runs on one "
-                              "process only for now; use time.integrator = 'rk3' or run without mpiexec",
-                              "time.integrator")
+            # the pseudo-time iterations alone (their norms summed over the ranks); a step they do
+            # not converge is not finished by Newton-Krylov here (summary: dts_solver "pseudo_time")
+            self.dual.fallback = False
+            self.dual.halve_unconverged = False
         if self.curved:
             raise ConfigError(f"bad value for walls under mpiexec -n {n}: curved walls (arc, polyline) run on "
                               "one process only for now", "walls")
@@ -77,7 +86,20 @@ class DistributedSolver(Solver):
         return self.comm.min(super().stable_dt(state))
 
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
-        return self.comm.any(super().needs_rebuild(pa))
+        due = super().needs_rebuild(pa)
+        if self._step_start and self.dual is not None and not due and self.dec is not None:
+            # dual time rebuilds inside its steps (no migration there): at a step's start, a
+            # particle out of its rank's box is a reason to build, and migrate, now
+            n = pa.n_real
+            due = bool((self.dec.owner(pa.x[:, :n]) != self.comm.rank).any())
+        return self.comm.any(due)
+
+    def _begin_step(self, state: State) -> None:
+        self._step_start = True
+        try:
+            super()._begin_step(state)
+        finally:
+            self._step_start = False
 
     def allreduce(self, value, op: str = "sum"):
         """A reduction of a value (a number or an array) over the ranks (``Solver.allreduce``)."""
@@ -173,8 +195,10 @@ class DistributedSolver(Solver):
         n = pa.n_real
         if self.bnd.periodic is not None:
             self.bnd.periodic.wrap(pa.x[:, :n])
+        t0 = time.perf_counter()
         self._maybe_rebalance(pa)
-        self._migrate(pa)
+        self._migrate(pa, state)
+        self.halo.seconds["migration"] = self.halo.seconds.get("migration", 0.0) + time.perf_counter() - t0
         n = pa.n_real
         pa.x_ref[:, :n] = pa.x[:, :n]
         self.wall_t_build = self.wall_t = float(state.t)
@@ -198,16 +222,37 @@ class DistributedSolver(Solver):
         self.dec = rcb(np.ascontiguousarray(pa.x[:, :n]), self.comm.size, weight=pairs, comm=self.comm)
         self.rebalances += 1
 
-    def _migrate(self, pa) -> None:
-        """Send the particles outside this rank's box to their owners."""
+    def _history_columns(self, state, pa):
+        """Dual time's BDF2 history (Psi^{n-1}, stored by particle id in the case state) as
+        per-particle fields of the current particles, to travel with them; None without one."""
+        cs = state.case_state
+        if "_dts_prev_gid" not in cs:
+            return None
+        n = pa.n_real
+        prev_gid = cs["_dts_prev_gid"]
+        order = np.argsort(prev_gid, kind="stable")
+        pos = np.searchsorted(prev_gid[order], pa.gid[:n]).clip(0, max(prev_gid.size - 1, 0))
+        src = order[pos]
+        found = prev_gid[src] == pa.gid[:n] if prev_gid.size else np.zeros(n, bool)
+        cols = {"_dts_prev_gid": np.where(found, pa.gid[:n], -1)}
+        for name in ("x", "w", "m", "mv"):
+            cols["_dts_prev_" + name] = cs["_dts_prev_" + name][:, src]
+        return cols
+
+    def _migrate(self, pa, state=None) -> None:
+        """Send the particles outside this rank's box to their owners (with their BDF2 history)."""
         comm = self.comm
         n = pa.n_real
+        hist = self._history_columns(state, pa) if state is not None else None
         owner = self.dec.owner(pa.x[:, :n])
         leave = owner != comm.rank
         counts = np.bincount(owner[leave], minlength=comm.size).astype(np.int64)
         got = comm.alltoall_counts(counts)
         if not (counts.any() or got.any()):
             return
+        extra = {}
+        if hist is not None:  # the history as extra columns of the records
+            extra = {k: np.atleast_2d(v).astype(float) for k, v in hist.items()}
         sends_f, sends_i = {}, {}
         for q in np.flatnonzero(counts):
             idx = np.flatnonzero(owner == q)
@@ -215,18 +260,27 @@ class DistributedSolver(Solver):
                                               if getattr(pa, f).dtype == np.float64])
             sends_i[int(q)] = np.concatenate([getattr(pa, f)[..., idx].astype(np.int64).ravel() for f in _MIGRATE
                                               if getattr(pa, f).dtype != np.float64])
+            if extra:
+                sends_f[int(q)] = np.concatenate([sends_f[int(q)]] + [v[:, idx].ravel() for v in extra.values()])
         floats = [f for f in _MIGRATE if getattr(pa, f).dtype == np.float64]
         ints = [f for f in _MIGRATE if getattr(pa, f).dtype != np.float64]
         nf = sum(int(np.prod(getattr(pa, f).shape[:-1], dtype=np.int64)) for f in floats)
+        nf += sum(v.shape[0] for v in extra.values())
         ni = sum(int(np.prod(getattr(pa, f).shape[:-1], dtype=np.int64)) for f in ints)
         recv = {int(r): int(c) for r, c in enumerate(got) if c}
         rf = comm.exchange(sends_f, {r: c * nf for r, c in recv.items()}, tag=21)
         ri = comm.exchange(sends_i, {r: c * ni for r, c in recv.items()}, np.int64, tag=22)
         pa.keep(~leave)
+        kept = {k: v[:, ~leave] for k, v in extra.items()}
+        got_extra = {k: [v] for k, v in kept.items()}
         for r, c in recv.items():
             a = pa.n_real
             pa.ensure_capacity(a + c)
             self.halo._scatter(pa, floats, rf[r], a, c)
+            off = sum(int(np.prod(getattr(pa, f).shape[:-1], dtype=np.int64)) for f in floats) * c
+            for k, v in extra.items():
+                got_extra[k].append(rf[r][off: off + v.shape[0] * c].reshape(v.shape[0], c))
+                off += v.shape[0] * c
             off = 0
             for f in ints:
                 arr = getattr(pa, f)
@@ -235,30 +289,41 @@ class DistributedSolver(Solver):
                 off += k * c
             pa.n_real += c
         pa.n_ghost = pa.n_halo = 0
+        if extra:  # the history now indexed like this rank's particles
+            cs = state.case_state
+            for k, parts in got_extra.items():
+                v = np.concatenate(parts, axis=1)
+                cs[k] = v[0].astype(np.int64) if k == "_dts_prev_gid" else np.ascontiguousarray(v)
 
     def exchange_halo(self, pa, what: str) -> None:
         if self.dec is None:
             return
         if what == "build":
             r_halo = KAPPA * self.comm.max(float(pa.real("h").max(initial=0.0))) + self.skin
-            self.halo.build(pa, self.dec, r_halo)
+            self.halo.build(pa, r_halo)
         elif what == "state":
-            self.halo.refresh({f: getattr(pa, f) for f in ("x", "v", "v0", "w", "rho", "p")}, tag=31)
+            self.halo.refresh({f: getattr(pa, f) for f in ("x", "v", "v0", "w", "rho", "p")}, "state", tag=31)
         else:
             wk = self.work
             arrays = {"grad_rho": wk.grad_rho, "grad_v": wk.grad_v, "v0": pa.v0}
             if self.grad_corr:
                 arrays.update(b=wk.b, shepard_nb=wk.shepard_nb)
-            self.halo.refresh(arrays, tag=32)
+            self.halo.refresh(arrays, "gradients", tag=32)
 
     # ------------------------------------------------------------------ outputs
     def gathered(self, state: State) -> State | None:
         """The whole flow on rank 0 (particles in the order of their ids), None elsewhere: what
         the outputs (snapshots, checkpoint, summary) read. Collective."""
         pa = state.particles
-        parts = self.comm.gather(pa.to_dict())
+        hist = {k: v for k, v in state.case_state.items() if k.startswith("_dts_prev_")}
+        parts = self.comm.gather((pa.to_dict(), hist))
         if self.comm.rank != 0:
             return None
+        hists = [h for _, h in parts]
+        parts = [d for d, _ in parts]
+        case_state = dict(state.case_state)
+        for k in hists[0]:  # dual time's history, per particle id: all ranks' entries
+            case_state[k] = np.concatenate([h[k] for h in hists], axis=-1)
         n = sum(int(d["_meta"][1]) for d in parts)
         out = {}
         for name in parts[0]:
@@ -269,5 +334,5 @@ class DistributedSolver(Solver):
         out = {k: v[..., order] for k, v in out.items()}
         out["_meta"] = np.array([pa.dim, n, pa.next_gid], dtype=np.int64)
         full = ParticleArrays.from_dict(out)
-        return State(particles=full, t=state.t, step=state.step, case_state=state.case_state,
+        return State(particles=full, t=state.t, step=state.step, case_state=case_state,
                      counters=state.counters)

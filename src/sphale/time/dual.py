@@ -237,7 +237,7 @@ class DualTime:
         # (1 - chi)(Psi - Psi_interp)/(chi dtau), not zero, and it held all of the residual left
         # (box jet B/10: every step unconverged). The norm is the material particles' residual.
         hybrids = np.flatnonzero(fl & (pa.role[:n] == HYBRID))
-        n_fluid = max(int(fl.sum()) - hybrids.size, 1)
+        n_fluid_here = int(fl.sum()) - hybrids.size
         y_nm1 = wk.y_prev
         if have_prev:
             prev_gid = cs["_dts_prev_gid"]
@@ -264,7 +264,9 @@ class DualTime:
                          y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"], k["mv"], pa.rho, pa.v,
                          pa.v0, pa.p, solver.motion_id, solver.rho0, solver.gamma, solver.p0, wk.res)
             wk.res[hybrids] = 0.0  # out of the norm (exact, where a difference of sums would cancel)
-            return math.sqrt(float(wk.res[:n].sum()) / n_fluid)
+            # (a distributed run: the sum and the count of all ranks; one process: as they are)
+            tot = solver.allreduce(np.array([float(wk.res[:n].sum()), float(n_fluid_here)]))
+            return math.sqrt(float(tot[0]) / max(float(tot[1]), 1.0))
 
         if self.newton:
             m_iter, r, r0 = self._newton_krylov(solver, pa, n, dt, have_prev, y_nm1, sweep)
@@ -273,7 +275,8 @@ class DualTime:
                 sweep(2 if r <= max(FINAL_TOL * r0, self.atol) else 1)
             return self._finish(solver, state, fields, m_iter, r, r0, have_prev, dt)
         # the explicit Euler predictor is stable up to about the acoustic CFL only
-        predictor = self.predictor and self.fixed is None and dt * solver.c0 <= float(pa.real("h").min()) * 1.000001
+        h_min = solver.allreduce(float(pa.real("h").min(initial=np.inf)), "min")
+        predictor = self.predictor and self.fixed is None and dt * solver.c0 <= h_min * 1.000001
         history = []
         solver.freeze_motion = False
         while True:
