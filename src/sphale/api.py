@@ -125,12 +125,10 @@ class RunData:
         """One snapshot's fields as NumPy arrays: ``x`` and ``v`` ``(dim, n)``, ``p``, ``rho``,
         ``w``, ``kind``, ``level``, ``role``, ``parent``, ``gid`` ``(n,)`` (the names of
         ``Result.fields``). ``which``: an index into :attr:`snapshots` or a file path."""
-        import meshio
-
-        from .io.vtk import POINT_DATA
+        from .io.vtk import POINT_DATA, read_snapshot
 
         path = self.snapshots[which][1] if isinstance(which, int) else Path(which)
-        mesh = meshio.read(path)
+        mesh = read_snapshot(path)
         dim = int(self.config.case.dim)
         out = {"x": np.ascontiguousarray(mesh.points[:, :dim].T)}
         for vtu_name, name in POINT_DATA.items():

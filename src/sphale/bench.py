@@ -73,6 +73,13 @@ def add_arguments(q) -> None:
                    "(default 30; --quick 3)")
     q.add_argument("--no-jet", action="store_true", help="skip the jet time to solution")
     q.add_argument("--no-plot", action="store_true", help="no PNG")
+    q.add_argument("--mpi", choices=("weak", "strong"), help="distributed scaling instead of the suite: the RK3 "
+                   "step of Taylor-Green 2D under mpiexec for each of --ranks (one thread per rank), particles per "
+                   "rank fixed (weak, --per-rank) or in all (strong, --total); needs the extra 'mpi'")
+    q.add_argument("--ranks", default="1,2", metavar="LIST", help="rank counts of --mpi (default 1,2)")
+    q.add_argument("--per-rank", type=int, default=50000, metavar="N", help="--mpi weak: particles per rank")
+    q.add_argument("--total", type=int, default=100000, metavar="N", help="--mpi strong: particles in all")
+    q.add_argument("--steps", type=int, default=20, metavar="S", help="--mpi: timed steps per point")
 
 
 # ---------------------------------------------------------------------------
@@ -408,6 +415,8 @@ def plot(records, path: Path) -> Path | None:
 
 def main(args) -> int:
     """Run the suite; print the table, write ``--json`` and the plot. Returns the exit code."""
+    if getattr(args, "mpi", None):
+        return mpi_main(args)
     threads = sorted({int(t) for t in str(args.threads).split(",") if t.strip()})
     if args.smoke:
         sizes, rounds, jet, small = SMOKE_TG, 1, (6.0, 3.0, 5), (1, 3)
@@ -457,6 +466,51 @@ def main(args) -> int:
         png = plot(records, out_dir / "bench_cost_vs_n.png")
         if png is not None:
             print(f"plot: {png}")
+    return 0
+
+
+def mpi_main(args) -> int:
+    """``sphale bench --mpi weak|strong``: one ``sphale.bench_mpi`` point per rank count (a
+    subprocess under mpiexec), a table with the efficiency against the first count."""
+    import shutil
+
+    mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent) + os.pathsep + os.environ.get("PATH", ""))
+    ranks = sorted({int(r) for r in str(args.ranks).split(",") if r.strip()})
+    if mpiexec is None and max(ranks) > 1:
+        print("error: --mpi needs mpiexec and mpi4py: pip install -e '.[mpi]'", file=sys.stderr)
+        return 2
+    size = ["--per-rank", str(args.per_rank)] if args.mpi == "weak" else ["--total", str(args.total)]
+    print(f"sphale bench --mpi {args.mpi}: {cpu_model()}, load average {_load():.2f}, ranks {ranks}, "
+          f"{size[0][2:]} {size[1]}, {args.steps} steps", file=sys.stderr)
+    records = []
+    for r in ranks:
+        cmd = [sys.executable, "-m", "sphale.bench_mpi", *size, "--steps", str(args.steps), "--threads", "1"]
+        if r > 1:
+            cmd = [mpiexec, "-n", str(r)] + cmd
+        out = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, NUMBA_NUM_THREADS="1"))
+        if out.returncode != 0:
+            print(out.stderr[-2000:], file=sys.stderr)
+            return 1
+        records.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    base = records[0]
+    print("| ranks | particles | s/step | particle-steps/s | per rank | efficiency | halo/owned | "
+          "halo MB/evaluation | state + gradient messages s/step |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for rec in records:
+        ph = rec["message_seconds_per_step"]
+        if args.mpi == "weak":
+            eff = rec["particle_steps_per_s_per_rank"] / base["particle_steps_per_s_per_rank"]
+        else:
+            eff = rec["particle_steps_per_s"] / (base["particle_steps_per_s"] * rec["ranks"] / base["ranks"])
+        rec["efficiency"] = eff
+        print(f"| {rec['ranks']} | {rec['particles']} | {rec['seconds_per_step']:.4g} | "
+              f"{rec['particle_steps_per_s']:.3g} | {rec['particle_steps_per_s_per_rank']:.3g} | {eff:.3f} | "
+              f"{rec['halo_over_owned']:.3f} | {rec['halo_bytes_per_evaluation'] / 1e6:.3g} | "
+              f"{ph.get('state', 0.0) + ph.get('gradients', 0.0):.3g} |")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(records, indent=1, default=float) + "\n")
+        print(f"records: {args.json}")
     return 0
 
 

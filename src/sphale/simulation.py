@@ -261,15 +261,23 @@ class Simulation:
     def _snapshot(self, state) -> None:
         if self.out_dir is None or not self.cfg.output.vtk:
             return
-        from .io.vtk import write_pvd, write_vtu
+        from .io.vtk import piece_file, write_pvd, write_pvtu, write_vtu
 
-        state = self._out(state)
-        if state is None:
-            self.snap_index += 1
-            return
-
-        rel = f"{SNAPSHOT_DIR}/snap_{self.snap_index:05d}.vtu"
-        write_vtu(self._p(rel), state.particles)
+        if self.comm is not None:  # one piece per rank, and the .pvtu that holds them
+            rel = f"{SNAPSHOT_DIR}/snap_{self.snap_index:05d}.pvtu"
+            if not self.writer:
+                self._p(SNAPSHOT_DIR).mkdir(parents=True, exist_ok=True)
+            write_vtu(self._p(piece_file(rel, self.comm.rank)), state.particles)
+            self.comm.barrier()
+            if not self.writer:  # the same list on every rank (the end of the run reads it)
+                self.snapshots.append((float(state.t), rel))
+                self.snap_index += 1
+                return
+            write_pvtu(self._p(rel), [Path(piece_file(rel, r)).name for r in range(self.comm.size)],
+                       state.particles)
+        else:
+            rel = f"{SNAPSHOT_DIR}/snap_{self.snap_index:05d}.vtu"
+            write_vtu(self._p(rel), state.particles)
         if self.moving_walls:  # the moving walls at this snapshot's time
             from .io.vtk import curved_walls_mesh, moving_walls_file, write_mesh
 

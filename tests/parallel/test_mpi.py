@@ -211,3 +211,33 @@ def test_a_rank_without_particles_is_a_clear_error():
     solver = DistributedSolver(cfg, get_case_module(cfg.case.template), Comm())
     with pytest.raises(ConfigError, match=r"would get no particle \(64 particles in all\); run on fewer ranks"):
         solver.initial_state()
+
+
+@needs_mpi
+def test_bench_mpi_weak_smoke(tmp_path):
+    """`sphale bench --mpi weak` runs a point per rank count and reports the efficiency."""
+    out = tmp_path / "mpi.json"
+    r = subprocess.run([sys.executable, "-m", "sphale", "bench", "--mpi", "weak", "--ranks", "1,2", "--per-rank",
+                        "2000", "--steps", "2", "--json", str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    recs = json.loads(out.read_text())
+    assert [x["ranks"] for x in recs] == [1, 2] and recs[0]["efficiency"] == 1.0
+    assert recs[1]["halo_over_owned"] > 0 and recs[1]["halo_bytes_per_evaluation"] > 0
+    assert set(recs[1]["message_seconds_per_step"]) >= {"state", "gradients", "build"}
+    assert "| 2 |" in r.stdout
+
+
+@needs_mpi
+def test_snapshots_one_piece_per_rank(tmp_path):
+    """Each snapshot: a .pvtu naming one .vtu piece per rank (each rank writes its own), which
+    the pvd lists and load_run reads back whole."""
+    import sphale.api as sph
+
+    out = tmp_path / "pv"
+    _run(2, out, "taylor-green", "--out", str(out), "--quiet", "--set", "taylor_green.n=10", "time.max_steps=6")
+    run = sph.load_run(out)
+    assert len(run.snapshots) >= 2 and all(str(f).endswith(".pvtu") for _, f in run.snapshots)
+    for _, f in run.snapshots:
+        assert (f.parent / (f.stem + "_p0000.vtu")).is_file() and (f.parent / (f.stem + "_p0001.vtu")).is_file()
+    snap = run.snapshot(-1)
+    assert snap["x"].shape == (2, 100) and np.array_equal(np.sort(snap["gid"]), np.arange(100))

@@ -1,5 +1,6 @@
 """VTK export: one ``.vtu`` of vertex cells per snapshot (meshio), the walls in
-``snapshots/walls.vtu``, and a ``.pvd`` time series holding both.
+``snapshots/walls.vtu``, and a ``.pvd`` time series holding both. A distributed run writes each
+snapshot as a ``.pvtu`` with one ``.vtu`` piece per rank (``snap_NNNNN_pRRRR.vtu``).
 
 Open ``snapshots.pvd`` in ParaView: each time step is a multiblock of two parts, part 0 the
 particles (vertex cells), part 1 the walls (the same file at every time: line cells in 2D, quads
@@ -64,6 +65,52 @@ def write_vtu(path: str | Path, pa) -> None:
     tmp = path.with_name(path.name + ".tmp.vtu")
     meshio.write(tmp, snapshot_mesh(pa), file_format="vtu", binary=True)
     os.replace(tmp, path)
+
+
+#: VTK type names of the NumPy dtypes the snapshots hold
+_VTK_TYPES = {"float64": "Float64", "float32": "Float32", "int8": "Int8", "int32": "Int32", "int64": "Int64"}
+
+
+def piece_file(snapshot_file: str, rank: int) -> str:
+    """The piece of rank r of a distributed snapshot: ``snap_00012.pvtu`` -> ``snap_00012_p0003.vtu``."""
+    return snapshot_file[: -len(".pvtu")] + f"_p{rank:04d}.vtu"
+
+
+def write_pvtu(path: str | Path, pieces: list[str], pa) -> None:
+    """The parallel file of a distributed snapshot: one ``Piece`` per rank (their ``.vtu`` files,
+    paths relative to this one, written by each rank with :func:`write_vtu`); ``pa`` gives the
+    point-data arrays' types (any rank's particles)."""
+    mesh = snapshot_mesh(pa)
+    root = ET.Element("VTKFile", type="PUnstructuredGrid", version="0.1", byte_order="LittleEndian",
+                      header_type="UInt64")
+    grid = ET.SubElement(root, "PUnstructuredGrid", GhostLevel="0")
+    pdata = ET.SubElement(grid, "PPointData")
+    for name, arr in mesh.point_data.items():
+        comps = arr.shape[1] if arr.ndim == 2 else 1
+        ET.SubElement(pdata, "PDataArray", type=_VTK_TYPES[arr.dtype.name], Name=name, NumberOfComponents=str(comps))
+    pts = ET.SubElement(grid, "PPoints")
+    ET.SubElement(pts, "PDataArray", type="Float64", NumberOfComponents="3")
+    for f in pieces:
+        ET.SubElement(grid, "Piece", Source=f)
+    ET.indent(root)
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text('<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n")
+    os.replace(tmp, path)
+
+
+def read_snapshot(path: str | Path):
+    """A snapshot as one meshio Mesh: a ``.vtu``, or a ``.pvtu``'s pieces put together."""
+    import meshio
+
+    path = Path(path)
+    if path.suffix != ".pvtu":
+        return meshio.read(path)
+    pieces = [meshio.read(path.parent / p.get("Source")) for p in ET.parse(path).getroot().iter("Piece")]
+    points = np.concatenate([m.points for m in pieces])
+    data = {k: np.concatenate([m.point_data[k] for m in pieces]) for k in pieces[0].point_data}
+    cells = [("vertex", np.arange(points.shape[0], dtype=np.int64).reshape(-1, 1))]
+    return meshio.Mesh(points, cells, point_data=data)
 
 
 def moving_walls_file(snapshot_file: str) -> str:

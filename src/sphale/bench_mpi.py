@@ -1,8 +1,9 @@
 """Distributed (MPI) scaling of the RK3 step: Taylor-Green 2D, particles per rank fixed (weak)
-or total fixed (strong).
+or total fixed (strong). ``sphale bench --mpi weak|strong`` runs it for each rank count; one
+point by hand:
 
-    mpiexec -n R python benchmarks/mpi_scaling.py --per-rank 50000 [--steps 30] [--threads 1]
-    mpiexec -n R python benchmarks/mpi_scaling.py --total 100000
+    mpiexec -n R python -m sphale.bench_mpi --per-rank 50000 [--steps 30] [--threads 1]
+    mpiexec -n R python -m sphale.bench_mpi --total 100000
 
 Each invocation is one point (R ranks): it builds the initial state, takes ``--warm`` steps
 untimed, then times ``--steps`` steps between two barriers and prints one JSON line (rank 0):
@@ -23,11 +24,11 @@ import time
 import numba
 import numpy as np
 
-import sphale.api as sph
-from sphale.bench import cpu_model
-from sphale.cases import get_case_module
-from sphale.parallel.comm import world
-from sphale.solver import Solver
+from .bench import cpu_model
+from .cases import get_case_module
+from .cases.loading import load_case
+from .parallel.comm import world
+from .solver import Solver
 
 
 def main(argv=None) -> None:
@@ -45,12 +46,12 @@ def main(argv=None) -> None:
     ranks = 1 if comm is None else comm.size
     total = args.per_rank * ranks if args.per_rank else args.total
     n_side = int(round(math.sqrt(total)))
-    cfg = sph.load_case("taylor-green", {"taylor_green.n": n_side, "output.vtk": False})
+    cfg = load_case("taylor-green", {"taylor_green.n": n_side, "output.vtk": False})
     case = get_case_module(cfg.case.template)
     if comm is None:
         solver = Solver(cfg, case)
     else:
-        from sphale.parallel.solver import DistributedSolver
+        from .parallel.solver import DistributedSolver
 
         solver = DistributedSolver(cfg, case, comm)
     state = solver.initial_state()
