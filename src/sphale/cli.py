@@ -177,16 +177,32 @@ def main(argv: list[str] | None = None, *, solver_cls=None) -> int:
     ``solver_cls`` replaces ``sphale.solver.Solver`` (tests use a fake one).
     """
     args = _parser().parse_args(argv)
+    code = _main(args, solver_cls)
+    from .parallel import comm as mpi
+
+    if code and mpi._WORLD is not None and mpi._WORLD.size > 1:
+        # a distributed run: a rank that stops must stop all (the others may wait for it in a
+        # collective call); a refusal or blow-up is the same on every rank, said by rank 0
+        sys.stderr.flush()
+        mpi._WORLD.c.Abort(code)
+    return code
+
+
+def _main(args, solver_cls) -> int:
     from .config.schema import ConfigError
+    from .parallel import comm as mpi
     from .simulation import BlowUp, Interrupted
 
+    quiet_rank = mpi._WORLD is not None and mpi._WORLD.rank > 0
     try:
         return _COMMANDS[args.command](args, solver_cls)
     except ConfigError as e:
-        _error(e)
+        if not quiet_rank:
+            _error(e)
         return EXIT_CONFIG
     except BlowUp as e:
-        _error(e)
+        if not quiet_rank:
+            _error(e)
         return EXIT_BLOWUP
     except Interrupted as e:
         print(str(e), file=sys.stderr)
@@ -201,6 +217,13 @@ def main(argv: list[str] | None = None, *, solver_cls=None) -> int:
         except Exception:
             pass
         return EXIT_OK
+    except Exception:
+        if mpi._WORLD is None:
+            raise
+        import traceback  # a distributed run: say which rank failed, then stop every rank (above)
+
+        print(f"rank {mpi._WORLD.rank}: " + traceback.format_exc(), file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -336,19 +336,31 @@ class Solver:
         c = state.counters
         changed = False
         if self.bnd.inlets:
-            moved = state.t - c.get("inlet_t", 0.0)
-            c["inlet_t"] = state.t
-            rho_in = tait_rho(self.p0, self.rho0, self.c0, self.gamma, self.p0)
-            changed |= apply_inlets(pa, self.bnd.inlets, c, self.dx, self.h0, rho_in, self.p0, moved, state.t)
+            changed |= self.spawn_inlets(state)
         if self.bnd.walls:
             changed |= enforce_walls(pa, self.bnd.walls, c) > 0
         for cw in self.curved:
             changed |= cw.put_back(pa, state.t, c) > 0
+        changed = self.any_rank(changed)
         if (self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None) and (changed or rebuild_due):
-            changed |= apply_outlets(pa, self.bnd, c)
+            changed |= self.any_rank(apply_outlets(pa, self.bnd, c))
         if self.hapr is not None and (changed or rebuild_due):
             changed |= self.hapr.adapt(pa, c)  # (de-)refinement where the outlets act: before a rebuild
         return changed
+
+    def spawn_inlets(self, state: State) -> bool:
+        """The inlets' buffer particles past their section become fluid, new rows are spawned
+        (``boundaries/inlet_outlet.py``). True when the particle set changed."""
+        c = state.counters
+        moved = state.t - c.get("inlet_t", 0.0)
+        c["inlet_t"] = state.t
+        rho_in = tait_rho(self.p0, self.rho0, self.c0, self.gamma, self.p0)
+        return apply_inlets(state.particles, self.bnd.inlets, c, self.dx, self.h0, rho_in, self.p0, moved, state.t)
+
+    def any_rank(self, flag: bool) -> bool:
+        """A decision every rank of a distributed run takes alike (any rank's flag): on one
+        process, the flag itself."""
+        return flag
 
     def refresh_guards(self, pa, end_of_step=False) -> None:
         """HAPR: guards, hybrids and dormant mothers from the other level, once per new state.

@@ -241,3 +241,16 @@ def test_snapshots_one_piece_per_rank(tmp_path):
         assert (f.parent / (f.stem + "_p0000.vtu")).is_file() and (f.parent / (f.stem + "_p0001.vtu")).is_file()
     snap = run.snapshot(-1)
     assert snap["x"].shape == (2, 100) and np.array_equal(np.sort(snap["gid"]), np.arange(100))
+
+
+@needs_mpi
+def test_dam_break_rebalances_and_matches_one_rank(tmp_path):
+    """The collapsing column moves the load: the boxes are recomputed from the pair counts
+    (``rebalances``), particles migrate, and the flow stays the one-process flow."""
+    args = ["--quiet", "--set", "time.t_end=0.2", "output.vtk=false"]
+    one = _run(1, tmp_path / "b1", "dam-break", "--out", str(tmp_path / "b1"), *args)
+    two = _run(2, tmp_path / "b2", "dam-break", "--out", str(tmp_path / "b2"), *args)
+    assert two["rebalances"] >= 1 and two["rebuilds"] == one["rebuilds"]
+    per, tot, _, _ = _compare(tmp_path / "b1", tmp_path / "b2")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12 and tot["momentum"] <= 1e-12, tot

@@ -162,29 +162,18 @@ class DistributedSolver(Solver):
         self.n_global = n
 
     # ------------------------------------------------------------------ builds
-    def open_boundaries(self, state: State, rebuild_due: bool = True) -> bool:
-        """As on one process, with one decision for all ranks: inlets and the wall safety net,
-        then (if any rank changed or a build is due) the outlets."""
-        from ..boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
-        from ..physics.eos import tait_rho
+    def any_rank(self, flag: bool) -> bool:
+        return self.comm.any(flag)
 
+    def spawn_inlets(self, state: State) -> bool:
+        """Every rank spawns the same rows (replicated inlet counters, the ids one process
+        gives them); each keeps those in its box."""
         pa = state.particles
-        c = state.counters
-        changed = False
-        if self.bnd.inlets:
-            moved = state.t - c.get("inlet_t", 0.0)
-            c["inlet_t"] = state.t
-            rho_in = tait_rho(self.p0, self.rho0, self.c0, self.gamma, self.p0)
-            first_new = pa.next_gid
-            changed |= apply_inlets(pa, self.bnd.inlets, c, self.dx, self.h0, rho_in, self.p0, moved, state.t)
-            new = pa.gid[: pa.n_real] >= first_new
-            if new.any():  # every rank spawned the same rows: each keeps those in its box
-                pa.keep(~new | (self.dec.owner(pa.x[:, : pa.n_real]) == self.comm.rank))
-        if self.bnd.walls:
-            changed |= enforce_walls(pa, self.bnd.walls, c) > 0
-        changed = self.comm.any(changed)
-        if (self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None) and (changed or rebuild_due):
-            changed |= self.comm.any(apply_outlets(pa, self.bnd, c))
+        first_new = pa.next_gid
+        changed = super().spawn_inlets(state)
+        new = pa.gid[: pa.n_real] >= first_new
+        if new.any():
+            pa.keep(~new | (self.dec.owner(pa.x[:, : pa.n_real]) == self.comm.rank))
         return changed
 
     def rebuild(self, state: State) -> None:
@@ -311,6 +300,13 @@ class DistributedSolver(Solver):
             self.halo.refresh(arrays, "gradients", tag=32)
 
     # ------------------------------------------------------------------ outputs
+    def summary(self, state: State) -> dict:
+        """The one-process summary (of the gathered flow) plus ``rebalances``: how often the
+        boxes were recomputed from the pair counts."""
+        out = super().summary(state)
+        out["rebalances"] = int(self.rebalances)
+        return out
+
     def gathered(self, state: State) -> State | None:
         """The whole flow on rank 0 (particles in the order of their ids), None elsewhere: what
         the outputs (snapshots, checkpoint, summary) read. Collective."""
