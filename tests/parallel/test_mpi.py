@@ -254,3 +254,20 @@ def test_dam_break_rebalances_and_matches_one_rank(tmp_path):
     per, tot, _, _ = _compare(tmp_path / "b1", tmp_path / "b2")
     assert max(per.values()) <= 1e-9, per
     assert tot["mass"] <= 1e-12 and tot["momentum"] <= 1e-12, tot
+
+
+@needs_mpi
+@pytest.mark.parametrize("case,args", [
+    ("taylor-green-3d", ["taylor_green.n=12", "time.max_steps=40"]),
+    ("jet-plate", ["case.dim=3", "jet.shape=plane", "discretisation.dx=0.0075", "time.max_steps=40",
+                   "jet.average_from=0.0"]),  # periodic span, inlet, outlets, plate
+])
+def test_3d_distributed_matches_one_rank(tmp_path, case, args):
+    one = _run(1, tmp_path / "a", case, "--out", str(tmp_path / "a"), "--quiet", "--set", "output.vtk=false", *args)
+    two = _run(2, tmp_path / "b", case, "--out", str(tmp_path / "b"), "--quiet", "--set", "output.vtk=false", *args)
+    per, tot, _, _ = _compare(tmp_path / "a", tmp_path / "b")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12 and tot["momentum"] <= 1e-12, tot
+    for k in ("cp0", "plate_force_n", "kinetic_energy_ratio"):
+        if k in one:
+            assert abs(two[k] - one[k]) <= 1e-9 * abs(one[k]), k
