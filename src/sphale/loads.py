@@ -98,7 +98,8 @@ def wall_loads(state, solver, groups) -> np.ndarray:
             subs.append((sub, plan_blocks(sub)))
         sc = {"nl": nl, "subs": subs, "work": (sc or {}).get("work")}
         _SCRATCH[solver] = sc
-    if not any(sub.n_pairs for sub, _ in sc["subs"]):
+    distributed = getattr(solver, "comm", None) is not None  # every rank takes part in the exchanges
+    if not any(sub.n_pairs for sub, _ in sc["subs"]) and not distributed:
         return out
     if sc["work"] is None or sc["work"].shepard.size < pa.capacity:
         sc["work"] = type(solver.work).allocate(solver.dim, pa.capacity, 1)
@@ -115,9 +116,11 @@ def wall_loads(state, solver, groups) -> np.ndarray:
     solver.work = wk
     try:
         solver.sync_ghosts(pa)
+        solver.exchange_halo(pa, "state")  # a distributed run: the halo at this state
         solver.gradients(pa)
         if solver.grad_corr:
             restrict_correction(n, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
+        solver.exchange_halo(pa, "gradients")
         for k, (sub, bl) in enumerate(sc["subs"]):
             if sub.n_pairs == 0:
                 continue
@@ -144,4 +147,4 @@ def wall_loads(state, solver, groups) -> np.ndarray:
         solver.work = own
         for a, old in zip(ghost_fields, saved):
             a[..., g] = old
-    return out
+    return solver.allreduce(out) if distributed else out

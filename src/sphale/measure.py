@@ -142,12 +142,6 @@ class Measurements:
         self._solver = solver
         # a distributed run: each rank sums its own particles, the sums are reduced over the ranks
         self._reduce = solver.allreduce if getattr(solver, "comm", None) is not None else None
-        if self.wall_groups and self._reduce is not None:
-            from .config.schema import ConfigError
-
-            raise ConfigError("bad value for walls.name under mpiexec: the wall loads (forces.csv) are computed on "
-                              "one process only for now; remove the walls' names or run without mpiexec",
-                              "walls.name")
         if self.wall_groups:
             self.columns[FORCES_FILE] = ["t"] + force_columns(self.wall_groups)
         self.pending = {f: [] for f in self.columns}

@@ -271,3 +271,21 @@ def test_3d_distributed_matches_one_rank(tmp_path, case, args):
     for k in ("cp0", "plate_force_n", "kinetic_energy_ratio"):
         if k in one:
             assert abs(two[k] - one[k]) <= 1e-9 * abs(one[k]), k
+
+
+@needs_mpi
+def test_measurements_distributed(tmp_path):
+    """forces.csv (a named wall group), probes.csv, gauges.csv and history.csv of 2 ranks: the
+    one-process rows (sums over the ranks' particles), row for row."""
+    from sphale.io.tables import read_table
+
+    case = str(Path(__file__).parents[1] / "data" / "mpi_tank.toml")
+    for n in (1, 2):
+        _run(n, tmp_path / f"r{n}", case, "--out", str(tmp_path / f"r{n}"), "--quiet")
+    for f in ("forces.csv", "probes.csv", "gauges.csv", "history.csv"):
+        a, b = read_table(tmp_path / "r1" / f), read_table(tmp_path / "r2" / f)
+        assert list(a) == list(b) and len(a["t"]) == len(b["t"]) > 100, f
+        for k in a:
+            scale = max(float(np.nanmax(np.abs(a[k]))), 1e-300)
+            assert float(np.nanmax(np.abs(a[k] - b[k]))) <= 1e-9 * scale, (f, k)
+    assert "tank_fx" in read_table(tmp_path / "r2" / "forces.csv")

@@ -289,7 +289,14 @@ class DistributedSolver(Solver):
             return
         if what == "build":
             r_halo = KAPPA * self.comm.max(float(pa.real("h").max(initial=0.0))) + self.skin
+            n_local = pa.n_ghost
             self.halo.build(pa, r_halo)
+            # the wall of each halo ghost (the wall loads of named groups read it), from its owner
+            wall = np.full(pa.capacity, -1.0)
+            if "wall" in self.ghost_info:
+                wall[pa.n_real: pa.n_real + n_local] = self.ghost_info["wall"]
+                self.halo.refresh({"wall": wall}, "build", tag=13)
+                self.ghost_info["wall"] = wall[pa.n_real: pa.n_real + pa.n_ghost].astype(np.int64)
         elif what == "state":
             self.halo.refresh({f: getattr(pa, f) for f in ("x", "v", "v0", "w", "rho", "p")}, "state", tag=31)
         else:
