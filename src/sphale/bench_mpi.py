@@ -10,8 +10,8 @@ untimed, then times ``--steps`` steps between two barriers and prints one JSON l
 ranks, threads, particles, seconds per step, particle-steps/s, particle-steps/s per rank, the
 halo's size against the owned particles (mean over ranks), and the bytes one residual evaluation
 sends (both halo messages, all ranks), and the seconds per step of each message phase (halo
-build, migration, the state and gradient exchanges; the slowest rank's). Weak-scaling efficiency = particle-steps/s per rank of R
-ranks over that of one rank (same particles per rank). ``--record FILE`` appends the line.
+build, migration, the state and gradient exchanges; the slowest rank's). Weak-scaling
+efficiency = particle-steps/s per rank of R ranks over that of one rank (same particles per rank). ``--record FILE`` appends the line.
 Without mpiexec it is the one-process run (the serial solver, no mpi4py).
 """
 from __future__ import annotations

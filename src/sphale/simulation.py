@@ -522,7 +522,11 @@ class Simulation:
                     self.meas.sample(state)
 
                 now = time.monotonic()
-                if (ck_steps and state.step % ck_steps == 0) or (ck_secs and now - self._last_ck_wall >= ck_secs):
+                due_ck = bool((ck_steps and state.step % ck_steps == 0)
+                              or (ck_secs and now - self._last_ck_wall >= ck_secs))
+                if self.comm is not None and ck_secs:  # the ranks' clocks differ: one decision (a collective gather)
+                    due_ck = self.comm.any(due_ck)
+                if due_ck:
                     self._checkpoint(state)
 
                 window.append((now, state.t, state.step))

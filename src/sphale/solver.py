@@ -457,8 +457,8 @@ class Solver:
                                   self.pairs.idx, bl.start, bl.off, buf)
         update_gradients(pa.n_real, self.kid, pa.h, pa.w, self.det_min, bl.start, bl.off, bl.first, buf,
                           wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.shepard_nb, wk.det_m)
-        update_ghost_gradients(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.kind, pa.rho, self.ghost_gravity, self.rho0,
-                                self.c0, self.gamma, wk.grad_rho, wk.grad_v)
+        update_ghost_gradients(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.kind, pa.rho, self.ghost_gravity,
+                                self.rho0, self.c0, self.gamma, wk.grad_rho, wk.grad_v)
         if self.curved:  # curved-wall ghosts: the curvilinear mirror of the velocity gradient
             for j, g0, g1, a0, b0 in self.ghost_info.get("curved", ()):
                 if g1 > g0:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -34,8 +35,16 @@ def _run(ranks, out, *args, command="run", timeout=600):
     if ranks > 1:
         cmd = [MPIEXEC, "-n", str(ranks)] + cmd
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
-    assert r.returncode == 0, r.stderr[-3000:]
+    # its own process group: a hang is killed whole (ranks spin in MPICH's wait), not left behind
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                         start_new_session=True)
+    try:
+        _, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.communicate()
+        raise AssertionError(f"hung: no exit within {timeout} s: {' '.join(cmd)}") from None
+    assert p.returncode == 0, err[-3000:]
     return json.loads((Path(out) / "summary.json").read_text())
 
 
@@ -276,12 +285,15 @@ def test_3d_distributed_matches_one_rank(tmp_path, case, args):
 @needs_mpi
 def test_measurements_distributed(tmp_path):
     """forces.csv (a named wall group), probes.csv, gauges.csv and history.csv of 2 ranks: the
-    one-process rows (sums over the ranks' particles), row for row."""
+    one-process rows (sums over the ranks' particles), row for row; with checkpoints every 0.05 s
+    of wall time, which the ranks' clocks alone would decide at different steps (a hang: the
+    checkpoint gathers the flow)."""
     from sphale.io.tables import read_table
 
     case = str(Path(__file__).parents[1] / "data" / "mpi_tank.toml")
     for n in (1, 2):
-        _run(n, tmp_path / f"r{n}", case, "--out", str(tmp_path / f"r{n}"), "--quiet")
+        _run(n, tmp_path / f"r{n}", case, "--out", str(tmp_path / f"r{n}"), "--quiet", "--set",
+             "output.checkpoint_every_seconds=0.05", timeout=120)
     for f in ("forces.csv", "probes.csv", "gauges.csv", "history.csv"):
         a, b = read_table(tmp_path / "r1" / f), read_table(tmp_path / "r2" / f)
         assert list(a) == list(b) and len(a["t"]) == len(b["t"]) > 100, f

@@ -11,9 +11,9 @@ boundary) arrive as made by their owner, which alone knows their source.
 Why one support radius plus the skin is enough: a neighbour j of a particle i owned here is
 within r_list = kappa h + skin of it at the last build (the Verlet list), and i was inside
 the bounding box of this rank's particles then (what a rank sends another: its entries within
-r_list of the other's bounding box, exchanged at each build). What halos need beyond their positions and states, their gradients
-(MUSCL's second pass reads grad_j), comes from their owner, which has every neighbour of j:
-two messages per residual evaluation,
+r_list of the other's bounding box, exchanged at each build). What halos need beyond their
+positions and states, their gradients (MUSCL's second pass reads grad_j), comes from their
+owner, which has every neighbour of j: two messages per residual evaluation,
 
 1. ``state``: x, v, v0, w, rho, p, after the stage's primitives and ghosts (before the
    gradient pass);
