@@ -441,8 +441,8 @@ class Solver:
         """Ghost fields from their sources (after any change of the real particles' fields)."""
         update_ghosts(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.gb, pa.kind, pa.x, pa.v, pa.v0, pa.w, pa.rho,
                        pa.p, pa.h, self.ghost_gravity, self.rho0, self.c0, self.gamma, self.p0)
-        if self.moving_walls:
-            add_ghost_velocity(pa.n_real, pa.n_real + pa.n_ghost, self.ghost_gu, pa.v, pa.v0)
+        if self.moving_walls:  # (this rank's ghosts: a halo's arrive with theirs)
+            add_ghost_velocity(pa.n_real, pa.n_real + pa.n_ghost - pa.n_halo, self.ghost_gu, pa.v, pa.v0)
         if self.curved:
             for j, g0, g1, a0, b0 in self.ghost_info.get("curved", ()):
                 if g1 > g0:
@@ -499,7 +499,7 @@ class Solver:
         if self.motion_corr or self.wall_guard or self.curved_guard:  # the ghosts' v0 from their sources' new v0
             update_ghost_v0(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.v0)
             if self.moving_walls:
-                add_ghost_transport_velocity(pa.n_real, pa.n_real + pa.n_ghost, self.ghost_gu, pa.v0)
+                add_ghost_transport_velocity(pa.n_real, pa.n_real + pa.n_ghost - pa.n_halo, self.ghost_gu, pa.v0)
         if self.grad_corr:
             restrict_correction(pa.n_real, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
         self.exchange_halo(pa, "gradients")

@@ -301,3 +301,20 @@ def test_measurements_distributed(tmp_path):
             scale = max(float(np.nanmax(np.abs(a[k]))), 1e-300)
             assert float(np.nanmax(np.abs(a[k] - b[k]))) <= 1e-9 * scale, (f, k)
     assert "tank_fx" in read_table(tmp_path / "r2" / "forces.csv")
+
+
+@needs_mpi
+@pytest.mark.parametrize("case,metrics", [
+    ("jet-vane", ("force_along", "force_across", "torque")),  # a fixed circular-arc wall
+    ("pelton-2d", ("mean_torque", "power", "efficiency")),  # a runner of buckets turning (moving curved walls)
+])
+def test_curved_walls_distributed(tmp_path, case, metrics):
+    args = ["--quiet", "--set", "time.max_steps=300", "jet.average_from=0.001", "output.vtk=false"]
+    one = _run(1, tmp_path / "a", case, "--out", str(tmp_path / "a"), *args)
+    two = _run(2, tmp_path / "b", case, "--out", str(tmp_path / "b"), *args)
+    per, tot, _, _ = _compare(tmp_path / "a", tmp_path / "b")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12, tot
+    for k in metrics:  # the wall loads: sums over the ranks' fluid-wall pairs
+        assert abs(two[k] - one[k]) <= 1e-9 * abs(one[k]), k
+    assert abs(two["mass_balance"]) <= 1e-12

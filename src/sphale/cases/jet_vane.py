@@ -216,7 +216,7 @@ def on_step(state, solver):
         return
     cs = state.case_state
     if cs["window"][4] == 0.0:
-        cs["window"][:] = (*window_start(state), 1.0)
+        cs["window"][:] = (*window_start(state, solver.allreduce), 1.0)
     if state.step % LOAD_EVERY == 0:
         groups = [g for g in wall_groups(solver.bnd) if g[0] == "vane"]
         fx, fy, tz = wall_loads(state, solver, groups)[0]

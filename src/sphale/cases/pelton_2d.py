@@ -388,9 +388,10 @@ def init_case_state(state, solver):
 
 
 
-def _bypass_flux(state, cfg):
+def _bypass_flux(state, cfg, allreduce=None):
     """Mass flux per m of span of the fluid beyond the runner along the jet's line still moving at over
-    0.8 U along the jet: a strip 2 B long past the swept circle, |y + R| < B."""
+    0.8 U along the jet: a strip 2 B long past the swept circle, |y + R| < B (``allreduce``: the
+    sum over the ranks of a distributed run)."""
     pa = state.particles
     n = pa.n_real
     b, u, big_r = cfg.jet.width, cfg.jet.speed, float(cfg.runner.pitch_radius)
@@ -398,7 +399,10 @@ def _bypass_flux(state, cfg):
     x, v = pa.x[:, :n], pa.v[:, :n]
     sel = ((pa.kind[:n] == FLUID) & (x[0] > x_b) & (x[0] < x_b + 2.0 * b) & (np.abs(x[1] + big_r) < b)
            & (v[0] > 0.8 * u))
-    return float((pa.m[:n][sel] * v[0, sel]).sum() / (2.0 * b))
+    flux = float((pa.m[:n][sel] * v[0, sel]).sum())
+    if allreduce is not None:
+        flux = allreduce(flux)
+    return flux / (2.0 * b)
 
 
 def _back_share(state, solver):
@@ -407,15 +411,15 @@ def _back_share(state, solver):
     pa = state.particles
     n = pa.n_real
     fluid = pa.kind[:n] == FLUID
-    if not fluid.any():
-        return 0.0
     x = np.ascontiguousarray(pa.x[:, :n][:, fluid])
-    reach = KAPPA * float(pa.h[:n].max())
+    reach = KAPPA * solver.allreduce(float(pa.h[:n].max(initial=0.0)), "max")
     behind = np.zeros(x.shape[1], dtype=bool)
     for cw in solver.bnd.curved:
-        r = cw.nearest(x, float(state.t))
-        behind |= (r[4] < 0.0) & (r[4] > -reach) & (r[5] != OPEN_END)
-    return float(behind.mean())
+        if x.shape[1]:
+            r = cw.nearest(x, float(state.t))
+            behind |= (r[4] < 0.0) & (r[4] > -reach) & (r[5] != OPEN_END)
+    count, total = solver.allreduce(np.array([float(behind.sum()), float(behind.size)]))
+    return float(count / total) if total > 0 else 0.0
 
 
 def on_step(state, solver):
@@ -425,13 +429,13 @@ def on_step(state, solver):
     cs = state.case_state
     ld = cs["load"]
     if cs["window"][4] == 0.0:
-        cs["window"][:] = (*window_start(state), 1.0)
+        cs["window"][:] = (*window_start(state, solver.allreduce), 1.0)
         ld[4] = state.t
     if state.step % LOAD_EVERY == 0:
         groups = [g for g in wall_groups(solver.bnd) if g[0] == "runner"]
         tz = float(wall_loads(state, solver, groups)[0][2])
         dt = state.t - ld[4] if ld[0] > 0 else 0.0
-        ld += (1.0, tz * dt, tz * tz * dt, dt, 0.0, _bypass_flux(state, cfg) * dt)
+        ld += (1.0, tz * dt, tz * tz * dt, dt, 0.0, _bypass_flux(state, cfg, solver.allreduce) * dt)
         ld[4] = state.t
     if state.step % (BACK_EVERY * LOAD_EVERY) == 0:
         cs["back"] += (1.0, _back_share(state, solver))

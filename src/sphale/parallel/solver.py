@@ -74,9 +74,6 @@ class DistributedSolver(Solver):
             # not converge is not finished by Newton-Krylov here (summary: dts_solver "pseudo_time")
             self.dual.fallback = False
             self.dual.halve_unconverged = False
-        if self.curved:
-            raise ConfigError(f"bad value for walls under mpiexec -n {n}: curved walls (arc, polyline) run on "
-                              "one process only for now", "walls")
         if self.ghost_gv is not None or any(getattr(wl, "no_slip", False) for wl in self.bnd.walls):
             raise ConfigError(f"bad value for walls under mpiexec -n {n}: no-slip walls run on one process "
                               "only for now", "walls")
