@@ -276,7 +276,7 @@ class Solver:
         row_cap = row_cap_hint(self.nl) if self.hapr is None else None  # the next list's rows: about as long
         self.nl = self.pairs = None  # the old list goes first (peak memory: ~140 B per particle in 2D)
         if self.hapr is None:
-            r_g = KAPPA * float(pa.real("h").max()) + self.skin
+            r_g = KAPPA * float(pa.real("h").max(initial=0.0)) + self.skin
         else:
             # each level its band: support radius plus skin of the level
             n = pa.n_real
@@ -549,7 +549,7 @@ class Solver:
             if self.nu > 0.0:
                 dt = min(dt, VISCOUS_DT_FACTOR * float((pa.h[:n] ** 2 * scale).min()) / self.nu)
             return dt
-        h_min = float(pa.real("h").min())
+        h_min = float(pa.real("h").min(initial=np.inf))
         dt = self.cfl * h_min / self.c0
         if self.nu > 0.0:
             dt = min(dt, viscous_dt(h_min, self.nu))

@@ -318,3 +318,17 @@ def test_curved_walls_distributed(tmp_path, case, metrics):
     for k in metrics:  # the wall loads: sums over the ranks' fluid-wall pairs
         assert abs(two[k] - one[k]) <= 1e-9 * abs(one[k]), k
     assert abs(two["mass_balance"]) <= 1e-12
+
+
+@needs_mpi
+def test_a_rank_emptied_during_the_run_steps_on():
+    """A rank whose particles all left (an outflow, a moving jet) takes its steps with none and
+    gets particles back at a later build (then a rebalance: the load is uneven)."""
+    script = Path(__file__).parent / "empty_rank.py"
+    r = subprocess.run([MPIEXEC, "-n", "2", sys.executable, str(script)], capture_output=True, text=True,
+                       timeout=300, env=dict(os.environ, NUMBA_NUM_THREADS="1"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = {d["rank"]: d for d in json.loads(r.stdout.strip().splitlines()[-1])}
+    assert rows[1]["emptied"] == 0 and rows[0]["emptied"] == 400
+    assert rows[0]["now"] > 0 and rows[1]["now"] > 0 and rows[0]["total"] == 400
+    assert abs(rows[0]["mass_ratio"] - 1.0) <= 1e-12
