@@ -332,3 +332,18 @@ def test_a_rank_emptied_during_the_run_steps_on():
     assert rows[1]["emptied"] == 0 and rows[0]["emptied"] == 400
     assert rows[0]["now"] > 0 and rows[1]["now"] > 0 and rows[0]["total"] == 400
     assert abs(rows[0]["mass_ratio"] - 1.0) <= 1e-12
+
+
+@needs_mpi
+def test_no_slip_walls_distributed(tmp_path):
+    """Plane Poiseuille flow (viscosity, no-slip walls, a periodic channel): a halo wall ghost
+    takes its viscous velocity through the map B_g A_g^T its owner sends (its source is on the
+    other rank)."""
+    case = str(Path(__file__).parents[2] / "examples" / "poiseuille.toml")
+    args = ["--quiet", "--set", "discretisation.dx=1e-4", "output.vtk=false"]
+    one = _run(1, tmp_path / "a", case, "--out", str(tmp_path / "a"), *args)
+    two = _run(2, tmp_path / "b", case, "--out", str(tmp_path / "b"), *args)
+    per, tot, _, _ = _compare(tmp_path / "a", tmp_path / "b")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12, tot
+    assert abs(two["max_speed"] - one["max_speed"]) <= 1e-9 * one["max_speed"]

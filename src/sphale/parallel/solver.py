@@ -74,9 +74,6 @@ class DistributedSolver(Solver):
             # not converge is not finished by Newton-Krylov here (summary: dts_solver "pseudo_time")
             self.dual.fallback = False
             self.dual.halve_unconverged = False
-        if self.ghost_gv is not None or any(getattr(wl, "no_slip", False) for wl in self.bnd.walls):
-            raise ConfigError(f"bad value for walls under mpiexec -n {n}: no-slip walls run on one process "
-                              "only for now", "walls")
 
     # ------------------------------------------------------------------ reductions
     def stable_dt(self, state: State) -> float:
@@ -294,6 +291,8 @@ class DistributedSolver(Solver):
                 wall[pa.n_real: pa.n_real + n_local] = self.ghost_info["wall"]
                 self.halo.refresh({"wall": wall}, "build", tag=13)
                 self.ghost_info["wall"] = wall[pa.n_real: pa.n_real + pa.n_ghost].astype(np.int64)
+            if self.ghost_gv is not None:
+                self._halo_viscous_maps(pa, n_local)
         elif what == "state":
             self.halo.refresh({f: getattr(pa, f) for f in ("x", "v", "v0", "w", "rho", "p")}, "state", tag=31)
         else:
@@ -302,6 +301,21 @@ class DistributedSolver(Solver):
             if self.grad_corr:
                 arrays.update(b=wk.b, shepard_nb=wk.shepard_nb)
             self.halo.refresh(arrays, "gradients", tag=32)
+
+    def _halo_viscous_maps(self, pa, n_local) -> None:
+        """No-slip walls: the viscous pass reads a ghost's velocity as B_g v_src (``ghost_gv``,
+        ``src``). A halo entry has its source on another rank but its own velocity v_g = A_g v_src
+        (A orthogonal): its map is B_g A_g^T applied to itself (the identity for a real), sent by
+        its owner at each build."""
+        dim, n = pa.dim, pa.n_real
+        maps = np.zeros((dim, dim, pa.capacity))
+        maps[:, :, :n] = np.eye(dim)[:, :, None]
+        g = slice(n, n + n_local)
+        maps[:, :, g] = np.einsum("abn,cbn->acn", self.ghost_gv, pa.ga[:, :, g])
+        self.halo.refresh({"gv": maps}, "build", tag=14)
+        hal = slice(n + n_local, n + pa.n_ghost)
+        self.ghost_gv = np.ascontiguousarray(np.concatenate([self.ghost_gv, maps[:, :, hal]], axis=2))
+        pa.src[hal] = np.arange(hal.start, hal.stop)
 
     # ------------------------------------------------------------------ outputs
     def summary(self, state: State) -> dict:
