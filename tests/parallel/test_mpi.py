@@ -204,6 +204,7 @@ def test_launcher_without_mpi4py_is_a_clear_error(monkeypatch):
         comm.world()
     monkeypatch.delenv("PMI_SIZE")
     monkeypatch.delenv("OMPI_COMM_WORLD_SIZE", raising=False)
+    monkeypatch.delenv("PMIX_RANK", raising=False)
     assert comm.world() is None  # no launcher: the serial path, mpi4py never imported
 
 

@@ -110,11 +110,14 @@ def world() -> Comm | None:
     if _WORLD is not None:
         return _WORLD
     n = launched_size()
-    if n <= 1:
+    pmix = "PMIX_RANK" in os.environ  # a PMIx launcher (srun --mpi=pmix, prterun): the size from MPI itself
+    if n <= 1 and not pmix:
         return None
     try:
         from mpi4py import MPI
     except ImportError:
+        if n <= 1:
+            return None
         raise ConfigError(f"sphale was started by an MPI launcher with {n} ranks, but mpi4py is not installed "
                           "here: install the extra with  pip install -e '.[mpi]'  (mpi4py and MPICH), or run "
                           "without mpiexec", "mpiexec") from None
