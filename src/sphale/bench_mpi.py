@@ -9,8 +9,10 @@ Each invocation is one point (R ranks): it builds the initial state, takes ``--w
 untimed, then times ``--steps`` steps between two barriers and prints one JSON line (rank 0):
 ranks, threads, particles, seconds per step, particle-steps/s, particle-steps/s per rank, the
 halo's size against the owned particles (mean over ranks), and the bytes one residual evaluation
-sends (both halo messages, all ranks), and the seconds per step of each message phase (halo
-build, migration, the state and gradient exchanges; the slowest rank's). Weak-scaling
+sends (both halo messages, all ranks), the seconds per step of each message phase (halo
+build, migration, the state and gradient exchanges) and of each pass of the step (gradients,
+fluxes, ghosts, halo exchange, stage combinations, primitives, builds, rebuild test, time step;
+the slowest rank's). Weak-scaling
 efficiency = particle-steps/s per rank of R ranks over that of one rank (same particles per rank). ``--record FILE`` appends the line.
 Without mpiexec it is the one-process run (the serial solver, no mpi4py).
 """
@@ -29,6 +31,36 @@ from .cases import get_case_module
 from .cases.loading import load_case
 from .parallel.comm import world
 from .solver import Solver
+
+
+#: the solver's passes timed per step (``pass_seconds_per_step``; "fluxes" is the rest of a
+#: residual evaluation: the flux pass and its per-particle updates; "rebuild" includes the halo
+#: build, "halo_build", which is also given alone; "halo_state" and "halo_gradients": the two
+#: per-evaluation exchanges, waiting for the other ranks included)
+PASSES = ("rates", "gradients", "sync_ghosts", "exchange_halo", "_combine", "update_primitives", "rebuild",
+          "needs_rebuild", "stable_dt")
+
+
+def _time_passes(solver) -> dict:
+    """Wrap the solver's passes with wall-clock accumulators (seconds, by pass name)."""
+    acc = dict.fromkeys([p for p in PASSES if p != "exchange_halo"], 0.0)
+    acc.update({"halo_build": 0.0, "halo_state": 0.0, "halo_gradients": 0.0})
+
+    def wrap(name):
+        fn = getattr(solver, name)
+
+        def timed(*a, **k):
+            key = f"halo_{a[1]}" if name == "exchange_halo" else name  # (pa, what)
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                acc[key] += time.perf_counter() - t0
+        setattr(solver, name, timed)
+
+    for name in PASSES:
+        wrap(name)
+    return acc
 
 
 def main(argv=None) -> None:
@@ -57,6 +89,7 @@ def main(argv=None) -> None:
     state = solver.initial_state()
     for _ in range(args.warm):
         solver.step(state, solver.stable_dt(state))
+    passes = _time_passes(solver)
     if comm is not None:
         solver.halo.seconds = dict.fromkeys(solver.halo.seconds, 0.0)
         comm.barrier()
@@ -71,6 +104,15 @@ def main(argv=None) -> None:
     halo = pa.n_halo / max(pa.n_real, 1)
     sent = 0.0
     phases = {}
+    names = sorted(passes)
+    per_pass = np.array([passes[k] for k in names]) / args.steps
+    if comm is not None:
+        per_pass = comm.max_array(per_pass)
+    # the flux pass and the rest of a residual evaluation: its time less the passes inside it
+    per_pass = dict(zip(names, per_pass.tolist()))
+    per_pass["rates"] -= (per_pass["gradients"] + per_pass["sync_ghosts"] + per_pass["halo_state"]
+                          + per_pass["halo_gradients"])
+    per_pass["fluxes"] = per_pass.pop("rates")
     if comm is not None:
         names = sorted(solver.halo.seconds)
         worst = comm.max_array(np.array([solver.halo.seconds[k] for k in names]))
@@ -85,7 +127,7 @@ def main(argv=None) -> None:
            "particle_steps_per_s": n_all * args.steps / wall,
            "particle_steps_per_s_per_rank": n_all * args.steps / wall / ranks,
            "halo_over_owned": halo, "halo_bytes_per_evaluation": sent,
-           "message_seconds_per_step": phases, "cpu": cpu_model()}
+           "message_seconds_per_step": phases, "pass_seconds_per_step": per_pass, "cpu": cpu_model()}
     if comm is None or comm.rank == 0:
         line = json.dumps(rec)
         print(line)

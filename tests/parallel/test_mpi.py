@@ -234,6 +234,8 @@ def test_bench_mpi_weak_smoke(tmp_path):
     assert [x["ranks"] for x in recs] == [1, 2] and recs[0]["efficiency"] == 1.0
     assert recs[1]["halo_over_owned"] > 0 and recs[1]["halo_bytes_per_evaluation"] > 0
     assert set(recs[1]["message_seconds_per_step"]) >= {"state", "gradients", "build"}
+    assert set(recs[1]["pass_seconds_per_step"]) >= {"fluxes", "gradients", "halo_state", "halo_gradients", "rebuild"}
+    assert all(v >= 0.0 for v in recs[1]["pass_seconds_per_step"].values())
     assert "| 2 |" in r.stdout
 
 
