@@ -118,9 +118,8 @@ def main(argv=None) -> None:
         worst = comm.max_array(np.array([solver.halo.seconds[k] for k in names]))
         phases = {k: float(v) / args.steps for k, v in zip(names, worst)}
         halo = float(comm.sum_array(np.array([halo]))[0]) / ranks
-        # both messages of one evaluation: (x, v, v0: 3 dim; w, rho, p) + (grad rho, grad v, v0)
-        per = 3 * pa.dim + 3 + pa.dim + pa.dim * pa.dim + pa.dim
-        sent = float(comm.sum_array(np.array([8.0 * per * sum(i.size for i in solver.halo.send.values())]))[0])
+        # both messages of one evaluation, as the last exchanges sent them, all ranks
+        sent = float(comm.sum_array(np.array([float(sum(solver.halo.bytes.values()))]))[0])
     rec = {"benchmark": "mpi_scaling", "mode": "weak" if args.per_rank else "strong", "ranks": ranks,
            "threads": args.threads, "particles": int(n_all), "particles_per_rank": n_all / ranks,
            "steps": args.steps, "seconds_per_step": wall / args.steps,

@@ -607,7 +607,7 @@ class Simulation:
         msg = solver.diagnose(state)
         if msg is None:
             msg = _nan_message(state)
-        if self.comm is not None:  # every rank learns of a blow-up anywhere (the report is collective)
+        if self.comm is not None and self.comm.any(msg is not None):  # a blow-up anywhere: every rank learns it
             msgs = self.comm.allgather(msg)
             bad = [(r, m) for r, m in enumerate(msgs) if m is not None]
             msg = None if not bad else bad[0][1] + (f" (on rank {bad[0][0]})" if bad[0][0] else "")

@@ -69,9 +69,6 @@ class Comm:
     def allgather(self, obj) -> list:
         return self.c.allgather(obj)
 
-    def bcast(self, obj, root: int = 0):
-        return self.c.bcast(obj, root=root)
-
     def gather(self, obj, root: int = 0):
         return self.c.gather(obj, root=root)
 

@@ -36,10 +36,6 @@ class Decomposition:
     lo: np.ndarray
     hi: np.ndarray
 
-    @property
-    def size(self) -> int:
-        return self.lo.shape[0]
-
     def owner(self, x: np.ndarray) -> np.ndarray:
         """The rank whose box holds each position of ``x`` (dim, n)."""
         n = x.shape[1]

@@ -31,20 +31,30 @@ import time
 
 import numpy as np
 
-#: float fields of a halo record at a build (components read from the arrays' leading axes)
-BUILD_FLOATS = ("x", "x_ref", "v", "v0", "w", "m", "mv", "rho", "p", "h")
-BUILD_INTS = ("kind", "level", "gid")
-STATE_FIELDS = ("x", "v", "v0", "w", "rho", "p")
+#: the fields of a halo record at a build (integer fields travel as float64: exact below 2^53)
+BUILD_FIELDS = ("x", "x_ref", "v", "v0", "w", "m", "mv", "rho", "p", "h", "kind", "level", "gid")
 
 
-def _rows(arr, idx):
-    """The values of ``arr`` (..., cap) at columns ``idx`` as a (components, n) float array."""
-    return arr[..., idx].reshape(_ncomp(arr), idx.size)
-
-
-def _ncomp(arr) -> int:
+def ncomp(arr) -> int:
     """Components per particle of a (..., cap) field."""
     return int(np.prod(arr.shape[:-1], dtype=np.int64))
+
+
+def pack(arrays: dict, idx) -> np.ndarray:
+    """The columns ``idx`` of every array (name -> (..., cap) array) as one float64 message:
+    the arrays one after the other, each (components, n) row-major."""
+    return np.concatenate([arr[..., idx].reshape(ncomp(arr), idx.size).astype(np.float64).ravel()
+                           for arr in arrays.values()])
+
+
+def unpack(arrays: dict, flat, a: int, c: int) -> None:
+    """Write a message of :func:`pack` (c particles) into the columns [a, a + c) of the arrays
+    (cast to each array's type)."""
+    off = 0
+    for arr in arrays.values():
+        k = ncomp(arr) * c
+        arr[..., a: a + c] = flat[off: off + k].reshape(arr.shape[:-1] + (c,))
+        off += k
 
 
 class Halo:
@@ -54,9 +64,9 @@ class Halo:
         self.comm = comm
         self.send: dict[int, np.ndarray] = {}
         self.recv: dict[int, tuple[int, int]] = {}  # rank -> (first slot, count)
-        self.bytes_per_stage = 0
         self.n_halo = 0
         self.seconds = {"build": 0.0, "state": 0.0, "gradients": 0.0}  # wall time in each message phase
+        self.bytes = {"state": 0, "gradients": 0}  # bytes this rank sent in the last exchange of each phase
 
     def build(self, pa, r_halo: float) -> None:
         """New halo after the owned particles' ghosts are made (``pa.n_halo`` must be 0):
@@ -91,43 +101,27 @@ class Halo:
         for r in order:
             self.recv[r] = (first, int(got[r]))
             first += int(got[r])
-        floats = {q: np.concatenate([_rows(getattr(pa, f), idx).ravel() for f in BUILD_FLOATS])
-                  for q, idx in self.send.items()}
-        ints = {q: np.concatenate([getattr(pa, f)[idx].astype(np.int64) for f in BUILD_INTS])
-                for q, idx in self.send.items()}
-        nf = sum(_ncomp(getattr(pa, f)) for f in BUILD_FLOATS)
-        rf = comm.exchange(floats, {r: c * nf for r, (_, c) in self.recv.items()}, tag=11)
-        ri = comm.exchange(ints, {r: c * len(BUILD_INTS) for r, (_, c) in self.recv.items()}, np.int64, tag=12)
+        arrays = {f: getattr(pa, f) for f in BUILD_FIELDS}  # after ensure_capacity: the arrays that stay
+        per = sum(ncomp(arr) for arr in arrays.values())
+        got = comm.exchange({q: pack(arrays, idx) for q, idx in self.send.items()},
+                            {r: c * per for r, (_, c) in self.recv.items()}, tag=11)
         for r, (a, c) in self.recv.items():
-            self._scatter(pa, BUILD_FLOATS, rf[r], a, c)
-            vals = ri[r].reshape(len(BUILD_INTS), c)
-            for k, f in enumerate(BUILD_INTS):
-                getattr(pa, f)[a: a + c] = vals[k]
+            unpack(arrays, got[r], a, c)
         pa.src[n_own: n_own + n_recv] = -1  # no source here: filled by messages
         pa.n_ghost += n_recv
         pa.n_halo = n_recv
         self.n_halo = n_recv
         self.seconds["build"] += time.perf_counter() - t0
 
-    @staticmethod
-    def _scatter(pa_or_arrays, names, flat, a, c):
-        off = 0
-        for f in names:
-            arr = getattr(pa_or_arrays, f) if not isinstance(pa_or_arrays, dict) else pa_or_arrays[f]
-            ncomp = _ncomp(arr)
-            block = flat[off: off + ncomp * c].reshape(arr.shape[:-1] + (c,))
-            arr[..., a: a + c] = block
-            off += ncomp * c
-
     def refresh(self, arrays: dict, phase: str, tag: int) -> None:
         """Send the named arrays (name -> (..., cap) array) at the send lists, receive into the
-        halo slots: the per-stage exchanges (``phase``: "state" or "gradients")."""
+        halo slots: the per-stage exchanges (``phase``: "state" or "gradients") and a build's
+        extras ("build")."""
         t0 = time.perf_counter()
-        names = tuple(arrays)
-        sends = {q: np.concatenate([_rows(arrays[f], idx).ravel() for f in names]) for q, idx in self.send.items()}
-        per = sum(_ncomp(arrays[f]) for f in names)
+        sends = {q: pack(arrays, idx) for q, idx in self.send.items()}
+        per = sum(ncomp(arr) for arr in arrays.values())
         got = self.comm.exchange(sends, {r: c * per for r, (_, c) in self.recv.items()}, tag=tag)
         for r, (a, c) in self.recv.items():
-            self._scatter(arrays, names, got[r], a, c)
-        self.bytes_per_stage = 8 * per * sum(idx.size for idx in self.send.values())
+            unpack(arrays, got[r], a, c)
+        self.bytes[phase] = 8 * sum(m.size for m in sends.values())
         self.seconds[phase] += time.perf_counter() - t0

@@ -31,8 +31,9 @@ from ..kernels import KAPPA
 from ..neighbours import cell_order
 from ..particles.arrays import FIELDS, ParticleArrays
 from ..solver import Solver, State
+from ..time.dual import history_index
 from .decomposition import rcb
-from .halo import Halo
+from .halo import Halo, ncomp, pack, unpack
 
 #: counters that sum a quantity over the particles (each rank adds its own): reduced each step
 ADDITIVE = ("mass_in", "mass_out", "n_removed", "wall_crossings")
@@ -122,7 +123,6 @@ class DistributedSolver(Solver):
         for k, name in enumerate(ADDITIVE):
             if tot[m + k] > 0.0:
                 c[name] = float(before[k] + tot[k])
-        self._counted = (np.array([c.get(k, 0.0) for k in ADDITIVE]), np.array([float(k in c) for k in ADDITIVE]))
         super()._end_step(state, dt)
 
     # ------------------------------------------------------------------ start
@@ -212,11 +212,7 @@ class DistributedSolver(Solver):
         if "_dts_prev_gid" not in cs:
             return None
         n = pa.n_real
-        prev_gid = cs["_dts_prev_gid"]
-        order = np.argsort(prev_gid, kind="stable")
-        pos = np.searchsorted(prev_gid[order], pa.gid[:n]).clip(0, max(prev_gid.size - 1, 0))
-        src = order[pos]
-        found = prev_gid[src] == pa.gid[:n] if prev_gid.size else np.zeros(n, bool)
+        src, found = history_index(cs["_dts_prev_gid"], pa.gid[:n])
         cols = {"_dts_prev_gid": np.where(found, pa.gid[:n], -1)}
         for name in ("x", "w", "m", "mv"):
             cols["_dts_prev_" + name] = cs["_dts_prev_" + name][:, src]
@@ -233,50 +229,27 @@ class DistributedSolver(Solver):
         got = comm.alltoall_counts(counts)
         if not (counts.any() or got.any()):
             return
-        extra = {}
-        if hist is not None:  # the history as extra columns of the records
-            extra = {k: np.atleast_2d(v).astype(float) for k, v in hist.items()}
-        sends_f, sends_i = {}, {}
-        for q in np.flatnonzero(counts):
-            idx = np.flatnonzero(owner == q)
-            sends_f[int(q)] = np.concatenate([getattr(pa, f)[..., idx].ravel() for f in _MIGRATE
-                                              if getattr(pa, f).dtype == np.float64])
-            sends_i[int(q)] = np.concatenate([getattr(pa, f)[..., idx].astype(np.int64).ravel() for f in _MIGRATE
-                                              if getattr(pa, f).dtype != np.float64])
-            if extra:
-                sends_f[int(q)] = np.concatenate([sends_f[int(q)]] + [v[:, idx].ravel() for v in extra.values()])
-        floats = [f for f in _MIGRATE if getattr(pa, f).dtype == np.float64]
-        ints = [f for f in _MIGRATE if getattr(pa, f).dtype != np.float64]
-        nf = sum(int(np.prod(getattr(pa, f).shape[:-1], dtype=np.int64)) for f in floats)
-        nf += sum(v.shape[0] for v in extra.values())
-        ni = sum(int(np.prod(getattr(pa, f).shape[:-1], dtype=np.int64)) for f in ints)
+        # the history travels as extra columns of the records (gids exact in float64)
+        extra = {} if hist is None else {k: np.atleast_2d(v).astype(float) for k, v in hist.items()}
+        arrays = {f: getattr(pa, f) for f in _MIGRATE}
+        sends = {int(q): pack({**arrays, **extra}, np.flatnonzero(owner == q)) for q in np.flatnonzero(counts)}
+        per = sum(ncomp(arr) for arr in arrays.values()) + sum(v.shape[0] for v in extra.values())
         recv = {int(r): int(c) for r, c in enumerate(got) if c}
-        rf = comm.exchange(sends_f, {r: c * nf for r, c in recv.items()}, tag=21)
-        ri = comm.exchange(sends_i, {r: c * ni for r, c in recv.items()}, np.int64, tag=22)
+        msgs = comm.exchange(sends, {r: c * per for r, c in recv.items()}, tag=21)
         pa.keep(~leave)
-        kept = {k: v[:, ~leave] for k, v in extra.items()}
-        got_extra = {k: [v] for k, v in kept.items()}
+        n_kept = pa.n_real
+        pa.ensure_capacity(n_kept + int(got.sum()))
+        arrays = {f: getattr(pa, f) for f in _MIGRATE}  # (ensure_capacity may have replaced them)
+        extra = {k: np.concatenate([v[:, ~leave], np.zeros((v.shape[0], int(got.sum())))], axis=1)
+                 for k, v in extra.items()}
+        a = n_kept
         for r, c in recv.items():
-            a = pa.n_real
-            pa.ensure_capacity(a + c)
-            self.halo._scatter(pa, floats, rf[r], a, c)
-            off = sum(int(np.prod(getattr(pa, f).shape[:-1], dtype=np.int64)) for f in floats) * c
-            for k, v in extra.items():
-                got_extra[k].append(rf[r][off: off + v.shape[0] * c].reshape(v.shape[0], c))
-                off += v.shape[0] * c
-            off = 0
-            for f in ints:
-                arr = getattr(pa, f)
-                k = int(np.prod(arr.shape[:-1], dtype=np.int64))
-                arr[..., a: a + c] = ri[r][off: off + k * c].reshape(arr.shape[:-1] + (c,)).astype(arr.dtype)
-                off += k * c
-            pa.n_real += c
+            unpack({**arrays, **extra}, msgs[r], a, c)
+            a += c
+        pa.n_real = a
         pa.n_ghost = pa.n_halo = 0
-        if extra:  # the history now indexed like this rank's particles
-            cs = state.case_state
-            for k, parts in got_extra.items():
-                v = np.concatenate(parts, axis=1)
-                cs[k] = v[0].astype(np.int64) if k == "_dts_prev_gid" else np.ascontiguousarray(v)
+        for k, v in extra.items():  # the history now indexed like this rank's particles
+            state.case_state[k] = v[0].astype(np.int64) if k == "_dts_prev_gid" else np.ascontiguousarray(v)
 
     def exchange_halo(self, pa, what: str) -> None:
         if self.dec is None:

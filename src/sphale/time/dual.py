@@ -169,6 +169,16 @@ def _blas_controller():
     return _BLAS[0]
 
 
+def history_index(prev_gid, gid):
+    """(src, found): for each id of ``gid``, its column in the BDF2 history's ids ``prev_gid``
+    and whether it is there (a particle born since the last step is not)."""
+    order = np.argsort(prev_gid, kind="stable")
+    pos = np.searchsorted(prev_gid[order], gid).clip(0, max(prev_gid.size - 1, 0))
+    src = order[pos]
+    found = prev_gid[src] == gid if prev_gid.size else np.zeros(gid.size, bool)
+    return src, found
+
+
 class DualTime:
     """The pseudo-time loop of one physical step, driven by a :class:`~sphale.solver.Solver`."""
 
@@ -240,11 +250,7 @@ class DualTime:
         n_fluid_here = int(fl.sum()) - hybrids.size
         y_nm1 = wk.y_prev
         if have_prev:
-            prev_gid = cs["_dts_prev_gid"]
-            order = np.argsort(prev_gid, kind="stable")
-            pos = np.searchsorted(prev_gid[order], pa.gid[:n]).clip(0, max(prev_gid.size - 1, 0))
-            src = order[pos]
-            found = prev_gid[src] == pa.gid[:n] if prev_gid.size else np.zeros(n, bool)
+            src, found = history_index(cs["_dts_prev_gid"], pa.gid[:n])
             for name in fields:
                 y_nm1[name][:, :n] = np.where(found, cs["_dts_prev_" + name][:, src], wk.y0[name][:, :n])
             # (4 m^n - m^{n-1})/3 = m^n + (m^n - m^{n-1})/3: the history part of the mass update
