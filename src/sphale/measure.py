@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from ._numba import njit
-from .boundaries.sampling import sample_points
+from .boundaries.sampling import sample_points, shepard_over_ranks
 from .io.tables import append_rows, format_row, start_table, truncate_rows
 from .kernels import KERNEL_NAMES
 from .loads import force_columns, wall_groups, wall_loads
@@ -227,13 +227,7 @@ class Measurements:
             p, v, s = sample_points(pts, pa.x, pa.w, pa.h, pa.p, pa.v, fluid, self.kid)
         else:
             p, v, s = np.zeros(n), np.zeros((self.dim, n)), np.zeros(n)
-        wet = s > 0.0
-        sums = np.concatenate([np.where(wet, p * s, 0.0), np.where(wet[None], v * s[None], 0.0).ravel(), s])
-        tot = self._reduce(sums)
-        s = tot[-n:]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            p = np.where(s > 0.0, tot[:n] / s, np.nan)
-            v = np.where(s[None] > 0.0, tot[n: -n].reshape(self.dim, n) / s[None], np.nan)
+        (p, v), s = shepard_over_ranks([p, v], s, self._reduce)
         return p, v, s
 
     # -- files --------------------------------------------------------------------

@@ -119,3 +119,21 @@ def sample_points(points, x, w, h, p, v, cand, kid):
     cand, lo, hi = _windows(points, x, h, cand)
     _interact_points(points, x, w, h, p, v, cand, lo, hi, int(kid), out_p, out_v, wsum)
     return out_p, out_v, wsum
+
+
+def shepard_over_ranks(values, wsum, allreduce):
+    r"""Shepard values from the sums of all ranks of a distributed run: each rank's values
+    :math:`\phi = \sum_j \omega_j \phi_j W_j / S` (arrays ``(..., n_point)``, NaN where its Shepard
+    sum S = ``wsum`` is 0) give :math:`\phi S`; ``allreduce`` sums those and S over the ranks.
+    Returns (the values, NaN where the summed S is 0; the summed S)."""
+    n = wsum.size
+    wet = wsum > 0.0
+    tot = allreduce(np.concatenate([np.where(wet, v * wsum, 0.0).ravel() for v in values] + [wsum]))
+    s = tot[-n:]
+    out = []
+    off = 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for v in values:
+            out.append(np.where(s > 0.0, tot[off: off + v.size].reshape(v.shape) / s, np.nan))
+            off += v.size
+    return out, s

@@ -40,7 +40,7 @@ import numpy as np
 from ..boundaries import Boundaries, PeriodicBox
 from ..boundaries.walls import MirrorWall, segment_wall
 from ..boundaries.inlet_outlet import InletBox
-from ..boundaries.sampling import shepard_at
+from ..boundaries.sampling import shepard_at, shepard_over_ranks
 from ..config.schema import ConfigError
 from .._numba import njit
 from ..fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction,
@@ -417,10 +417,8 @@ def _shepard(solver, probes, x, w, phi, h, cand):
     val, wsum = shepard_at(probes, x, w, phi, h, cand, solver.kid)
     if getattr(solver, "comm", None) is None:
         return val, wsum
-    m = wsum.size
-    tot = solver.allreduce(np.concatenate([np.where(wsum > 0.0, val * wsum, 0.0), wsum]))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(tot[m:] > 0.0, tot[:m] / tot[m:], np.nan), tot[m:]
+    (val,), wsum = shepard_over_ranks([val], wsum, solver.allreduce)
+    return val, wsum
 
 
 def sample_cp(state, solver):
