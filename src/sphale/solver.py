@@ -264,13 +264,20 @@ class Solver:
         self.wall_t_build = self.wall_t = float(state.t)
         if self.curved:
             state.counters["wall_t_build"] = self.wall_t_build
+        self._sort(pa)
+        self._build(pa)
+        state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
+
+    def _sort(self, pa: ParticleArrays, roles: bool = True) -> None:
+        """The real particles in cell order (with HAPR: their roles first, unless ``roles`` is
+        False, then by level, the active ones first, then cell of the level's grid)."""
+        n = pa.n_real
         if self.hapr is None:
             pa.permute(cell_order(pa.x_ref, pa.h, n, KAPPA, self.skin))
         else:
-            self.hapr.assign_roles(pa)
+            if roles:
+                self.hapr.assign_roles(pa)
             pa.permute(level_cell_order(pa.x_ref, pa.h, n, pa.level, pa.kind[:n] != DORMANT, KAPPA, self.hapr.skin))
-        self._build(pa)
-        state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
 
     def _build(self, pa: ParticleArrays) -> None:
         row_cap = row_cap_hint(self.nl) if self.hapr is None else None  # the next list's rows: about as long
@@ -304,12 +311,20 @@ class Solver:
                                        row_cap=row_cap)
         else:  # same-level pairs only: each level a complete single-resolution computation
             self.nl = build_level_neighbours(pa.x_ref, pa.h, pa.level, pa.n_real, pa.n_total, self.ranges, KAPPA,
-                                             self.hapr.skin, half=True)
+                                             self.hapr.skin, half=True, kind=pa.kind,
+                                             skip_kind=DORMANT)
         self.pairs = self.nl
         self.blocks = self.blocks_all = plan_blocks(self.nl)
         if self.per_level:
-            self.level_plans = {}
+            # every level present in the flow (on some rank of a distributed run: each rank steps
+            # each level, its halo exchanges being collective), with this rank's rows of it
+            here = np.zeros(self.hapr.top + 1)
             for l, a, d, b in self.ranges:
+                here[l] = 1.0
+            present = np.flatnonzero(self.allreduce(here, "max") > 0.0)
+            self.level_plans = {}
+            for l in present.tolist():
+                a, d = next(((a, d) for lv, a, d, b in self.ranges if lv == l), (0, 0))
                 sub = rows_subset(self.nl, a, d)
                 self.level_plans[l] = (sub, plan_blocks(sub))
         if self.work is None:
@@ -362,7 +377,7 @@ class Solver:
         process, the flag itself."""
         return flag
 
-    def refresh_guards(self, pa, end_of_step=False) -> None:
+    def refresh_guards(self, pa, end_of_step=False, exchanged=False) -> None:
         """HAPR: guards, hybrids and dormant mothers from the other level, once per new state.
 
         Called wherever the state changes (after a build, every stage combination, every
@@ -370,6 +385,8 @@ class Solver:
         Runge-Kutta stages and BDF2 build on, already holds the blended hybrids.
         """
         if self.hapr is not None and self.guards_stale:
+            if not exchanged:
+                self.exchange_halo(pa, "donors")  # a distributed run: the halo's donors at this state
             if self.level_ctx is None:
                 self.interp_misses += self.hapr.refresh(pa, dormant=end_of_step)
             else:  # per-level step: its level's targets, the level below interpolated in time
@@ -426,10 +443,11 @@ class Solver:
         sum, max, min): on one process, the value itself."""
         return value
 
-    def exchange_halo(self, pa, what: str) -> None:
+    def exchange_halo(self, pa, what: str, arrays=None) -> None:
         """A distributed run's halo messages (:mod:`sphale.parallel`): ``build`` after the
-        ghosts are made, ``state`` before the gradient pass, ``gradients`` before the flux pass.
-        One process: nothing to exchange."""
+        ghosts are made, ``state`` before the gradient pass, ``gradients`` before the flux pass;
+        with HAPR ``donors`` before the guards are interpolated (the fields they read: the
+        particles', or ``arrays``). One process: nothing to exchange."""
 
     # ------------------------------------------------------------------ residual
     def update_primitives(self, pa):
@@ -708,8 +726,10 @@ class Solver:
         self.guards_stale = True
         if self.curved:
             state.counters["wall_t_build"] = self.wall_t_build  # dual time may rebuild inside a step
+        if self.hapr is not None:
+            self.exchange_halo(pa, "donors")  # the halo's dormant mothers and donors at the new state
         self.regularise_dormant(pa, dt)
-        self.refresh_guards(pa, end_of_step=True)
+        self.refresh_guards(pa, end_of_step=True, exchanged=True)
         state.t += dt
         state.step += 1
         on_step = getattr(self.case, "on_step", None)
@@ -872,7 +892,7 @@ class Solver:
         pa = state.particles
         lo, hi = self._level_span(l)
         kept = None
-        if l < self.hapr.top and hi > lo:
+        if l < self.hapr.top and l in self.level_plans:  # (a distributed run: maybe no row of it here)
             kept = (pa.x[:, lo:hi].copy(), pa.w[lo:hi].copy(), pa.rho[lo:hi].copy(), pa.v[:, lo:hi].copy())
         if l in self.level_plans:
             self._step_level(state, l, dt, lo, hi, coarse)
@@ -914,4 +934,6 @@ class Solver:
         x, w, rho, v = pa.x.copy(), pa.w.copy(), pa.rho.copy(), pa.v.copy()
         for now, old in zip((x, w, rho, v), kept):
             now[..., lo:hi] = (1.0 - theta) * old + theta * now[..., lo:hi]
+        # a distributed run: the halo's copies of them as their owners interpolated them
+        self.exchange_halo(pa, "donors", arrays={"x": x, "w": w, "rho": rho, "v": v})
         return (l_c, x, w, rho, v)

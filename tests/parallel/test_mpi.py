@@ -166,13 +166,91 @@ def test_resume_on_another_rank_count(jet_runs, tmp_path):
     assert s1["status"] == "completed" and "ranks" not in s1
 
 
+#: HAPR: the Taylor-Green box (particles cross the interface both ways all the time) and the
+#: jet's stagnation box (the wall jets leave it and are de-refined)
+TG_BOX = ["--quiet", "--set", "taylor_green.n=20", "output.vtk=false",
+          'refinement.zones=[{shape="box",min=[0.25,0.25],max=[0.75,0.75]}]']
+JET_BOX = ["--quiet", "--set", "discretisation.dx=0.003", "output.vtk=false",
+           'refinement.zones=[{shape="box",min=[-0.06,-0.01],max=[0.06,0.045]}]']
+
+
+@pytest.fixture(scope="module")
+def refined_runs(tmp_path_factory):
+    """200 steps of each refined case on 1, 2 and 3 ranks."""
+    base = tmp_path_factory.mktemp("mpi_hapr")
+    out = {}
+    for name, case, args in (("tg", "taylor-green", TG_BOX), ("jet", "jet-plate", JET_BOX)):
+        for n in (1, 2, 3):
+            d = base / f"{name}{n}"
+            out[name, n] = _run(n, d, case, "--out", str(d), *args, "time.max_steps=200")
+    return base, out
+
+
 @needs_mpi
-def test_refused_features_say_so(tmp_path):
-    """What is not distributed yet is refused before compute, naming the key (no hang)."""
-    cmd = [MPIEXEC, "-n", "2", sys.executable, "-m", "sphale", "run", "jet-plate", "--quiet", "--out",
-           str(tmp_path / "r"), "--set", "discretisation.dx=0.003", "time.max_steps=2", "jet.refine_below=0.02"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert r.returncode != 0 and "refinement" in r.stderr and "one process" in r.stderr
+@pytest.mark.parametrize("name", ["tg", "jet"])
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_refined_distributed_matches_one_rank(refined_runs, name, ranks):
+    """HAPR across rank boundaries (a daughter's mother, a mother's daughters, the donors of the
+    guards and of new daughters, and the new mothers next to stale daughters on other ranks):
+    the same refinements, de-refinements and daughters' ids, and the same flow, as one process."""
+    base, s = refined_runs
+    per, tot, ca, cb = _compare(base / f"{name}1", base / f"{name}{ranks}")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12 and tot["momentum"] <= 1e-12, tot
+    one, many = s[name, 1], s[name, ranks]
+    assert one["refinements"] > 0 and one["derefinements"] > 0
+    for k in ("refinements", "derefinements", "n_particles_by_level", "n_guards", "n_hybrids", "n_dormant",
+              "interpolations", "interpolation_misses", "rebuilds"):
+        assert many[k] == one[k], k
+    assert ca["rebuilds"] == cb["rebuilds"]
+
+
+@needs_mpi
+def test_refined_resume_on_another_rank_count(refined_runs, tmp_path):
+    """A refined jet written by 2 ranks at step 100, resumed on 3 and on 1: the 200-step run."""
+    base, _ = refined_runs
+    out = tmp_path / "r"
+    _run(2, out, "jet-plate", "--out", str(out), *JET_BOX, "time.max_steps=100")
+    shutil.copytree(out, tmp_path / "r1")
+    _run(3, out, str(out), "--quiet", "--set", "time.max_steps=200", command="resume")
+    _run(1, tmp_path / "r1", str(tmp_path / "r1"), "--quiet", "--set", "time.max_steps=200", command="resume")
+    for d in (out, tmp_path / "r1"):
+        per, tot, _, _ = _compare(base / "jet1", d)
+        assert max(per.values()) <= 1e-9, per
+
+
+@needs_mpi
+@pytest.mark.parametrize("variant,args,steps", [
+    # two nested levels, each level stepped at its own dt (the coarse level's fields
+    # interpolated in time by their owners, the halo's copies exchanged)
+    ("per_level", ["--quiet", "--set", "discretisation.dx=0.003", "output.vtk=false", "refinement.levels=2",
+                   "refinement.time_stepping=per_level",
+                   'refinement.zones=[{shape="half_space",point=[0.0,0.06],normal=[0.0,-1.0],level=1},'
+                   '{shape="half_space",point=[0.0,0.03],normal=[0.0,-1.0],level=2}]'], 100),
+    ("dual_time", [*JET_BOX, "time.integrator=dts"], 50),
+])
+def test_refined_variants_distributed(tmp_path, variant, args, steps):
+    one = _run(1, tmp_path / "a", "jet-plate", "--out", str(tmp_path / "a"), *args, f"time.max_steps={steps}")
+    three = _run(3, tmp_path / "b", "jet-plate", "--out", str(tmp_path / "b"), *args, f"time.max_steps={steps}")
+    per, tot, _, _ = _compare(tmp_path / "a", tmp_path / "b")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12 and tot["momentum"] <= 1e-12, tot
+    assert three["n_particles_by_level"] == one["n_particles_by_level"] and three["refinements"] == one["refinements"]
+    if variant == "dual_time":
+        assert three["pseudo_iterations_per_step"] == one["pseudo_iterations_per_step"]
+
+
+@needs_mpi
+def test_peers_lookups_match_brute_force():
+    """HAPR's collective look-ups (parallel/peers.py) on 3 ranks against the allgathered answers."""
+    script = Path(__file__).parent / "peers_check.py"
+    r = subprocess.run([MPIEXEC, "-n", "3", sys.executable, str(script)], capture_output=True, text=True,
+                       timeout=300, env=dict(os.environ, NUMBA_NUM_THREADS="1"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = json.loads(r.stdout.strip().splitlines()[-1])
+    assert len(rows) == 3
+    for row in rows:
+        assert all(row.values()), row
 
 
 # ---------------------------------------------------------------------- in-process units

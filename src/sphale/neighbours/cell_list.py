@@ -347,17 +347,21 @@ def level_cell_order(x, h, n, level, active, kappa, skins) -> np.ndarray:
     return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
 
 
-def build_level_neighbours(x, h, level, n_real, n_total, ranges, kappa, skins, half=True) -> NeighbourList:
+def build_level_neighbours(x, h, level, n_real, n_total, ranges, kappa, skins, half=True, kind=None, skip_kind=-1) -> NeighbourList:
     """Same-level neighbour lists (a grid and a skin per level), joined into one CSR list.
 
     ``ranges`` from :func:`level_ranges`: the rows of level l's active particles [a, d) hold
     their level-l neighbours among [a, d) and the ghosts of level l; inactive rows are empty.
     The pair loops then run per level unchanged, and no pair joins two levels. With a single
-    level this is :func:`build_neighbours` itself (the same list, entry for entry).
+    level this is :func:`build_neighbours` itself (the same list, entry for entry). With
+    ``kind``, the ghosts of kind ``skip_kind`` are left out (a distributed run's halo holds
+    other ranks' dormant mothers, which take part in no pair loop).
     """
     counts = np.zeros(n_real, dtype=np.int64)
     pieces = []
     glevel = np.asarray(level[n_real:n_total])
+    if kind is not None:
+        glevel = np.where(np.asarray(kind[n_real:n_total]) == skip_kind, -1, glevel)
     for l, a, d, _ in ranges:
         if d == a:
             continue

@@ -32,7 +32,7 @@ import time
 import numpy as np
 
 #: the fields of a halo record at a build (integer fields travel as float64: exact below 2^53)
-BUILD_FIELDS = ("x", "x_ref", "v", "v0", "w", "m", "mv", "rho", "p", "h", "kind", "level", "gid")
+BUILD_FIELDS = ("x", "x_ref", "v", "v0", "w", "m", "mv", "rho", "p", "h", "kind", "level", "role", "gid")
 
 
 def ncomp(arr) -> int:
@@ -65,8 +65,9 @@ class Halo:
         self.send: dict[int, np.ndarray] = {}
         self.recv: dict[int, tuple[int, int]] = {}  # rank -> (first slot, count)
         self.n_halo = 0
-        self.seconds = {"build": 0.0, "state": 0.0, "gradients": 0.0}  # wall time in each message phase
-        self.bytes = {"state": 0, "gradients": 0}  # bytes this rank sent in the last exchange of each phase
+        self.reals = np.zeros(0, np.int64)  # the halo slots holding real particles of their rank (not ghosts)
+        self.seconds = {"build": 0.0, "state": 0.0, "gradients": 0.0, "donors": 0.0}  # wall time in each message phase
+        self.bytes = {"state": 0, "gradients": 0, "donors": 0}  # bytes this rank sent in the last exchange of each phase
 
     def build(self, pa, r_halo: float) -> None:
         """New halo after the owned particles' ghosts are made (``pa.n_halo`` must be 0):
@@ -102,11 +103,15 @@ class Halo:
             self.recv[r] = (first, int(got[r]))
             first += int(got[r])
         arrays = {f: getattr(pa, f) for f in BUILD_FIELDS}  # after ensure_capacity: the arrays that stay
+        real = np.zeros(pa.capacity)  # 1 for a real particle of its rank (HAPR's donors are reals only)
+        real[: pa.n_real] = 1.0
+        arrays["real"] = real
         per = sum(ncomp(arr) for arr in arrays.values())
         got = comm.exchange({q: pack(arrays, idx) for q, idx in self.send.items()},
                             {r: c * per for r, (_, c) in self.recv.items()}, tag=11)
         for r, (a, c) in self.recv.items():
             unpack(arrays, got[r], a, c)
+        self.reals = n_own + np.flatnonzero(real[n_own: n_own + n_recv] > 0.0).astype(np.int64)
         pa.src[n_own: n_own + n_recv] = -1  # no source here: filled by messages
         pa.n_ghost += n_recv
         pa.n_halo = n_recv

@@ -28,15 +28,19 @@ import numpy as np
 
 from ..config.schema import ConfigError
 from ..kernels import KAPPA
-from ..neighbours import cell_order
-from ..particles.arrays import FIELDS, ParticleArrays
+from ..particles.arrays import DORMANT, FIELDS, ParticleArrays
 from ..solver import Solver, State
 from ..time.dual import history_index
 from .decomposition import rcb
 from .halo import Halo, ncomp, pack, unpack
+from .peers import Peers
 
 #: counters that sum a quantity over the particles (each rank adds its own): reduced each step
-ADDITIVE = ("mass_in", "mass_out", "n_removed", "wall_crossings")
+ADDITIVE = ("mass_in", "mass_out", "n_removed", "wall_crossings", "refinements", "derefinements",
+            "daughters_off_walls", "guard_wall_crossings", "dormant_wall_crossings")
+
+#: HAPR's interpolation counts, which a step adds after its end (Solver.step)
+INTERPOLATION_COUNTS = ("interpolations", "interpolation_misses")
 
 #: rebalance at a neighbour build when the most loaded rank has this much more than the mean
 #: (load: neighbour pairs of its particles)
@@ -56,15 +60,12 @@ class DistributedSolver(Solver):
         self.dec = None
         self.n_global = 0
         self.rebalances = 0
-        self._step_start = False
+        self.migration_builds = 0
         self._refuse(cfg)
 
     def _refuse(self, cfg) -> None:
         """What the distributed run does not cover yet: refused before compute, naming the key."""
         n = self.comm.size
-        if self.hapr is not None:
-            raise ConfigError(f"bad value for refinement under mpiexec -n {n}: HAPR refinement runs on one "
-                              "process only for now (run without mpiexec, or remove [refinement])", "refinement")
         if self.dual is not None and self.dual.newton:
             raise ConfigError(f"bad value for dual_time.solver under mpiexec -n {n}: the Newton-Krylov solve of the "
                               "implicit step (dual_time.solver = 'newton_krylov', or 'auto' above time.cfl = 2) runs "
@@ -81,20 +82,31 @@ class DistributedSolver(Solver):
         return self.comm.min(super().stable_dt(state))
 
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
-        due = super().needs_rebuild(pa)
-        if self._step_start and self.dual is not None and not due and self.dec is not None:
-            # dual time rebuilds inside its steps (no migration there): at a step's start, a
-            # particle out of its rank's box is a reason to build, and migrate, now
-            n = pa.n_real
-            due = bool((self.dec.owner(pa.x[:, :n]) != self.comm.rank).any())
-        return self.comm.any(due)
+        return self.comm.any(super().needs_rebuild(pa))
 
     def _begin_step(self, state: State) -> None:
-        self._step_start = True
-        try:
-            super()._begin_step(state)
-        finally:
-            self._step_start = False
+        pa = state.particles
+        if self.dual is not None and self.dec is not None and not self.needs_rebuild(pa):
+            # dual time rebuilds inside its steps, without migration: at a step's start, particles
+            # out of their rank's box move there now, in a build that keeps the reference
+            # positions (the rebuild test, and with it the outlets' and HAPR's times, stay those
+            # of one process)
+            n = pa.n_real
+            if self.comm.any(bool((self.dec.owner(pa.x[:, :n]) != self.comm.rank).any())):
+                self._migration_build(state)
+        super()._begin_step(state)
+
+    def _migration_build(self, state: State) -> None:
+        """Migration and the build from the same reference positions ``x_ref`` (no outlet, no
+        (de-)refinement, not a rebuild of the count: only where the particles are stored)."""
+        pa = state.particles
+        t0 = time.perf_counter()
+        self._maybe_rebalance(pa)
+        self._migrate(pa, state)
+        self.halo.seconds["migration"] = self.halo.seconds.get("migration", 0.0) + time.perf_counter() - t0
+        self._sort(pa, roles=False)  # (the roles of the last rebuild: an in-step build keeps them too)
+        self._build(pa)
+        self.migration_builds += 1
 
     def allreduce(self, value, op: str = "sum"):
         """A reduction of a value (a number or an array) over the ranks (``Solver.allreduce``)."""
@@ -105,8 +117,11 @@ class DistributedSolver(Solver):
 
     def step(self, state: State, dt: float):
         c = state.counters
-        self._counted = (np.array([c.get(k, 0.0) for k in ADDITIVE]), np.array([float(k in c) for k in ADDITIVE]))
+        self._counted = _counts(c, ADDITIVE)
+        late = _counts(c, INTERPOLATION_COUNTS) if self.hapr is not None else None
         status = super().step(state, dt)
+        if late is not None:
+            self._sum_counters(c, INTERPOLATION_COUNTS, late)
         if self.comm.any(not status.ok) and status.ok:
             status.ok = False
             status.message = "the step failed on another rank"
@@ -114,23 +129,28 @@ class DistributedSolver(Solver):
 
     def _end_step(self, state: State, dt: float) -> None:
         """The additive counters summed over the ranks first: the case's sampling reads them."""
-        c = state.counters
-        before, present = self._counted
-        delta = np.array([c.get(k, 0.0) for k in ADDITIVE]) - before
-        present = np.maximum(present, [float(k in c) for k in ADDITIVE])
+        self._sum_counters(state.counters, ADDITIVE, self._counted)
+        super()._end_step(state, dt)
+
+    def _sum_counters(self, c: dict, names, counted) -> None:
+        """Each of ``names`` = its value at ``counted`` (:func:`_counts`) plus every rank's increment since."""
+        before, present = counted
+        delta = np.array([c.get(k, 0.0) for k in names]) - before
+        present = np.maximum(present, [float(k in c) for k in names])
         tot = self.comm.sum_array(np.concatenate([delta, present]))
-        m = len(ADDITIVE)
-        for k, name in enumerate(ADDITIVE):
+        m = len(names)
+        for k, name in enumerate(names):
             if tot[m + k] > 0.0:
                 c[name] = float(before[k] + tot[k])
-        super()._end_step(state, dt)
 
     # ------------------------------------------------------------------ start
     def initial_state(self) -> State:
         state = super().initial_state()  # the whole flow, on every rank (self.dec is None: serial)
+        misses = self.interp_misses  # (of the whole flow's first build: counted once, by rank 0)
         self._partition(state)
         self.rebuild(state)
         state.counters["rebuilds"] -= 1.0  # the serial build of the whole set above is not a step's
+        self.interp_misses = misses if self.comm.rank == 0 else 0
         return state
 
     def prepare(self, state: State) -> None:
@@ -154,6 +174,8 @@ class DistributedSolver(Solver):
         pa.n_ghost = pa.n_halo = 0
         self.nl = None  # the whole set's list: no pair counts of this rank's particles
         self.n_global = n
+        if self.hapr is not None:  # from now on adapt asks the other ranks too
+            self.hapr.peers = Peers(self.comm)
 
     # ------------------------------------------------------------------ builds
     def any_rank(self, flag: bool) -> bool:
@@ -185,7 +207,7 @@ class DistributedSolver(Solver):
         n = pa.n_real
         pa.x_ref[:, :n] = pa.x[:, :n]
         self.wall_t_build = self.wall_t = float(state.t)
-        pa.permute(cell_order(pa.x_ref, pa.h, n, KAPPA, self.skin))
+        self._sort(pa)
         self._build(pa)
         state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
         self.n_global = int(self.comm.sum_array(np.array([float(n)]))[0])
@@ -251,7 +273,7 @@ class DistributedSolver(Solver):
         for k, v in extra.items():  # the history now indexed like this rank's particles
             state.case_state[k] = v[0].astype(np.int64) if k == "_dts_prev_gid" else np.ascontiguousarray(v)
 
-    def exchange_halo(self, pa, what: str) -> None:
+    def exchange_halo(self, pa, what: str, arrays=None) -> None:
         if self.dec is None:
             return
         if what == "build":
@@ -266,6 +288,12 @@ class DistributedSolver(Solver):
                 self.ghost_info["wall"] = wall[pa.n_real: pa.n_real + pa.n_ghost].astype(np.int64)
             if self.ghost_gv is not None:
                 self._halo_viscous_maps(pa, n_local)
+            if self.hapr is not None:
+                self.hapr.halo_reals = self.halo.reals
+        elif what == "donors":  # HAPR: the fields interpolation and the dormant tiling read
+            if arrays is None:
+                arrays = {f: getattr(pa, f) for f in ("x", "w", "rho", "v")}
+            self.halo.refresh(arrays, "donors", tag=33)
         elif what == "state":
             self.halo.refresh({f: getattr(pa, f) for f in ("x", "v", "v0", "w", "rho", "p")}, "state", tag=31)
         else:
@@ -293,13 +321,16 @@ class DistributedSolver(Solver):
     # ------------------------------------------------------------------ outputs
     def summary(self, state: State) -> dict:
         """The one-process summary (of the gathered flow) plus ``rebalances``: how often the
-        boxes were recomputed from the pair counts."""
+        boxes were recomputed from the pair counts, and under dual time ``migration_builds``:
+        the builds that only moved particles to their rank (not in ``rebuilds``)."""
         out = super().summary(state)
         out["rebalances"] = int(self.rebalances)
+        if self.dual is not None:
+            out["migration_builds"] = int(self.migration_builds)
         return out
 
     def gathered(self, state: State) -> State | None:
-        """The whole flow on rank 0 (particles in the order of their ids), None elsewhere: what
+        """The whole flow on rank 0 (particles in the order of their ids, by level first), None elsewhere: what
         the outputs (snapshots, checkpoint, summary) read. Collective."""
         pa = state.particles
         hist = {k: v for k, v in state.case_state.items() if k.startswith("_dts_prev_")}
@@ -317,9 +348,16 @@ class DistributedSolver(Solver):
             if name == "_meta":
                 continue
             out[name] = np.concatenate([d[name] for d in parts], axis=-1)
-        order = np.argsort(out["gid"], kind="stable")
+        # by id; with HAPR by level first, its dormant mothers last (the order a build requires:
+        # a resume on any number of ranks starts from it)
+        order = np.lexsort((out["gid"], out["kind"] == DORMANT, out["level"]))
         out = {k: v[..., order] for k, v in out.items()}
         out["_meta"] = np.array([pa.dim, n, pa.next_gid], dtype=np.int64)
         full = ParticleArrays.from_dict(out)
         return State(particles=full, t=state.t, step=state.step, case_state=case_state,
                      counters=state.counters)
+
+
+def _counts(c: dict, names):
+    """(values, present flags) of the counters ``names``: a snapshot for :meth:`DistributedSolver._sum_counters`."""
+    return np.array([c.get(k, 0.0) for k in names]), np.array([float(k in c) for k in names])

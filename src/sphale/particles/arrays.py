@@ -115,10 +115,11 @@ class ParticleArrays:
             self.data[name] = new
         self.capacity = new_cap
 
-    def add(self, x, v, w, rho, p, h, kind=FLUID, level=0, role=SPH, parent=NO_PARENT) -> np.ndarray:
+    def add(self, x, v, w, rho, p, h, kind=FLUID, level=0, role=SPH, parent=NO_PARENT, gid=None) -> np.ndarray:
         """Append real particles (drops the ghosts; rebuilt at the next neighbour update).
 
-        Returns the indices of the new particles.
+        ``gid``: their ids, given by the caller (who then advances ``next_gid``); by default the
+        next ones. Returns the indices of the new particles.
         """
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         n_new = x.shape[1]
@@ -141,8 +142,11 @@ class ParticleArrays:
         d["level"][sl] = level
         d["role"][sl] = role
         d["parent"][sl] = parent
-        d["gid"][sl] = np.arange(self.next_gid, self.next_gid + n_new)
-        self.next_gid += n_new
+        if gid is None:
+            d["gid"][sl] = np.arange(self.next_gid, self.next_gid + n_new)
+            self.next_gid += n_new
+        else:
+            d["gid"][sl] = gid
         self.n_real += n_new
         return np.arange(start, start + n_new)
 

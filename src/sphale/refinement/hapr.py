@@ -171,6 +171,11 @@ class Hapr:
         self.hybrids = np.zeros(0, np.int64)
         self.skin_max = skin
         self.walls = []  # the walls whose side the fluid keeps (set by the solver): daughters stay off them
+        # a distributed run (set by its solver): the other ranks' answers to adapt's questions
+        # (sphale.parallel.peers.Peers), and the halo entries that are real particles on their
+        # rank (donors and tiling neighbours like this rank's own); None / empty on one process
+        self.peers = None
+        self.halo_reals = np.zeros(0, np.int64)
 
     # ------------------------------------------------------------------ geometry
     def distance(self, level, x):
@@ -241,48 +246,75 @@ class Hapr:
             changed |= self._refine(pa, l, counters, initial)
         return changed
 
+    def _any(self, flag: bool) -> bool:
+        """A decision of adapt: this rank's flag on one process, any rank's in a distributed run."""
+        return bool(flag) if self.peers is None else self.peers.any(flag)
+
     def _derefine(self, pa, l, counters) -> bool:
         n = pa.n_real
         dau = np.flatnonzero(pa.level[:n] == l)
-        if dau.size == 0:
+        if dau.size == 0 and self.peers is None:
             return False
-        outside_c = np.ones(dau.size, dtype=bool)  # a daughter whose mother is gone counts as outside
-        found, m_idx = _mothers_of(pa, dau, l)
-        if found.any():
-            outside_c[found] = self.distance(l, pa.x[:, m_idx[found]]) >= self.creation_width(l)
+        found, d_m = self._mother_distance(pa, dau, l)
+        # a daughter whose mother is gone counts as outside
+        outside_c = ~found | (d_m >= self.creation_width(l))
         # only daughters outside Z_l go (guards, hybrids): inside it a daughter is material
         gone_d = outside_c & (self.distance(l, pa.x[:, dau]) > 0.0)
-        if not gone_d.any():
-            return False
-        keep = np.ones(n, dtype=bool)
-        keep[dau[gone_d]] = False
-        counters["derefinements"] = counters.get("derefinements", 0.0) + float(gone_d.sum())
-        pa.keep(keep)
-        return True
+        if gone_d.any():
+            keep = np.ones(n, dtype=bool)
+            keep[dau[gone_d]] = False
+            counters["derefinements"] = counters.get("derefinements", 0.0) + float(gone_d.sum())
+            pa.keep(keep)
+        return self._any(gone_d.any())
+
+    def _mother_distance(self, pa, dau, l):
+        """(found, d): for each daughter ``dau`` of level l, whether its mother (by gid) is still
+        there, and her signed distance d_l to the zone (meaningless where not found). In a
+        distributed run the mothers on other ranks answer too (collective)."""
+        found, m_idx = _mothers_of(pa, dau, l)
+        d_m = np.zeros(dau.size)
+        if found.any():
+            d_m[found] = self.distance(l, pa.x[:, m_idx[found]])
+        if self.peers is not None:
+            ask = np.flatnonzero(~found)
+            moth = np.flatnonzero(pa.level[: pa.n_real] == l - 1)
+            f, val = self.peers.resolve(pa.parent[dau[ask]], pa.gid[moth],
+                                        lambda k: self.distance(l, pa.x[:, moth[k]])[None, :], 1)
+            found[ask] = f
+            d_m[ask] = val[0]
+        return found, d_m
 
     def _refine(self, pa, l, counters, initial) -> bool:
         n = pa.n_real
         lv = pa.level[:n]
         moth = np.flatnonzero((lv == l - 1) & (pa.kind[:n] != INLET))
-        if moth.size == 0:
+        if moth.size == 0 and self.peers is None:
             return False
         d = self.distance(l, pa.x[:, moth])
         # during the run only mothers arriving from outside: inside Z_l the fine level is there
         # already (a mother there without daughter would duplicate it)
         arriving = (d < self.creation_width(l)) & (initial | (d >= 0.0))
         has = np.isin(pa.gid[moth], pa.parent[:n][lv == l])
+        if self.peers is not None:  # the daughters of a mother may live on another rank
+            ask = np.flatnonzero(arriving & ~has)
+            has[ask] = self.peers.resolve(pa.gid[moth[ask]], np.unique(pa.parent[:n][lv == l]))[0]
         new = moth[arriving & ~has]
-        if new.size == 0:
+        if not self._any(new.size > 0):
             return False
         dim = self.dim
         dxm = self.dx[l - 1]
         # (1) pre-existing guard daughters inside the cells of the new mothers: those that are
         # not of the refinement front itself (see _stale_daughters)
         dau = self._stale_daughters(pa, l)
-        if dau.size:
-            ptr, idx = cross_neighbours(pa.x, dau, new.astype(np.int64), 0.5 * dxm * math.sqrt(dim))
+        x_m, cand = pa.x, new.astype(np.int64)
+        if self.peers is not None and self._any(dau.size > 0):  # the other ranks' new mothers near them
+            far = self.peers.near(pa.x[:, dau], pa.x[:, new], {"x": pa.x[:, new]}, 0.5 * dxm * math.sqrt(dim))["x"]
+            x_m = np.concatenate([pa.x[:, :n], far], axis=1)
+            cand = np.concatenate([cand, n + np.arange(far.shape[1])])
+        if dau.size and cand.size:
+            ptr, idx = cross_neighbours(x_m, dau, cand, 0.5 * dxm * math.sqrt(dim))
             rows = np.repeat(np.arange(dau.size), np.diff(ptr))
-            in_cell = np.abs(pa.x[:, idx] - pa.x[:, dau[rows]]).max(axis=0) < 0.5 * dxm
+            in_cell = np.abs(x_m[:, idx] - x_m[:, dau[rows]]).max(axis=0) < 0.5 * dxm
             near = np.bincount(rows[in_cell], minlength=dau.size) > 0
             if near.any():
                 keep = np.ones(n, dtype=bool)
@@ -300,9 +332,15 @@ class Hapr:
         hd = np.repeat(pa.h[new] * 0.5, nd)
         parent = np.repeat(pa.gid[new], nd)
         rho_d, v_d = self._interpolate_at(pa, xd, l - 1)
-        pa.add(xd, v_d, wd, rho_d, tait_p(rho_d, self.rho0, self.c0, self.gamma, self.p0), hd,
-               kind=GUARD, level=l, role=ROLE_GUARD, parent=parent)
-        counters["refinements"] = counters.get("refinements", 0.0) + float(new.size)
+        # ids by the mothers' ids (not their storage order): the same on any number of ranks
+        rank, total = (self.peers.rank_among(pa.gid[new]) if self.peers is not None
+                       else (np.argsort(np.argsort(pa.gid[new], kind="stable"), kind="stable"), new.size))
+        gid = (pa.next_gid + nd * rank[:, None] + np.arange(nd)[None, :]).ravel()
+        if new.size:
+            pa.add(xd, v_d, wd, rho_d, tait_p(rho_d, self.rho0, self.c0, self.gamma, self.p0), hd,
+                   kind=GUARD, level=l, role=ROLE_GUARD, parent=parent, gid=gid)
+            counters["refinements"] = counters.get("refinements", 0.0) + float(new.size)
+        pa.next_gid += nd * total
         return True
 
     def _off_walls(self, xd, l, counters) -> None:
@@ -334,10 +372,9 @@ class Hapr:
         n = pa.n_real
         lv = pa.level[:n]
         dau = np.flatnonzero((lv == l) & (pa.role[:n] == ROLE_GUARD)).astype(np.int64)
-        found, m_idx = _mothers_of(pa, dau, l)
-        if dau.size == 0 or not found.any():
+        if self.peers is None and dau.size == 0:
             return dau
-        d_m = self.distance(l, pa.x[:, m_idx])
+        found, d_m = self._mother_distance(pa, dau, l)
         front = found & (d_m >= 0.0) & (d_m < self.creation_width(l))
         return dau[~front]
 
@@ -347,17 +384,27 @@ class Hapr:
         donors = np.flatnonzero((pa.level[:n] == donor_level) & (pa.kind[:n] != DORMANT)
                                 & (pa.kind[:n] != INLET)).astype(np.int64)
         nq = xq.shape[1]
+        reach = KAPPA * self.h[donor_level]
+        # a distributed run: the other ranks' donors within reach of these points, after this rank's
+        far = {"x": np.zeros((self.dim, 0)), "w": np.zeros(0), "rho": np.zeros(0), "v": np.zeros((self.dim, 0)),
+               "h": np.zeros(0)}
+        if self.peers is not None:
+            far = self.peers.near(xq, pa.x[:, donors], {k: getattr(pa, k)[..., donors] for k in far}, reach)
+        nf = far["w"].size
+        donors = np.concatenate([donors, n + np.arange(nf, dtype=np.int64)]) if nf else donors
+        n += nf
         # the query points as extra columns after the particles (cross_neighbours takes indices)
-        x_all = np.concatenate([pa.x[:, :n], xq], axis=1)
+        x_all = np.concatenate([pa.x[:, : pa.n_real], far["x"], xq], axis=1)
         tq = np.arange(n, n + nq, dtype=np.int64)
-        ptr, idx = cross_neighbours(x_all, tq, donors, KAPPA * self.h[donor_level])
+        ptr, idx = cross_neighbours(x_all, tq, donors, reach)
         rho = np.empty(nq)
         v = np.empty((self.dim, nq))
         status = np.zeros(nq, dtype=np.int8)
-        w = np.concatenate([pa.w[:n], np.zeros(nq)])
-        rr = np.concatenate([pa.rho[:n], np.zeros(nq)])
-        vv = np.concatenate([pa.v[:, :n], np.zeros((self.dim, nq))], axis=1)
-        hh = np.concatenate([pa.h[:n], np.zeros(nq)])
+        m = pa.n_real
+        w = np.concatenate([pa.w[:m], far["w"], np.zeros(nq)])
+        rr = np.concatenate([pa.rho[:m], far["rho"], np.zeros(nq)])
+        vv = np.concatenate([pa.v[:, :m], far["v"], np.zeros((self.dim, nq))], axis=1)
+        hh = np.concatenate([pa.h[:m], far["h"], np.zeros(nq)])
         interpolate(self.method, self.kid, tq, ptr, idx, x_all, w, rr, vv, hh, self.cond_min, rho, v, status)
         miss = status == 2
         if miss.any():  # no donor in reach: the reference state at rest
@@ -377,7 +424,8 @@ class Hapr:
         for l in range(self.top):
             dor = np.flatnonzero((lv == l) & (kind == DORMANT)).astype(np.int64)
             if dor.size:
-                own = np.flatnonzero((lv == l) & (kind != INLET)).astype(np.int64)
+                own = self._and_halo(pa, np.flatnonzero((lv == l) & (kind != INLET)),
+                                     lambda i: (pa.level[i] == l) & (pa.kind[i] != INLET))
                 ptr, idx = cross_neighbours(pa.x, dor, own, KAPPA * self.h[l] + self.skin_max)
                 self.tiling.append((l, dor, ptr, idx))
         # hybrids keep the volume they had as guards (the daughters' w_m / 2^d): their density is
@@ -408,7 +456,9 @@ class Hapr:
                 # noise until it blew up where the flow leaves a zone)
                 # dormant mothers deep in a nested zone: from whichever finer level is material there
                 on_ld = (lv > l) if dor else (lv == ld)
-                donors = np.flatnonzero(on_ld & (kind == FLUID) & (role == SPH)).astype(np.int64)
+                donors = self._and_halo(pa, np.flatnonzero(on_ld & (kind == FLUID) & (role == SPH)),
+                                        lambda i, dor=dor, ld=ld: ((pa.level[i] > l) if dor else (pa.level[i] == ld))
+                                        & (pa.kind[i] == FLUID) & (pa.role[i] == SPH))
                 # the coarser of the two levels' kernels: a coarse guard gathers the fine donors of
                 # a coarse support (4x more than a fine one: a smoother, less noisy interpolation);
                 # dormant mothers, which only need to follow the flow, the donors' own (4x cheaper)
@@ -417,6 +467,13 @@ class Hapr:
                 g = Group(targets, chi, ptr, idx, hc, dor, l, ld)
                 g.v = np.empty((self.dim, targets.size))
                 self.groups.append(g)
+
+    def _and_halo(self, pa, local, where):
+        """Indices ``local`` (of this rank's particles) and, in a distributed run, those of the
+        halo's real particles where ``where(indices)`` holds (int64)."""
+        local = local.astype(np.int64)
+        hr = self.halo_reals
+        return np.concatenate([local, hr[where(hr)]]) if hr.size else local
 
     def refresh(self, pa, blend=True, dormant=True, level=None, donors=None) -> int:
         """Interpolate the targets' fields at the current positions; returns the misses (targets
