@@ -38,6 +38,13 @@ follow the other level inside every Runge-Kutta stage and every pseudo-iteration
 
 Refinement is not conservative: the material mass (role SPH) changes where particles change
 role. The solver reports its balance (``mass_balance``, ``mass_drift``) and warns past 1 %.
+
+In a distributed run the solver sets ``peers`` (:mod:`sphale.parallel.peers`) and
+``halo_reals``: adapt then asks the other ranks what one process finds in its own arrays (a
+daughter's mother, a mother's daughters, the new mothers next to a stale daughter, the donors of
+new daughters), every decision is any rank's, and the gathers take the halo's material
+particles as donors. Daughters' ids follow their mothers' ids (the k-th new mother in id order
+gets the 2^d ids after those of the k-1 before her), so they are the same on any number of ranks.
 """
 from __future__ import annotations
 
