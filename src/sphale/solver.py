@@ -443,6 +443,15 @@ class Solver:
         sum, max, min): on one process, the value itself."""
         return value
 
+    def whole_vector(self, local: np.ndarray) -> np.ndarray:
+        """A vector over the particles of a distributed run, whole on every rank (the ranks'
+        blocks in rank order: Newton-Krylov's unknowns): on one process, ``local`` itself."""
+        return local
+
+    def local_part(self, whole: np.ndarray) -> np.ndarray:
+        """This rank's block of a :meth:`whole_vector` result: on one process, the vector itself."""
+        return whole
+
     def exchange_halo(self, pa, what: str, arrays=None) -> None:
         """A distributed run's halo messages (:mod:`sphale.parallel`): ``build`` after the
         ghosts are made, ``state`` before the gradient pass, ``gradients`` before the flux pass;
@@ -825,7 +834,11 @@ class Solver:
             v = out.get(key)
             if v is not None and abs(v) > REFINED_MASS_TOL:
                 warn.append(f"{key} = {v:.3g}: refinement lost or made more than {REFINED_MASS_TOL:g} of the "
-                            "material mass (refinement is not conservative; see docs/validation.md)")
+                            "material mass (refinement is not conservative; see docs/validation.md)"
+                            if "n_particles_by_level" in out else
+                            f"{key} = {v:.3g}: the fluid's mass changed by more than {REFINED_MASS_TOL:g} of it, "
+                            "which the scheme conserves to round-off (particles lost, or, with dual time at a "
+                            "large time.cfl in a periodic box, particles crossing the box within one step)")
         if out.get("interpolation_misses", 0) > 1e-3 * max(out.get("interpolations", 0), 1):
             warn.append(f"{out['interpolation_misses']} guard updates found no donor (kept their fields)")
         if out.get("wall_crossings", 0) or out.get("guard_wall_crossings", 0):

@@ -146,12 +146,23 @@ def test_dual_time_distributed_matches_one_rank(tmp_path, case, args):
 
 
 @needs_mpi
-def test_newton_krylov_refused_under_mpi(tmp_path):
-    cmd = [MPIEXEC, "-n", "2", sys.executable, "-m", "sphale", "run", "jet-plate", "--quiet", "--out",
-           str(tmp_path / "r"), "--set", "discretisation.dx=0.003", "time.max_steps=2", "time.integrator=dts",
-           "time.cfl=5"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert r.returncode != 0 and "dual_time.solver" in r.stderr and "one process" in r.stderr
+def test_newton_krylov_distributed(tmp_path):
+    """Dual time by Newton-Krylov: GMRES on the whole vectors on every rank. The finite-difference
+    Jacobian products amplify the round-off of the residual by 1/eps (1e7), so the two runs are
+    two solutions of each implicit step within its tolerance, not the same to round-off. (K_CFL 2:
+    above it this box loses mass on one process too, particles crossing the periodic box within a
+    step.) Measured after 40 steps: velocity within 3.7e-5 of its maximum, the same evaluations."""
+    args = ["--quiet", "--set", "taylor_green.n=20", "output.vtk=false", "time.integrator=dts", "time.cfl=2",
+            "dual_time.solver=newton_krylov", "time.max_steps=40"]
+    one = _run(1, tmp_path / "a", "taylor-green", "--out", str(tmp_path / "a"), *args)
+    two = _run(2, tmp_path / "b", "taylor-green", "--out", str(tmp_path / "b"), *args)
+    per, tot, _, _ = _compare(tmp_path / "a", tmp_path / "b")
+    assert two["dts_solver"] == one["dts_solver"] == "newton_krylov"
+    assert two["dts_steps_not_converged"] == one["dts_steps_not_converged"] == 0
+    assert tot["mass"] <= 1e-12 and tot["momentum"] <= 1e-12, tot
+    assert per["v"] <= 1e-3 and per["x"] <= 1e-4, per  # measured 3.7e-5 and 6.0e-6
+    assert two["pseudo_iterations_per_step"] == pytest.approx(one["pseudo_iterations_per_step"], rel=0.1)
+    assert abs(two["kinetic_energy_ratio"] - one["kinetic_energy_ratio"]) <= 1e-4 * one["kinetic_energy_ratio"]
 
 
 @needs_mpi

@@ -66,6 +66,16 @@ class Comm:
         self.c.Allreduce(a, out, op=self._mpi.MAX)
         return out
 
+    def allgather_array(self, a) -> tuple:
+        """The float64 1-D arrays of every rank joined in rank order, on every rank, and the
+        ranks' lengths (Allgatherv)."""
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        counts = np.empty(self.size, dtype=np.int64)
+        self.c.Allgather(np.array([a.size], dtype=np.int64), counts)
+        out = np.empty(int(counts.sum()))
+        self.c.Allgatherv(a, [out, counts.tolist()])
+        return out, counts
+
     def allgather(self, obj) -> list:
         return self.c.allgather(obj)
 

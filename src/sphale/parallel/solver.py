@@ -61,21 +61,8 @@ class DistributedSolver(Solver):
         self.n_global = 0
         self.rebalances = 0
         self.migration_builds = 0
-        self._refuse(cfg)
+        self._vec_block = slice(0, 0)
 
-    def _refuse(self, cfg) -> None:
-        """What the distributed run does not cover yet: refused before compute, naming the key."""
-        n = self.comm.size
-        if self.dual is not None and self.dual.newton:
-            raise ConfigError(f"bad value for dual_time.solver under mpiexec -n {n}: the Newton-Krylov solve of the "
-                              "implicit step (dual_time.solver = 'newton_krylov', or 'auto' above time.cfl = 2) runs "
-                              "on one process only for now; use time.cfl <= 2 or dual_time.solver = 'pseudo_time'",
-                              "dual_time.solver")
-        if self.dual is not None:
-            # the pseudo-time iterations alone (their norms summed over the ranks); a step they do
-            # not converge is not finished by Newton-Krylov here (summary: dts_solver "pseudo_time")
-            self.dual.fallback = False
-            self.dual.halve_unconverged = False
 
     # ------------------------------------------------------------------ reductions
     def stable_dt(self, state: State) -> float:
@@ -114,6 +101,19 @@ class DistributedSolver(Solver):
         out = (self.comm.max_array(a) if op == "max" else -self.comm.max_array(-a) if op == "min"
                else self.comm.sum_array(a)).reshape(a.shape)
         return float(out) if out.ndim == 0 else out
+
+    def whole_vector(self, local: np.ndarray) -> np.ndarray:
+        """Newton-Krylov's vectors whole on every rank (``Solver.whole_vector``): GMRES, its dot
+        products and norms then run alike on every rank, on the same numbers, and each rank's
+        residual evaluations fill its own block. Memory and the gathers grow with the whole
+        flow's unknowns, not a rank's: a simple distributed Newton-Krylov, not a scalable one."""
+        whole, counts = self.comm.allgather_array(local)
+        a = int(counts[: self.comm.rank].sum())
+        self._vec_block = slice(a, a + local.size)
+        return whole
+
+    def local_part(self, whole: np.ndarray) -> np.ndarray:
+        return whole[self._vec_block]
 
     def step(self, state: State, dt: float):
         c = state.counters

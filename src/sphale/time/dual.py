@@ -384,8 +384,10 @@ class DualTime:
         g_buf = np.zeros((nv, n))
         count = [0]
 
+        # a distributed run holds the whole vectors of z and G on every rank (``whole_vector``:
+        # the ranks' blocks one after the other), so that every rank runs the same GMRES
         def g_of(z):
-            _nk_set_state(n, pa.kind, z.reshape(nv, n), pa.h, c0, y0["x"], y0["w"], y0["m"], y0["mv"], pa.x,
+            _nk_set_state(n, pa.kind, solver.local_part(z).reshape(nv, n), pa.h, c0, y0["x"], y0["w"], y0["m"], y0["mv"], pa.x,
                           pa.w[None, :], pa.m[None, :], pa.mv)
             solver.update_primitives(pa)
             solver.guards_stale = True
@@ -396,7 +398,7 @@ class DualTime:
             _nk_residual(n, pa.kind, pa.h, c0, dt, bdf2, pa.x, pa.w[None, :], pa.m[None, :], pa.mv, y0["x"], y0["w"],
                          y0["m"], y0["mv"], y_nm1["x"], y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"],
                          k["mv"], g_buf)
-            return g_buf.ravel().copy()
+            return solver.whole_vector(g_buf.ravel().copy())
 
         def scaled(dx, dw, dm, dmv):
             """z of the state differences (dx, dw, dm, dmv) of the fluid."""
@@ -407,7 +409,7 @@ class DualTime:
             z[dim + 1] = dm / m_n
             z[dim + 2:] = dmv / (c0 * m_n)
             z[:, ~fl] = 0.0
-            return z.ravel()
+            return solver.whole_vector(z.ravel())
 
         if r0 is not None:  # from the current iterate
             fields = solver.conserved_fields(pa)
@@ -415,7 +417,7 @@ class DualTime:
             g = g_of(z)
             r = sweep(0)
         else:
-            z = np.zeros(nv * n)
+            z = solver.whole_vector(np.zeros(nv * n))
             g = g_of(z)
             r0 = max(sweep(0), 1e-300)
             r = r0
