@@ -35,7 +35,7 @@ from .reconstruction.gradients import interact_gradients_pairs, update_gradients
 from .reconstruction.limiters import LIMITER_NAMES
 from .refinement.hapr import Hapr, material_mask
 from .riemann.ids import RIEMANN_NAMES
-from .time.dual import FINAL_TOL, DualTime, allocate_dual
+from .time.dual import FINAL_TOL, DualTime, allocate_dual, history_index
 from .time.explicit import SCHEMES, combine
 
 
@@ -258,8 +258,7 @@ class Solver:
         """New reference positions, outlets applied, cell-sorted order, ghosts, neighbour list."""
         pa = state.particles
         n = pa.n_real
-        if self.bnd.periodic is not None:
-            self.bnd.periodic.wrap(pa.x[:, :n])
+        self.wrap_periodic(state)
         pa.x_ref[:, :n] = pa.x[:, :n]
         self.wall_t_build = self.wall_t = float(state.t)
         if self.curved:
@@ -267,6 +266,33 @@ class Solver:
         self._sort(pa)
         self._build(pa)
         state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
+
+    def wrap_periodic(self, state: State) -> None:
+        """The particles back into the periodic box, and dual time's BDF2 history of positions
+        (Psi^{n-1}, by particle id) shifted with them, so that x^n - x^{n-1} stays the motion
+        over a step, not a box length."""
+        if self.bnd.periodic is None:
+            return
+        pa = state.particles
+        n = pa.n_real
+        cs = state.case_state
+        before = pa.x[:, :n].copy() if "_dts_prev_x" in cs else None
+        self.bnd.periodic.wrap(pa.x[:, :n])
+        if before is not None:
+            shift = pa.x[:, :n] - before
+            moved = np.flatnonzero(np.any(shift != 0.0, axis=0))
+            if moved.size:
+                src, found = history_index(cs["_dts_prev_gid"], pa.gid[moved])
+                cs["_dts_prev_x"][:, src[found]] += shift[:, moved[found]]
+
+    def outside_periodic(self, pa: ParticleArrays) -> bool:
+        """Some real particle lies outside the periodic box (along a periodic axis)."""
+        per = self.bnd.periodic
+        if per is None:
+            return False
+        x = pa.x[:, : pa.n_real]
+        ax = np.flatnonzero(np.asarray(per.axes, bool))
+        return bool(np.any((x[ax] < per.lo[ax, None]) | (x[ax] >= per.hi[ax, None])))
 
     def _sort(self, pa: ParticleArrays, roles: bool = True) -> None:
         """The real particles in cell order (with HAPR: their roles first, unless ``roles`` is
@@ -722,6 +748,12 @@ class Solver:
         or the particle set changed."""
         self.wall_t = float(state.t)
         due = self.needs_rebuild(state.particles)
+        if self.dual is not None and not due:
+            # dual time's builds inside a step keep the particles where they are: one that left a
+            # periodic box is wrapped back at the next step's start (else it drifts out of the
+            # images' band, and pairs across the box go missing: Taylor-Green at K_CFL 5 lost 7 %
+            # of its mass in 20 steps)
+            due = self.any_rank(self.outside_periodic(state.particles))
         if self.open_boundaries(state, due) or due:
             self.rebuild(state)
         if self.curved:

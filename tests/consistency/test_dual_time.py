@@ -256,3 +256,17 @@ def test_newton_steps_left_unconverged_are_halved_and_still_conserve():
     assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-12
     few = _run({"time.cfl": 8.0, "time.t_end": 0.5, "dual_time.max_iter": 10}).summary
     assert few["dts_steps_not_converged"] > 0 and few["status"] == "completed_with_warnings"
+
+
+@pytest.mark.parametrize("cfl", [5.0, 10.0])
+def test_large_steps_in_a_periodic_box_conserve_mass(cfl):
+    """A dual-time step moves its particles without wrapping them into the periodic box (its
+    builds keep Psi^n and the BDF2 history as they are): the next step's start must wrap them,
+    and shift the history's positions with them. Without the wrap they drifted out of the
+    images' band (Taylor-Green n = 20, K_CFL 5: mass drift -7.4 % at t = 1); without the shift
+    of x^{n-1}, BDF2 put a wrapped particle a third of a box length away."""
+    over = {"taylor_green.n": 20, "time.cfl": cfl, "time.t_end": 1.0}
+    s = _run(over).summary
+    assert s["status"] == "completed" and s["dts_steps_not_converged"] == 0
+    assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-9
+    assert s["rebuilds"] > 2  # the wraps happened (step-start builds)

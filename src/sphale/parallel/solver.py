@@ -198,8 +198,7 @@ class DistributedSolver(Solver):
             return super().rebuild(state)
         pa = state.particles
         n = pa.n_real
-        if self.bnd.periodic is not None:
-            self.bnd.periodic.wrap(pa.x[:, :n])
+        self.wrap_periodic(state)
         t0 = time.perf_counter()
         self._maybe_rebalance(pa)
         self._migrate(pa, state)
