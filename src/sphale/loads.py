@@ -11,8 +11,9 @@ run over those entries of its neighbour list with the gradients and ghosts of th
 
 (a wall pair carries no mass flux; each pair force acts along the line through x_i and its
 mirror, so x_i is as good a lever arm as the wall point). In 2D the torque is its z component,
-about the group's ``torque_point`` c (unset: a moving group's rotation centre, else the origin);
-per metre of span. Sampling reads the state only: the gradients go to a private work set and the
+about the group's ``torque_point`` c (unset: a moving group's rotation centre, else the origin),
+per metre of span; in 3D the force has three components and the torque is the vector
+(tx, ty, tz). Sampling reads the state only: the gradients go to a private work set and the
 ghosts are restored (tests/cases/test_curved_walls.py). Runs at the sampling interval of
 probes.csv, never inside a step: without a named group it costs nothing.
 """
@@ -31,6 +32,12 @@ from .particles.arrays import FLUID, GHOST_WALL
 from .solver import FULL_SUPPORT
 
 FORCE_COMPONENTS = ("fx", "fy", "torque")
+FORCE_COMPONENTS_3D = ("fx", "fy", "fz", "tx", "ty", "tz")
+
+
+def force_components(dim: int) -> tuple:
+    """The components of one group's load: (fx, fy, torque) in 2D, (fx, fy, fz, tx, ty, tz) in 3D."""
+    return FORCE_COMPONENTS if dim == 2 else FORCE_COMPONENTS_3D
 
 
 def wall_groups(bnd):
@@ -53,9 +60,10 @@ def wall_groups(bnd):
     return [(name, np.array(idx, np.int64), np.zeros(dim) if tp is None else tp) for name, (idx, tp) in out.items()]
 
 
-def force_columns(groups):
-    """The forces.csv columns after ``t``: NAME_fx, NAME_fy, NAME_torque per group (2D)."""
-    return [f"{name}_{c}" for name, _, _ in groups for c in FORCE_COMPONENTS]
+def force_columns(groups, dim: int = 2):
+    """The forces.csv columns after ``t``: NAME_fx, NAME_fy, NAME_torque per group (2D);
+    NAME_fx, NAME_fy, NAME_fz, NAME_tx, NAME_ty, NAME_tz (3D)."""
+    return [f"{name}_{c}" for name, _, _ in groups for c in force_components(dim)]
 
 
 @njit
@@ -80,10 +88,11 @@ _SCRATCH = weakref.WeakKeyDictionary()
 
 
 def wall_loads(state, solver, groups) -> np.ndarray:
-    """(n_groups, 3) array: fx, fy, torque of the fluid on each group (2D), module docstring."""
+    """(n_groups, 3) array: fx, fy, torque of the fluid on each group (2D); (n_groups, 6): fx, fy,
+    fz, tx, ty, tz (3D); module docstring."""
     pa = state.particles
     n, ng = pa.n_real, pa.n_ghost
-    out = np.zeros((len(groups), 3))
+    out = np.zeros((len(groups), len(force_components(solver.dim))))
     nl = solver.pairs
     sc = _SCRATCH.get(solver)
     if sc is None or sc["nl"] is not nl:
@@ -140,9 +149,13 @@ def wall_loads(state, solver, groups) -> np.ndarray:
                                   bl.first, buf, kk["w"][0, 0], kk["m"][0, 0], kk["mv"][0], wk.m_in[0], kk["x"][0])
             dmv = kk["mv"][0][:, :n]
             c = groups[k][2]
-            out[k, 0] = -float(dmv[0].sum())
-            out[k, 1] = -float(dmv[1].sum())
-            out[k, 2] = -float(((pa.x[0, :n] - c[0]) * dmv[1] - (pa.x[1, :n] - c[1]) * dmv[0]).sum())
+            if solver.dim == 2:
+                out[k, 0] = -float(dmv[0].sum())
+                out[k, 1] = -float(dmv[1].sum())
+                out[k, 2] = -float(((pa.x[0, :n] - c[0]) * dmv[1] - (pa.x[1, :n] - c[1]) * dmv[0]).sum())
+            else:
+                out[k, :3] = -dmv.sum(axis=1)
+                out[k, 3:] = -np.cross(pa.x[:, :n] - c[:, None], dmv, axis=0).sum(axis=1)
     finally:
         solver.work = own
         for a, old in zip(ghost_fields, saved):

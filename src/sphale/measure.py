@@ -27,7 +27,9 @@ inside the fluid): the rule looks for the last crossing, not the first.
 
 **forces.csv** (a case with named wall groups, ``[[walls]] name``): ``t``, then ``NAME_fx``,
 ``NAME_fy``, ``NAME_torque`` per group: the force (N per m of span) and the torque about the
-group's ``torque_point`` (N m per m) that the fluid exerts on it (:mod:`sphale.loads`).
+group's ``torque_point`` (N m per m) that the fluid exerts on it (:mod:`sphale.loads`); in 3D
+``NAME_fx``, ``NAME_fy``, ``NAME_fz`` (N) and the torque vector ``NAME_tx``, ``NAME_ty``,
+``NAME_tz`` (N m).
 
 The rows are kept in memory and appended to the files at each checkpoint (and at the end of
 the run, or at a blow-up); a checkpoint stores how many rows each file had, and a resumed run cuts the files back to those
@@ -138,12 +140,12 @@ class Measurements:
         if self.gauge_names:
             self.columns[GAUGES_FILE] = ["t"] + [f"{n}_level" for n in self.gauge_names]
         bnd = getattr(solver, "bnd", None)
-        self.wall_groups = wall_groups(bnd) if bnd is not None and dim == 2 else []
+        self.wall_groups = wall_groups(bnd) if bnd is not None else []
         self._solver = solver
         # a distributed run: each rank sums its own particles, the sums are reduced over the ranks
         self._reduce = solver.allreduce if getattr(solver, "comm", None) is not None else None
         if self.wall_groups:
-            self.columns[FORCES_FILE] = ["t"] + force_columns(self.wall_groups)
+            self.columns[FORCES_FILE] = ["t"] + force_columns(self.wall_groups, dim)
         self.pending = {f: [] for f in self.columns}
         # stored in checkpoints (state()/load())
         self.written = {f: 0 for f in self.columns}

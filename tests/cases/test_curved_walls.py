@@ -1,6 +1,7 @@
 """Curved and moving walls on whole runs (issue 14): the curved tank, loads in forces.csv, resume."""
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,3 +174,29 @@ def test_a_one_row_velocity_table_is_the_constant_motion_bit_for_bit():
     for k in ("x", "mv", "m"):
         assert np.array_equal(keys.fields[k], table.fields[k]), k
     assert not np.array_equal(keys.fields["mv"], ramp.fields["mv"])
+
+
+def test_loads_in_3d_are_the_weight_and_its_moment(tmp_path):
+    """forces.csv in 3D: NAME_fx, NAME_fy, NAME_fz and the torque vector NAME_tx, NAME_ty, NAME_tz.
+    Still water in a box tank off the origin: the tank carries the water's weight W along -z, and
+    its torque about the origin is r_c x (0, 0, -W) = (-y_c W, x_c W, 0), r_c the water's centroid."""
+    still = str(Path(__file__).resolve().parents[1] / "data" / "still_water.toml")
+    over = {"case.dim": 3, "fluid.c0": 20.0, "fluid.gravity": [0.0, 0.0, -G], "discretisation.dx": 0.05,
+            "time.t_end": 0.4, "output.vtk": False,
+            "fluid_blocks": [{"min": [0.0, 0.0, 0.0], "max": [0.4, 0.3, 0.2], "hydrostatic": True}],
+            "walls": [{"shape": "box", "min": [0.0, 0.0, 0.0], "max": [0.4, 0.3, 0.5], "name": "tank"}]}
+    res = sph.run(sph.load_case(still, over), out_dir=tmp_path)
+    tab = read_table(tmp_path / "forces.csv")
+    assert list(tab) == ["t", "tank_fx", "tank_fy", "tank_fz", "tank_tx", "tank_ty", "tank_tz"]
+    pa = read_checkpoint(tmp_path / "checkpoint.h5").particles
+    m = pa["m"]
+    weight = float(m.sum()) * G
+    xc, yc = (float((m * pa["x"][k]).sum() / m.sum()) for k in (0, 1))
+    late = tab["t"] > 0.5 * tab["t"][-1]
+    mean = {c: float(tab[f"tank_{c}"][late].mean()) for c in ("fx", "fy", "fz", "tx", "ty", "tz")}
+    # measured: fz, tx, ty within 9e-5 of the statics, fx, fy, tz ~1e-14 W (the tank's symmetry)
+    assert abs(mean["fz"] / -weight - 1.0) < 2e-3, mean
+    assert abs(mean["fx"]) < 1e-6 * weight and abs(mean["fy"]) < 1e-6 * weight, mean
+    assert abs(mean["tx"] / (-yc * weight) - 1.0) < 2e-3 and abs(mean["ty"] / (xc * weight) - 1.0) < 2e-3, mean
+    assert abs(mean["tz"]) < 1e-6 * weight, mean
+    assert res.summary["wall_crossings"] == 0

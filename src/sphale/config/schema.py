@@ -183,7 +183,8 @@ class SegmentWall(Section):
                                          "mirror) or 'no_slip' (ghosts carry -v in the viscous term: a wall "
                                          "at rest; needs fluid.viscosity > 0)")
     name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
-                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
+                            "NAME_tx, NAME_ty, NAME_tz)")
     torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
                                     "rotation centre of a moving wall, else the origin)")
 
@@ -196,7 +197,8 @@ class BoxWall(Section):
                                          "mirror) or 'no_slip' (ghosts carry -v in the viscous term: a wall "
                                          "at rest; needs fluid.viscosity > 0)")
     name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
-                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
+                            "NAME_tx, NAME_ty, NAME_tz)")
     torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
                                     "rotation centre of a moving wall, else the origin)")
 
@@ -209,7 +211,8 @@ class PlaneWall(Section):
                                          "mirror) or 'no_slip' (ghosts carry -v in the viscous term: a wall "
                                          "at rest; needs fluid.viscosity > 0)")
     name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
-                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
+                            "NAME_tx, NAME_ty, NAME_tz)")
     torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
                                     "rotation centre of a moving wall, else the origin)")
 
@@ -240,7 +243,8 @@ class ArcWall(_RigidMotion):
     side: Literal["inside", "outside"] = F("inside", "", "fluid on the concave side (inside the circle) or "
                                            "the convex one")
     name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
-                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
+                            "NAME_tx, NAME_ty, NAME_tz)")
     torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
                                     "rotation centre of a moving wall, else the origin)")
     center_of_rotation: Optional[Vec] = F(None, "m", "rotation centre at t = 0 (unset: the arc's centre)")
@@ -253,7 +257,8 @@ class PolylineWall(_RigidMotion):
     side: Literal["left", "right"] = F("left", "", "fluid on the left or right of the direction of travel "
                                        "(from the first point to the last)")
     name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
-                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque")
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
+                            "NAME_tx, NAME_ty, NAME_tz)")
     torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
                                     "rotation centre of a moving wall, else the origin)")
     center_of_rotation: Optional[Vec] = F(None, "m", "rotation centre at t = 0 (unset: the first point)")
