@@ -56,7 +56,8 @@ def wall_groups(bnd):
             tp = wl.motion.center
         if ent[1] is None and tp is not None:
             ent[1] = np.asarray(tp, float)
-    dim = walls[0].point.size if walls and hasattr(walls[0], "point") else 2
+    dim = 3 if any(getattr(wl, "ROWS", {}).get("n") == slice(3, 6) for wl in walls) else \
+        walls[0].point.size if walls and hasattr(walls[0], "point") else 2
     return [(name, np.array(idx, np.int64), np.zeros(dim) if tp is None else tp) for name, (idx, tp) in out.items()]
 
 

@@ -17,7 +17,7 @@ from .boundaries import Boundaries
 from .boundaries.ghosts import PeriodicTooShort, make_ghosts, update_ghost_gradients, update_ghost_v0, update_ghosts
 from .boundaries.walls import limit_wall_approach, wall_arrays
 from .boundaries.curved import (add_ghost_transport_velocity, add_ghost_velocity, curved_ghost_gradients,
-                                limit_curved_approach, refresh_local_mirrors, scale_ghost_volumes)
+                                scale_ghost_volumes)
 from .boundaries.inlet_outlet import apply_inlets, apply_outlets, enforce_walls
 from .config.schema import ConfigError
 from .fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction,
@@ -461,8 +461,7 @@ class Solver:
         for j, g0, g1, a0, b0 in self.ghost_info.get("curved", ()):
             if g1 > g0:
                 cw = self.curved[j]
-                refresh_local_mirrors(g0, g1, pa.src, pa.x, a0, b0, cw.ptype, cw.prm, cw.sign, cw.closed,
-                                      cw.pose(self.wall_t), pa.ga, pa.gb, self.ghost_gu, self.ghost_frame)
+                cw.refresh(g0, g1, pa, a0, b0, self.wall_t, self.ghost_gu, self.ghost_frame)
 
     def allreduce(self, value, op: str = "sum"):
         """A case's reduction of a number or array over the ranks of a distributed run (``op``:
@@ -547,8 +546,7 @@ class Solver:
         if self.curved_guard:
             for cw in self.curved:
                 if cw.enforce:
-                    limit_curved_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, cw.ptype, cw.prm, cw.sign,
-                                          cw.closed, cw.pose(self.wall_t), 0.25 * self.dx, 0.5 * self.dx)
+                    cw.limit(pa, self.wall_t, 0.25 * self.dx, 0.5 * self.dx)
         if self.motion_corr or self.wall_guard or self.curved_guard:  # the ghosts' v0 from their sources' new v0
             update_ghost_v0(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.v0)
             if self.moving_walls:

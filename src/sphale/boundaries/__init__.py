@@ -1,5 +1,5 @@
 """Boundaries of a case: walls (``walls``), periodic boxes (``periodic``), their ghost particles
-(``ghosts``), curved and moving 2D walls (``curved``), inlets and outlets (``inlet_outlet``) and wall-pressure probes (``sampling``)."""
+(``ghosts``), curved and moving 2D walls (``curved``), 3D surfaces (``surfaces``), inlets and outlets (``inlet_outlet``) and wall-pressure probes (``sampling``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -14,7 +14,7 @@ class Boundaries:
 
     periodic: PeriodicBox | None = None
     walls: list = field(default_factory=list)  # MirrorWall
-    curved: list = field(default_factory=list)  # CurvedWall (2D arcs and polylines, local mirror; .curved)
+    curved: list = field(default_factory=list)  # CurvedWall (2D arcs, polylines; .curved), SurfaceWall (3D; .surfaces)
     inlets: list = field(default_factory=list)
     outlets: list = field(default_factory=list)  # (lo, hi) boxes: particles inside are removed
     half_spaces: list = field(default_factory=list)  # (point, normal): particles with (x-point).normal > 0 removed

@@ -403,6 +403,9 @@ class CurvedWall:
     #: the point its group's torque is taken about (unset: the rotation centre if moving, else the origin)
     torque_point: np.ndarray | None = None
 
+    #: rows of :meth:`nearest` (the surfaces of :mod:`.surfaces` have their own)
+    ROWS = {"q": slice(0, 2), "n": slice(2, 4), "d": 4, "code": 5, "beyond": 6, "u": slice(7, 9)}
+
     def pose(self, t):
         return STILL_POSE if self.motion is None else self.motion.pose(t)
 
@@ -416,6 +419,17 @@ class CurvedWall:
         if x.shape[1]:
             nearest_points(np.ascontiguousarray(x), self.ptype, self.prm, self.sign, self.closed, self.pose(t), out)
         return out
+
+    def refresh(self, g0, g1, pa, base_a, base_b, t, gu, frame) -> None:
+        """The local mirrors of its ghosts [g0, g1) at the sources' current positions and the
+        body's pose at time t (:func:`refresh_local_mirrors`)."""
+        refresh_local_mirrors(g0, g1, pa.src, pa.x, base_a, base_b, self.ptype, self.prm, self.sign, self.closed,
+                              self.pose(t), pa.ga, pa.gb, gu, frame)
+
+    def limit(self, pa, t, d_min, d_max) -> None:
+        """The approach limiter of the transport velocity (:func:`limit_curved_approach`)."""
+        limit_curved_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, self.ptype, self.prm, self.sign,
+                              self.closed, self.pose(t), d_min, d_max)
 
     def points(self, n_arc=64):
         """Body-frame vertices of the chain (arcs sampled), for drawing and extents."""
@@ -456,33 +470,38 @@ class CurvedWall:
         return float(np.sqrt(((self.points() - c[:, None]) ** 2).sum(axis=0)).max())
 
     def put_back(self, pa, t, counters) -> int:
-        r"""Safety net (``inlet_outlet.enforce_walls`` for this group): a fluid particle found just
-        behind the wall (d < 0, within h/2, not beyond an open end) is mirrored back across the
-        tangent line at its nearest point, its normal velocity relative to the wall reversed if it
-        points into the wall. Counted as ``enforce_walls`` counts."""
-        n = pa.n_real
-        if not self.enforce or n == 0:
-            return 0
-        movable = (pa.kind[:n] == FLUID) | (pa.kind[:n] == GUARD) | (pa.kind[:n] == DORMANT)
-        r = self.nearest(pa.x[:, :n], t)
-        d = r[4]
-        behind = (d < 0.0) & (d > -0.5 * float(pa.h[:n].max())) & (r[5] != OPEN_END) & movable
-        if not behind.any():
-            return 0
-        idx = np.flatnonzero(behind)
-        nrm = r[2:4, idx]
-        pa.x[:, idx] -= 2.0 * d[idx] * nrm
-        vn = ((pa.v[:, idx] - r[7:9, idx]) * nrm).sum(axis=0)
-        pa.v[:, idx] -= 2.0 * np.minimum(vn, 0.0) * nrm
-        pa.mv[:, idx] = pa.m[idx] * pa.v[:, idx]
-        total = int((pa.kind[idx] == FLUID).sum())
-        guards = int((pa.kind[idx] == GUARD).sum())
-        dormant = int((pa.kind[idx] == DORMANT).sum())
-        for key, count in (("wall_crossings", total), ("guard_wall_crossings", guards),
-                           ("dormant_wall_crossings", dormant)):
-            if count:
-                counters[key] = counters.get(key, 0.0) + count
-        return total + guards + dormant
+        return put_back_rows(self, pa, t, counters)
+
+
+def put_back_rows(wall, pa, t, counters) -> int:
+    r"""Safety net (``inlet_outlet.enforce_walls`` for a curved group or a surface): a fluid
+    particle found just behind the wall (d < 0, within h/2, not beyond an open end) is mirrored back
+    across the tangent line (plane) at its nearest point, its normal velocity relative to the wall
+    reversed if it points into the wall. Counted as ``enforce_walls`` counts."""
+    n = pa.n_real
+    if not wall.enforce or n == 0:
+        return 0
+    movable = (pa.kind[:n] == FLUID) | (pa.kind[:n] == GUARD) | (pa.kind[:n] == DORMANT)
+    rows = wall.ROWS
+    r = wall.nearest(pa.x[:, :n], t)
+    d = r[rows["d"]]
+    behind = (d < 0.0) & (d > -0.5 * float(pa.h[:n].max())) & (r[rows["code"]] != OPEN_END) & movable
+    if not behind.any():
+        return 0
+    idx = np.flatnonzero(behind)
+    nrm = r[rows["n"]][:, idx]
+    pa.x[:, idx] -= 2.0 * d[idx] * nrm
+    vn = ((pa.v[:, idx] - r[rows["u"]][:, idx]) * nrm).sum(axis=0)
+    pa.v[:, idx] -= 2.0 * np.minimum(vn, 0.0) * nrm
+    pa.mv[:, idx] = pa.m[idx] * pa.v[:, idx]
+    total = int((pa.kind[idx] == FLUID).sum())
+    guards = int((pa.kind[idx] == GUARD).sum())
+    dormant = int((pa.kind[idx] == DORMANT).sum())
+    for key, count in (("wall_crossings", total), ("guard_wall_crossings", guards),
+                       ("dormant_wall_crossings", dormant)):
+        if count:
+            counters[key] = counters.get(key, 0.0) + count
+    return total + guards + dormant
 
 
 def arc_wall(center, radius, start_angle, end_angle, fluid="inside", name=None, motion=None) -> CurvedWall:

@@ -111,13 +111,23 @@ def make_ghosts(pa, bnd, r_g, t=0.0, info=None):
         append(sel, a_new, b_new, pos_new, np.ones(sel.size, dtype=bool), v_new, which=wall_k)
 
     curved = []
-    for j, cw in enumerate(getattr(bnd, "curved", ())):
-        cand = np.flatnonzero(~is_wall)  # reals and periodic images
+    curved_walls = list(getattr(bnd, "curved", ()))
+    for j, cw in enumerate(curved_walls):
+        # reals and periodic images; a 3D surface also the plane walls' ghosts and, a mesh's patch,
+        # those of its patches before it (the images at an inside corner, as box walls make them:
+        # boundaries/surfaces.py)
+        cand = ~is_wall
+        grp = getattr(cw, "group", None)
+        if grp is not None:
+            same = [len(bnd.walls) + i for i in range(j) if grp >= 0 and getattr(curved_walls[i], "group", -1) == grp]
+            cand |= is_wall & ((wall_of < len(bnd.walls)) | np.isin(wall_of, same))
+        cand = np.flatnonzero(cand)
         r = cw.nearest(pos[:, cand], t)
+        rows = cw.ROWS  # (2D chains and 3D surfaces lay their rows out differently)
         r_e = rad[src[cand]]
-        keep = (r[4] >= 0.0) & (r[4] < r_e) & (r[6] <= r_e)
+        keep = (r[rows["d"]] >= 0.0) & (r[rows["d"]] < r_e) & (r[rows["beyond"]] <= r_e)
         sel = cand[keep]
-        nrm, q = r[2:4, keep], r[0:2, keep]
+        nrm, q = r[rows["n"]][:, keep], r[rows["q"]][:, keep]
         refl = np.eye(dim)[:, :, None] - 2.0 * nrm[:, None, :] * nrm[None, :, :]
         off = 2.0 * (q * nrm).sum(axis=0) * nrm
         a_new = np.einsum("abn,bcn->acn", refl, a_mat[:, :, sel])
@@ -126,7 +136,7 @@ def make_ghosts(pa, bnd, r_g, t=0.0, info=None):
         v_new = None if v_mat is None else np.einsum("abn,bcn->acn", refl, v_mat[:, :, sel])
         first = src.size
         curved.append((j, first, a_mat[:, :, sel].copy(), b_vec[:, sel].copy(),
-                       2.0 * (r[7:9, keep] * nrm).sum(axis=0) * nrm))
+                       2.0 * (r[rows["u"]][:, keep] * nrm).sum(axis=0) * nrm))
         append(sel, a_new, b_new, pos_new, np.ones(sel.size, dtype=bool), v_new, which=len(bnd.walls) + j)
 
     n_ghost = src.size - n_first

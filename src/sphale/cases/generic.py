@@ -15,8 +15,10 @@ import numpy as np
 from ..boundaries import Boundaries, MirrorWall, PeriodicBox
 from ..boundaries.walls import box_walls, segment_wall
 from ..boundaries.curved import WallMotion, arc_wall, polyline_wall
+from ..boundaries.surfaces import cylinder_wall, sphere_wall, surface_file_walls
 from ..boundaries.inlet_outlet import InletBox
-from ..config.schema import ConfigError
+from ..config.schema import SURFACE_SHAPES, ConfigError
+from ..kernels import KAPPA
 from ..particles.arrays import FLUID, INLET, ParticleArrays
 from ..physics.eos import tait_p
 from .lattice import WHOLE_TOL, cell_lattice
@@ -152,6 +154,10 @@ def make_particles(cfg):
     h = float(cfg.discretisation.h_over_dx) * dx
     dim = int(cfg.case.dim)
     parts = [block_particles(cfg, b) for b in cfg.fluid_blocks]
+    surfaces = [sw for i, w in enumerate(cfg.walls) if w.shape in SURFACE_SHAPES
+                for sw in surface_walls(w, 2.0 * KAPPA * h, i)]
+    if surfaces:  # the blocks' particles on the fluid side of every surface, a quarter spacing off it
+        parts = [_on_fluid_side(p, surfaces, 0.25 * dx) for p in parts]
     n = sum(p[0].shape[1] for p in parts)
     pa = ParticleArrays.empty(dim, int(1.5 * n) + 256)
     for x, v, rho, p, w in parts:
@@ -161,6 +167,16 @@ def make_particles(cfg):
         vb = np.repeat(inlet.velocity[:, None], xb.shape[1], axis=1)
         pa.add(xb, vb, dx**dim, cfg.fluid.rho0, cfg.fluid.p0, h, kind=INLET)
     return pa
+
+
+def _on_fluid_side(part, surfaces, d_min):
+    """A block's (x, v, rho, p, w) without the particles within ``d_min`` of a surface wall or
+    behind it."""
+    x = part[0]
+    keep = np.ones(x.shape[1], dtype=bool)
+    for sw in surfaces:
+        keep &= sw.nearest(x)[sw.ROWS["d"]] >= d_min
+    return tuple(a[..., keep] if isinstance(a, np.ndarray) and a.shape[-1:] == keep.shape else a for a in part)
 
 
 def wall_motion(w):
@@ -184,6 +200,20 @@ def curved_wall(w):
     return polyline_wall(w.points, w.side, w.name, motion)
 
 
+def surface_walls(w, reach, i):
+    """The SurfaceWalls of the sphere, cylinder or mesh entry ``walls.i`` (a mesh: one per patch;
+    ``reach``: its search cells, at least the ghost band); a mesh file that cannot be read is
+    refused naming the key."""
+    if w.shape == "sphere":
+        return [sphere_wall(w.center, w.radius, w.side, w.name)]
+    if w.shape == "cylinder":
+        return [cylinder_wall(w.point, w.axis, w.radius, w.side, w.name)]
+    try:
+        return surface_file_walls(w.file, reach, w.side, w.name, w.scale, w.offset)
+    except Exception as e:  # meshio's own errors name the format, the file, the line
+        raise ConfigError(f"bad value for walls.{i}.file = {w.file!r}: {e}", f"walls.{i}.file") from None
+
+
 def _plain_walls(w):
     """The MirrorWalls of a segment, box or plane [[walls]] entry."""
     no_slip = w.slip == "no_slip"
@@ -198,10 +228,15 @@ def _plain_walls(w):
 def boundaries(cfg):
     walls = []
     curved = []
-    for w in cfg.walls:
+    # a mesh's search cells: the ghost band of level 0 (the support radius and the skin), with room
+    reach = 1.5 * KAPPA * cfg.discretisation.h_over_dx * cfg.discretisation.dx * (1.0 + cfg.neighbours.skin)
+    for i, w in enumerate(cfg.walls):
         tp = None if w.torque_point is None else np.asarray(w.torque_point, float)
         if w.shape in ("arc", "polyline"):
             curved.append(dataclasses.replace(curved_wall(w), torque_point=tp))
+            continue
+        if w.shape in ("sphere", "cylinder", "mesh"):
+            curved += [dataclasses.replace(sw, torque_point=tp) for sw in surface_walls(w, reach, i)]
             continue
         if tp is not None:
             walls += [dataclasses.replace(wl, torque_point=tp) for wl in _plain_walls(w)]

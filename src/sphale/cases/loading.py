@@ -82,6 +82,7 @@ def load(name_or_path: str | Path | None = None, overrides=None, *, data: dict |
             case.setdefault("template", builtin_module)
         layer["case"] = case
     raw, sources = layered(layer, label, overrides)
+    _resolve_files(raw, None if path is None else Path(path).parent)
     template = raw.get("case", {}).get("template") if isinstance(raw.get("case"), dict) else None
     if isinstance(template, str):
         load_template(template)  # before validation: the template may bring a section of its own
@@ -89,6 +90,21 @@ def load(name_or_path: str | Path | None = None, overrides=None, *, data: dict |
     validated = validate(raw, source_of)
     cfg = resolve_config(validated, source_of) if resolve else validated
     return Loaded(config=cfg, validated=validated, sources=sources, path=path)
+
+
+def _resolve_files(raw: dict, base) -> None:
+    """Mesh walls' files as absolute paths (the resolved config.toml of a run folder then finds
+    them from anywhere): a relative path from the case file's folder, or else from the current one."""
+    walls = raw.get("walls")
+    if not isinstance(walls, list):
+        return
+    for w in walls:
+        if isinstance(w, dict) and w.get("shape") == "mesh" and isinstance(w.get("file"), str) and w["file"].strip():
+            p = Path(w["file"]).expanduser()
+            if not p.is_absolute():
+                here = base / p if base is not None else p
+                p = here if here.exists() or not p.exists() else p
+            w["file"] = str(p.resolve())
 
 
 def section_readers() -> dict[str, list[str]]:

@@ -264,10 +264,54 @@ class PolylineWall(_RigidMotion):
     center_of_rotation: Optional[Vec] = F(None, "m", "rotation centre at t = 0 (unset: the first point)")
 
 
-Wall = Annotated[Union[SegmentWall, BoxWall, PlaneWall, ArcWall, PolylineWall], Field(discriminator="shape")]
+class SphereWall(Section):
+    shape: Literal["sphere"] = F("sphere", "", "3D sphere, local-mirror free-slip wall, fixed")
+    center: Vec = F(..., "m", "sphere centre (3D)")
+    radius: float = F(..., "m", "sphere radius", gt=0)
+    side: Literal["inside", "outside"] = F("inside", "", "fluid inside the sphere (a tank) or outside (a body)")
+    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
+                            "NAME_tx, NAME_ty, NAME_tz)")
+    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
+                                    "rotation centre of a moving wall, else the origin)")
+
+
+class CylinderWall(Section):
+    shape: Literal["cylinder"] = F("cylinder", "", "3D circular cylinder, infinite along its axis, local-mirror "
+                                   "free-slip wall, fixed (close it with plane walls)")
+    point: Vec = F(..., "m", "a point of the axis (3D)")
+    axis: Vec = F(..., "", "axis direction (3D, non-zero)")
+    radius: float = F(..., "m", "cylinder radius", gt=0)
+    side: Literal["inside", "outside"] = F("inside", "", "fluid inside the cylinder (a pipe, a round tank) or "
+                                           "outside (a pillar)")
+    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
+                            "NAME_tx, NAME_ty, NAME_tz)")
+    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
+                                    "rotation centre of a moving wall, else the origin)")
+
+
+class MeshWall(Section):
+    shape: Literal["mesh"] = F("mesh", "", "3D triangulated surface from a file (STL, OBJ or any surface meshio "
+                               "reads), local-mirror free-slip wall, fixed")
+    file: str = F(..., "", "the surface file; a relative path is taken from the case file's folder")
+    side: Literal["inside", "outside"] = F("outside", "", "fluid outside the solid the triangles' right-hand "
+                                           "normals point out of (STL's convention), or inside it (a tank)")
+    scale: float = F(1.0, "", "factor on the file's coordinates (e.g. 0.001 for millimetres)", gt=0)
+    offset: Vec = F((0.0, 0.0, 0.0), "m", "shift added after scaling")
+    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
+                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
+                            "NAME_tx, NAME_ty, NAME_tz)")
+    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
+                                    "rotation centre of a moving wall, else the origin)")
+
+
+Wall = Annotated[Union[SegmentWall, BoxWall, PlaneWall, ArcWall, PolylineWall, SphereWall, CylinderWall, MeshWall],
+                 Field(discriminator="shape")]
 WALL_SHAPES = {"segment": SegmentWall, "box": BoxWall, "plane": PlaneWall, "arc": ArcWall,
-               "polyline": PolylineWall}
+               "polyline": PolylineWall, "sphere": SphereWall, "cylinder": CylinderWall, "mesh": MeshWall}
 CURVED_SHAPES = ("arc", "polyline")
+SURFACE_SHAPES = ("sphere", "cylinder", "mesh")
 
 
 class Inlet(Section):
@@ -572,6 +616,8 @@ class Config(Section):
                 box(key, w.min, w.max)
             elif isinstance(w, (ArcWall, PolylineWall)):
                 self._check_curved(key, w, vec)
+            elif isinstance(w, (SphereWall, CylinderWall, MeshWall)):
+                self._check_surface(key, w, vec)
             else:
                 vec(f"{key}.point", w.point)
                 vec(f"{key}.normal", w.normal)
@@ -650,6 +696,27 @@ class Config(Section):
                                   f"got {ts}", k)
         if any(getattr(v, "slip", "free") == "no_slip" for v in self.walls):
             raise ConfigError(f"bad value for {key}.shape = '{w.shape}' with a no-slip wall in the case: curved "
+                              "walls are free-slip and cannot be combined with slip = 'no_slip' yet", f"{key}.shape")
+
+    def _check_surface(self, key, w, vec):
+        """Sphere, cylinder and mesh walls: 3D, free-slip, proper vectors (the file is read, and
+        refused with its reason, when the case is built)."""
+        if self.case.dim != 3:
+            raise ConfigError(f"bad value for {key}.shape = '{w.shape}': sphere, cylinder and mesh walls are 3D only "
+                              "(in 2D: 'arc' and 'polyline')", f"{key}.shape")
+        if isinstance(w, SphereWall):
+            vec(f"{key}.center", w.center)
+        elif isinstance(w, CylinderWall):
+            vec(f"{key}.point", w.point)
+            vec(f"{key}.axis", w.axis)
+            if not any(w.axis):
+                raise ConfigError(f"bad value for {key}.axis: must be non-zero", f"{key}.axis")
+        else:
+            vec(f"{key}.offset", w.offset)
+            if not w.file.strip():
+                raise ConfigError(f"bad value for {key}.file: empty", f"{key}.file")
+        if any(getattr(v, "slip", "free") == "no_slip" for v in self.walls):
+            raise ConfigError(f"bad value for {key}.shape = '{w.shape}' with a no-slip wall in the case: surface "
                               "walls are free-slip and cannot be combined with slip = 'no_slip' yet", f"{key}.shape")
 
     def _check_viscosity(self):

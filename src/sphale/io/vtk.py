@@ -258,13 +258,22 @@ def walls_mesh(walls, lo, hi):
 
 def curved_walls_mesh(curved, t=0.0, index0=0):
     """A meshio Mesh of curved 2D wall groups (``CurvedWall``: arcs sampled, polylines) at time t:
-    line cells, cell data ``normal`` (into the fluid) and ``wall`` (``index0`` + the group's
-    position). None if there is none."""
+    line cells, and of 3D surfaces (``SurfaceWall``): triangles; cell data ``normal`` (into the
+    fluid) and ``wall`` (``index0`` + the group's position). None if there is none."""
     import meshio
 
     points, conn, normals, index = [], [], [], []
+    tri, tri_n, tri_i = [], [], []
     base = 0
     for k, cw in enumerate(curved):
+        if hasattr(cw, "faces"):  # a 3D surface (boundaries/surfaces.py): its triangles
+            pts, faces, nrm = cw.faces()
+            points.append(np.asarray(pts, float))
+            tri.append(faces + base)
+            tri_n.append(nrm)
+            tri_i.append(np.full(faces.shape[0], index0 + k))
+            base += pts.shape[0]
+            continue
         for world, nrm in cw.drawing(t):
             m = world.shape[1]
             v3 = np.zeros((m, 3))
@@ -275,10 +284,18 @@ def curved_walls_mesh(curved, t=0.0, index0=0):
                 normals.append([nrm[0, i], nrm[1, i], 0.0])
                 index.append(index0 + k)
             base += m
-    if not conn:
+    if not conn and not tri:
         return None
-    return meshio.Mesh(np.concatenate(points), [("line", np.array(conn, dtype=np.int64))],
-                       cell_data={"normal": [np.array(normals)], "wall": [np.array(index, dtype=np.int64)]})
+    cells, cn, cw_ = [], [], []
+    if conn:
+        cells.append(("line", np.array(conn, dtype=np.int64)))
+        cn.append(np.array(normals))
+        cw_.append(np.array(index, dtype=np.int64))
+    if tri:
+        cells.append(("triangle", np.concatenate(tri).astype(np.int64)))
+        cn.append(np.concatenate(tri_n))
+        cw_.append(np.concatenate(tri_i).astype(np.int64))
+    return meshio.Mesh(np.concatenate(points), cells, cell_data={"normal": cn, "wall": cw_})
 
 
 def _merge(a, b):
