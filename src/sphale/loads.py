@@ -40,7 +40,7 @@ def force_components(dim: int) -> tuple:
     return FORCE_COMPONENTS if dim == 2 else FORCE_COMPONENTS_3D
 
 
-def wall_groups(bnd):
+def wall_groups(bnd, dim=None):
     """Named groups: (name, wall indices as make_ghosts numbers them, torque point), in the order the
     names first appear (plane and segment walls first, then the curved ones)."""
     out = {}
@@ -56,8 +56,9 @@ def wall_groups(bnd):
             tp = wl.motion.center
         if ent[1] is None and tp is not None:
             ent[1] = np.asarray(tp, float)
-    dim = 3 if any(getattr(wl, "ROWS", {}).get("n") == slice(3, 6) for wl in walls) else \
-        walls[0].point.size if walls and hasattr(walls[0], "point") else 2
+    if dim is None:  # (a 3D surface has faces, a plane wall its point)
+        dim = 3 if any(hasattr(wl, "faces") for wl in walls) else \
+            walls[0].point.size if walls and hasattr(walls[0], "point") else 2
     return [(name, np.array(idx, np.int64), np.zeros(dim) if tp is None else tp) for name, (idx, tp) in out.items()]
 
 

@@ -140,7 +140,7 @@ class Measurements:
         if self.gauge_names:
             self.columns[GAUGES_FILE] = ["t"] + [f"{n}_level" for n in self.gauge_names]
         bnd = getattr(solver, "bnd", None)
-        self.wall_groups = wall_groups(bnd) if bnd is not None else []
+        self.wall_groups = wall_groups(bnd, dim) if bnd is not None else []
         self._solver = solver
         # a distributed run: each rank sums its own particles, the sums are reduced over the ranks
         self._reduce = solver.allreduce if getattr(solver, "comm", None) is not None else None
