@@ -264,11 +264,9 @@ class PolylineWall(_RigidMotion):
     center_of_rotation: Optional[Vec] = F(None, "m", "rotation centre at t = 0 (unset: the first point)")
 
 
-class SphereWall(Section):
-    shape: Literal["sphere"] = F("sphere", "", "3D sphere, local-mirror free-slip wall, fixed")
-    center: Vec = F(..., "m", "sphere centre (3D)")
-    radius: float = F(..., "m", "sphere radius", gt=0)
-    side: Literal["inside", "outside"] = F("inside", "", "fluid inside the sphere (a tank) or outside (a body)")
+class _NamedGroup(Section):
+    """The wall-group keys of the 3D surfaces (sphere, cylinder, mesh)."""
+
     name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
                             "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
                             "NAME_tx, NAME_ty, NAME_tz)")
@@ -276,7 +274,14 @@ class SphereWall(Section):
                                     "rotation centre of a moving wall, else the origin)")
 
 
-class CylinderWall(Section):
+class SphereWall(_NamedGroup):
+    shape: Literal["sphere"] = F("sphere", "", "3D sphere, local-mirror free-slip wall, fixed")
+    center: Vec = F(..., "m", "sphere centre (3D)")
+    radius: float = F(..., "m", "sphere radius", gt=0)
+    side: Literal["inside", "outside"] = F("inside", "", "fluid inside the sphere (a tank) or outside (a body)")
+
+
+class CylinderWall(_NamedGroup):
     shape: Literal["cylinder"] = F("cylinder", "", "3D circular cylinder, infinite along its axis, local-mirror "
                                    "free-slip wall, fixed (close it with plane walls)")
     point: Vec = F(..., "m", "a point of the axis (3D)")
@@ -284,14 +289,9 @@ class CylinderWall(Section):
     radius: float = F(..., "m", "cylinder radius", gt=0)
     side: Literal["inside", "outside"] = F("inside", "", "fluid inside the cylinder (a pipe, a round tank) or "
                                            "outside (a pillar)")
-    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
-                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
-                            "NAME_tx, NAME_ty, NAME_tz)")
-    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
-                                    "rotation centre of a moving wall, else the origin)")
 
 
-class MeshWall(Section):
+class MeshWall(_NamedGroup):
     shape: Literal["mesh"] = F("mesh", "", "3D triangulated surface from a file (STL, OBJ or any surface meshio "
                                "reads), local-mirror free-slip wall, fixed")
     file: str = F(..., "", "the surface file; a relative path is taken from the case file's folder")
@@ -299,11 +299,6 @@ class MeshWall(Section):
                                            "normals point out of (STL's convention), or inside it (a tank)")
     scale: float = F(1.0, "", "factor on the file's coordinates (e.g. 0.001 for millimetres)", gt=0)
     offset: Vec = F((0.0, 0.0, 0.0), "m", "shift added after scaling")
-    name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
-                            "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
-                            "NAME_tx, NAME_ty, NAME_tz)")
-    torque_point: Optional[Vec] = F(None, "m", "point the group's torque is taken about (unset: the "
-                                    "rotation centre of a moving wall, else the origin)")
 
 
 Wall = Annotated[Union[SegmentWall, BoxWall, PlaneWall, ArcWall, PolylineWall, SphereWall, CylinderWall, MeshWall],
