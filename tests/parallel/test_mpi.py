@@ -439,3 +439,50 @@ def test_no_slip_walls_distributed(tmp_path):
     assert max(per.values()) <= 1e-9, per
     assert tot["mass"] <= 1e-12, tot
     assert abs(two["max_speed"] - one["max_speed"]) <= 1e-9 * one["max_speed"]
+
+
+@needs_mpi
+def test_surface_walls_distributed(tmp_path):
+    """3D surfaces (an STL tank read by a relative path, a sphere in it): their local mirrors made by
+    the owners of their sources, as one process makes them (measured 6e-14 after 134 steps)."""
+    import meshio
+
+    c = np.array([[0.4 if i & 1 else 0.0, 0.3 if i & 2 else 0.0, 0.5 if i & 4 else 0.0] for i in range(8)])
+    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    tri = np.array([t for a, b, cc, d in quads for t in ((a, b, cc), (a, cc, d))])
+    meshio.write(tmp_path / "cube.stl", meshio.Mesh(c, [("triangle", tri)]), binary=False)
+    case = tmp_path / "tank.toml"
+    case.write_text("""[case]
+name = "stl-tank"
+template = "generic"
+dim = 3
+[fluid]
+c0 = 20.0
+gravity = [0.0, 0.0, -9.81]
+[discretisation]
+dx = 0.05
+[time]
+t_end = 0.2
+[output]
+vtk = false
+[[fluid_blocks]]
+min = [0.0, 0.0, 0.0]
+max = [0.4, 0.3, 0.2]
+hydrostatic = true
+[[walls]]
+shape = "mesh"
+file = "cube.stl"
+side = "inside"
+name = "tank"
+[[walls]]
+shape = "sphere"
+center = [0.2, 0.15, 0.05]
+radius = 0.05
+side = "outside"
+""")
+    one = _run(1, tmp_path / "a", str(case), "--quiet", "--out", str(tmp_path / "a"))
+    two = _run(2, tmp_path / "b", str(case), "--quiet", "--out", str(tmp_path / "b"))
+    per, tot, _, _ = _compare(tmp_path / "a", tmp_path / "b")
+    assert max(per.values()) <= 1e-9, per
+    assert tot["mass"] <= 1e-12, tot
+    assert one["wall_crossings"] == two["wall_crossings"] == 0
