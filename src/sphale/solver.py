@@ -449,9 +449,7 @@ class Solver:
         out = 0.0
         for cw in self.curved:
             if cw.moving:
-                a, b = cw.pose(self.wall_t_build), cw.pose(self.wall_t)
-                dth = abs(math.atan2(b[1] * a[0] - b[0] * a[1], b[0] * a[0] + b[1] * a[1]))
-                out = max(out, float(np.hypot(b[4] - a[4], b[5] - a[5])) + dth * cw.extent())
+                out = max(out, cw.drift(self.wall_t_build, self.wall_t))
         return out
 
     def refresh_curved(self, pa: ParticleArrays) -> None:

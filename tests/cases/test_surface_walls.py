@@ -96,3 +96,24 @@ def test_surfaces_are_drawn_in_walls_vtu(tmp_path):
     assert tri
     walls = np.concatenate([m.cell_data["wall"][i] for i in tri])
     assert len(set(walls.tolist())) >= 2  # the mesh's patch and the sphere, after the box's six planes
+
+
+def test_a_moving_spherical_bowl_gives_the_water_the_impulse_of_its_load(tmp_path):
+    """The water of a half-full sphere (R/8) that translates sideways, ramped from rest: the water's
+    momentum along x is the time integral of the force of the sphere on it (minus its sampled load,
+    every step): measured 1.000005; nothing leaves the sphere, which is drawn at its pose."""
+    c = [0.25, 0.25, 0.25]
+    over = {**TANK, "discretisation.dx": 0.03125, "time.t_end": 0.25, "output.probe_every": None,
+            "fluid_blocks": [{"min": [0.0, 0.0, 0.0], "max": [0.5, 0.5, 0.25], "hydrostatic": True}],
+            "walls": [{"shape": "sphere", "center": c, "radius": 0.25, "side": "inside", "name": "tank",
+                       "velocity": [0.3, 0.0, 0.0], "ramp_time": 0.2}]}
+    res = sph.run(sph.load_case(STILL, over), out_dir=tmp_path)
+    tab = read_table(tmp_path / "forces.csv")
+    f = res.fields
+    px = float((f["m"] * f["v"][0]).sum())
+    impulse = -np.trapezoid(tab["tank_fx"], tab["t"])
+    assert px > 0.5 * float(f["m"].sum()) * 0.3 and abs(impulse / px - 1.0) < 1e-4, (impulse, px)
+    shift = 0.3 * (0.25 - 0.1)  # s(t) = U (t - t_r/2) past the ramp
+    centre = np.array([c[0] + shift, c[1], c[2]])
+    assert np.linalg.norm(f["x"] - centre[:, None], axis=0).max() < 0.25
+    assert res.summary["status"] == "completed" and res.summary["wall_crossings"] == 0

@@ -464,6 +464,12 @@ class CurvedWall:
             out.append((world, rot @ nrm))
         return out
 
+    def drift(self, t_a, t_b) -> float:
+        """A bound of the largest displacement of the chain between times t_a and t_b."""
+        a, b = self.pose(t_a), self.pose(t_b)
+        dth = abs(math.atan2(b[1] * a[0] - b[0] * a[1], b[0] * a[0] + b[1] * a[1]))
+        return float(np.hypot(b[4] - a[4], b[5] - a[5])) + dth * self.extent()
+
     def extent(self):
         """Largest distance of the chain from the rotation centre (the motion's, else the origin)."""
         c = self.motion.center if self.motion is not None else np.zeros(2)

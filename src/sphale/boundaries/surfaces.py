@@ -21,8 +21,11 @@ plus the approach limiter of the transport velocity and the put-back safety net 
   corner (convex edges), as the 2D chains do at their joints.
 
 The ghosts' volumes are scaled by the mirror's Jacobian on spheres and cylinders (as the 2D arcs'
-are). Not (yet) in 3D: the curvilinear mirror of the ghosts' velocity gradient (the 2D chains'
-curvature term), wall motion, refinement next to a surface, no-slip surfaces.
+are). A surface may move as a rigid body (:class:`SurfaceMotion`: translation and rotation about
+an axis, ramped): its nearest points are found in the body frame, and its ghosts carry the
+mirrored velocity relative to the wall, :math:`v_g = A v_s + 2 (u_w\cdot n) n`, as the 2D walls'
+do. Not (yet) in 3D: the curvilinear mirror of the ghosts' velocity gradient (the 2D chains'
+curvature term), refinement next to a surface, no-slip surfaces.
 """
 from __future__ import annotations
 
@@ -48,6 +51,45 @@ VERTEX = 4
 ROWS = {"q": slice(0, 3), "n": slice(3, 6), "d": 6, "code": 7, "beyond": 8, "u": slice(9, 12)}
 N_ROWS = 12
 _FAR = 1e300
+
+
+# ---------------------------------------------------------------------- motion
+@dataclass(frozen=True)
+class SurfaceMotion:
+    r"""Prescribed rigid motion of a surface: translation at ``velocity`` and rotation at ``omega``
+    (rad/s, right-handed) about ``axis`` through ``center`` (which translates with the body), both
+    ramped smoothly over ``ramp_time`` (the 2D walls' ramp, :func:`.curved.ramp_integral`):
+    :math:`X(t) = c + s(t) + R(	heta(t))(X_0 - c)`, :math:`\dot s = U r(t)`,
+    :math:`\dot	heta = \omega r(t)`; the wall velocity at q is
+    :math:`u_w = \dot s + \dot	heta\, a	imes(q - c - s)`."""
+
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    omega: float = 0.0
+    axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    center: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    ramp_time: float = 0.0
+
+    @property
+    def moving(self):
+        return bool(np.any(self.velocity != 0.0) or self.omega != 0.0)
+
+    def pose(self, t):
+        """(R row by row (9), c (3), s (3), sdot (3), omega vector (3)) at time t."""
+        from .curved import ramp_integral
+        from .inlet_outlet import ramp
+
+        big_s = ramp_integral(t, self.ramp_time)
+        r = ramp(t, self.ramp_time)
+        th = self.omega * big_s
+        a = self.axis
+        k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        rot = np.eye(3) + math.sin(th) * k + (1.0 - math.cos(th)) * (k @ k)  # Rodrigues
+        return np.concatenate([rot.ravel(), self.center, self.velocity * big_s, self.velocity * r,
+                               self.omega * r * a])
+
+
+#: the pose of a fixed surface (the identity; its centre at the origin, so that x - c + c is x)
+STILL_POSE = np.concatenate([np.eye(3).ravel(), np.zeros(12)])
 
 
 @njit
@@ -166,18 +208,46 @@ def surface_nearest(px, py, pz, stype, prm, sign, verts, tris, fnrm, epn, vpn, g
     return qx, qy, qz, side * rx / dist, side * ry / dist, side * rz / dist, side * dist, kind, 0.0
 
 
+@njit
+def world_nearest(px, py, pz, stype, prm, sign, verts, tris, fnrm, epn, vpn, glo, cell, ncell, cstart, cidx, pose):
+    """:func:`surface_nearest` of a world point for the body at ``pose`` (SurfaceMotion.pose), with
+    the wall velocity at q: (q, n, d, code, beyond, u) in the world frame (q, n, u 3-tuples)."""
+    c0, c1, c2 = pose[9], pose[10], pose[11]
+    y0, y1, y2 = px - c0 - pose[12], py - c1 - pose[13], pz - c2 - pose[14]
+    # the body frame: R^T y + c
+    b0 = pose[0] * y0 + pose[3] * y1 + pose[6] * y2 + c0
+    b1 = pose[1] * y0 + pose[4] * y1 + pose[7] * y2 + c1
+    b2 = pose[2] * y0 + pose[5] * y1 + pose[8] * y2 + c2
+    qx, qy, qz, nx, ny, nz, d, code, beyond = surface_nearest(b0, b1, b2, stype, prm, sign, verts, tris, fnrm, epn,
+                                                              vpn, glo, cell, ncell, cstart, cidx)
+    z0, z1, z2 = qx - c0, qy - c1, qz - c2
+    w0 = pose[0] * z0 + pose[1] * z1 + pose[2] * z2
+    w1 = pose[3] * z0 + pose[4] * z1 + pose[5] * z2
+    w2 = pose[6] * z0 + pose[7] * z1 + pose[8] * z2
+    m0 = pose[0] * nx + pose[1] * ny + pose[2] * nz
+    m1 = pose[3] * nx + pose[4] * ny + pose[5] * nz
+    m2 = pose[6] * nx + pose[7] * ny + pose[8] * nz
+    om0, om1, om2 = pose[18], pose[19], pose[20]
+    u0 = pose[15] + om1 * w2 - om2 * w1
+    u1 = pose[16] + om2 * w0 - om0 * w2
+    u2 = pose[17] + om0 * w1 - om1 * w0
+    return ((w0 + c0 + pose[12], w1 + c1 + pose[13], w2 + c2 + pose[14]), (m0, m1, m2), d, code, beyond,
+            (u0, u1, u2))
+
+
 @pnjit
-def nearest_rows(x, stype, prm, sign, verts, tris, fnrm, epn, vpn, glo, cell, ncell, cstart, cidx, out):
-    """:func:`surface_nearest` for every column of x, in the rows of :data:`ROWS`."""
+def nearest_rows(x, stype, prm, sign, verts, tris, fnrm, epn, vpn, glo, cell, ncell, cstart, cidx, pose, out):
+    """:func:`world_nearest` for every column of x, in the rows of :data:`ROWS`."""
     for i in prange(x.shape[1]):
-        qx, qy, qz, nx, ny, nz, d, code, beyond = surface_nearest(x[0, i], x[1, i], x[2, i], stype, prm, sign, verts,
-                                                                  tris, fnrm, epn, vpn, glo, cell, ncell, cstart, cidx)
-        out[0, i], out[1, i], out[2, i] = qx, qy, qz
-        out[3, i], out[4, i], out[5, i] = nx, ny, nz
+        q, n, d, code, beyond, u = world_nearest(x[0, i], x[1, i], x[2, i], stype, prm, sign, verts, tris, fnrm, epn,
+                                                 vpn, glo, cell, ncell, cstart, cidx, pose)
+        for a in range(3):
+            out[a, i] = q[a]
+            out[3 + a, i] = n[a]
+            out[9 + a, i] = u[a]
         out[6, i] = d
         out[7, i] = code
         out[8, i] = beyond
-        out[9, i] = out[10, i] = out[11, i] = 0.0
 
 
 @njit
@@ -198,10 +268,10 @@ def mirror_jacobian(stype, prm, sign, d):
 
 @pnjit(size_arg="g1")
 def refresh_mirrors(g0, g1, src, x, base_a, base_b, stype, prm, sign, verts, tris, fnrm, epn, vpn, glo, cell,
-                    ncell, cstart, cidx, ga, gb, gu, frame):
+                    ncell, cstart, cidx, pose, ga, gb, gu, frame):
     r"""The mirror of ghosts [g0, g1) from their sources' current positions (A_0, b_0: a periodic
     image's map, identity for a real): :math:`A = (I - 2nn^T) A_0`, :math:`b = (I - 2nn^T) b_0 +
-    2 (q\cdot n) n`; no wall velocity; ``frame`` row 5 the volume ratio :func:`mirror_jacobian` (row
+    2 (q\cdot n) n`, the wall-velocity offset :math:`u_g = 2 (u_w\cdot n) n`; ``frame`` row 5 the volume ratio :func:`mirror_jacobian` (row
     4, the 2D curvilinear gradient term, off)."""
     for g in prange(g0, g1):
         s = src[g]
@@ -209,12 +279,12 @@ def refresh_mirrors(g0, g1, src, x, base_a, base_b, stype, prm, sign, verts, tri
         y = np.empty(3)
         for a in range(3):
             y[a] = base_a[a, 0, k] * x[0, s] + base_a[a, 1, k] * x[1, s] + base_a[a, 2, k] * x[2, s] + base_b[a, k]
-        qx, qy, qz, nx, ny, nz, d, code, beyond = surface_nearest(y[0], y[1], y[2], stype, prm, sign, verts, tris,
-                                                                  fnrm, epn, vpn, glo, cell, ncell, cstart, cidx)
+        q, nv, d, code, beyond, u = world_nearest(y[0], y[1], y[2], stype, prm, sign, verts, tris, fnrm, epn, vpn,
+                                                  glo, cell, ncell, cstart, cidx, pose)
         if d >= _FAR:  # (out of every triangle's reach since the build: keep its last mirror)
             continue
-        nv = (nx, ny, nz)
-        off = 2.0 * (qx * nx + qy * ny + qz * nz)
+        off = 2.0 * (q[0] * nv[0] + q[1] * nv[1] + q[2] * nv[2])
+        un = 2.0 * (u[0] * nv[0] + u[1] * nv[1] + u[2] * nv[2])
         for a in range(3):
             for c in range(3):
                 acc = 0.0
@@ -227,14 +297,14 @@ def refresh_mirrors(g0, g1, src, x, base_a, base_b, stype, prm, sign, verts, tri
                 r = (1.0 if a == e else 0.0) - 2.0 * nv[a] * nv[e]
                 acc += r * base_b[e, k]
             gb[a, g] = acc + off * nv[a]
-            gu[a, g] = 0.0
+            gu[a, g] = un * nv[a]  # the mirrored velocity relative to the wall: A v + 2 (u_w.n) n
         frame[4, g] = 0.0
         frame[5, g] = mirror_jacobian(stype, prm, sign, d)
 
 
 @pnjit(size_arg="n_real")
 def limit_approach(n_real, kind, x, v0, level, stype, prm, sign, verts, tris, fnrm, epn, vpn, glo, cell, ncell,
-                   cstart, cidx, d_min, d_max):
+                   cstart, cidx, pose, d_min, d_max):
     r"""``walls.limit_wall_approach`` for a surface: the wall-ward normal part of the transport
     velocity, :math:`v_0\cdot n < 0`, kept only in the fraction (d - d_min)/(d_max - d_min) (clipped
     to [0, 1]) at a distance d < d_max (halved per HAPR level)."""
@@ -244,19 +314,18 @@ def limit_approach(n_real, kind, x, v0, level, stype, prm, sign, verts, tris, fn
         scale = 1.0 / (1 << level[i])
         lo = d_min * scale
         hi = d_max * scale
-        qx, qy, qz, nx, ny, nz, d, code, beyond = surface_nearest(x[0, i], x[1, i], x[2, i], stype, prm, sign, verts,
-                                                                  tris, fnrm, epn, vpn, glo, cell, ncell, cstart, cidx)
+        q, n, d, code, beyond, u = world_nearest(x[0, i], x[1, i], x[2, i], stype, prm, sign, verts, tris, fnrm, epn,
+                                                 vpn, glo, cell, ncell, cstart, cidx, pose)
         if d < 0.0 or d >= hi or beyond > 0.0:
             continue
-        vn = v0[0, i] * nx + v0[1, i] * ny + v0[2, i] * nz
+        vn = (v0[0, i] - u[0]) * n[0] + (v0[1, i] - u[1]) * n[1] + (v0[2, i] - u[2]) * n[2]
         if vn >= 0.0:
             continue
         s = (d - lo) / (hi - lo)
         if s < 0.0:
             s = 0.0
-        v0[0, i] -= (1.0 - s) * vn * nx
-        v0[1, i] -= (1.0 - s) * vn * ny
-        v0[2, i] -= (1.0 - s) * vn * nz
+        for a in range(3):
+            v0[a, i] -= (1.0 - s) * vn * n[a]
 
 
 # ---------------------------------------------------------------------- the wall group
@@ -282,10 +351,14 @@ class SurfaceWall:
     grid: tuple = field(default_factory=lambda: (np.zeros(3), 1.0, np.ones(3, np.int64), np.zeros(2, np.int64),
                                                  np.zeros(0, np.int64)))
 
+    motion: SurfaceMotion | None = None
+
     #: rows of :meth:`nearest`
     ROWS = ROWS
-    moving = False
-    motion = None
+
+    @property
+    def moving(self):
+        return self.motion is not None and self.motion.moving
 
     def _geometry(self):
         glo, cell, ncell, cstart, cidx = self.grid
@@ -293,26 +366,49 @@ class SurfaceWall:
                 float(cell), ncell, cstart, cidx)
 
     def pose(self, t):
-        return None
+        return STILL_POSE if self.motion is None else self.motion.pose(t)
 
     def nearest(self, x, t=0.0):
-        """Rows q (3), n (3), d, code, beyond (0), u (3, zeros) of world points x (3, n)."""
+        """Rows q (3), n (3), d, code, beyond, u (3: the wall's velocity at q) of world points x (3, n)
+        for the body at time t."""
         out = np.empty((N_ROWS, x.shape[1]))
         if x.shape[1]:
-            nearest_rows(np.ascontiguousarray(x), *self._geometry(), out)
+            nearest_rows(np.ascontiguousarray(x), *self._geometry(), self.pose(t), out)
         return out
 
     def refresh(self, g0, g1, pa, base_a, base_b, t, gu, frame) -> None:
-        """The local mirrors of its ghosts [g0, g1) at the sources' current positions."""
-        refresh_mirrors(g0, g1, pa.src, pa.x, base_a, base_b, *self._geometry(), pa.ga, pa.gb, gu, frame)
+        """The local mirrors of its ghosts [g0, g1) at the sources' current positions (body at t)."""
+        refresh_mirrors(g0, g1, pa.src, pa.x, base_a, base_b, *self._geometry(), self.pose(t), pa.ga, pa.gb, gu,
+                        frame)
 
     def limit(self, pa, t, d_min, d_max) -> None:
         """The approach limiter of the transport velocity (:func:`limit_approach`)."""
-        limit_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self._geometry(), d_min, d_max)
+        limit_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self._geometry(), self.pose(t), d_min, d_max)
 
-    def faces(self, n_seg=32):
-        """Triangles for drawing: (points (m, 3), triangles (k, 3), their normals into the fluid (k, 3));
-        a sphere and a cylinder tessellated (the cylinder over [-R, R] along its axis from its point)."""
+    def extent(self):
+        """The largest distance of the surface from the rotation centre (drawn points)."""
+        c = self.motion.center if self.motion is not None else np.zeros(3)
+        return float(np.linalg.norm(self.faces()[0] - c, axis=1).max())
+
+    def drift(self, t_a, t_b) -> float:
+        """A bound of the largest displacement of the surface between times t_a and t_b."""
+        a, b = self.pose(t_a), self.pose(t_b)
+        ra, rb = a[:9].reshape(3, 3), b[:9].reshape(3, 3)
+        cos = max(-1.0, min(1.0, 0.5 * (float(np.trace(ra.T @ rb)) - 1.0)))
+        return float(np.linalg.norm(b[12:15] - a[12:15])) + math.acos(cos) * self.extent()
+
+    def faces(self, t=None, n_seg=32):
+        """Triangles for drawing: (points (m, 3), triangles (k, 3), their normals into the fluid (k, 3)),
+        in the body frame, or at time t in the world; a sphere and a cylinder tessellated (the cylinder
+        over [-R, R] along its axis from its point)."""
+        pts, tri, nrm = self._body_faces(n_seg)
+        if t is None or self.motion is None:
+            return pts, tri, nrm
+        pose = self.pose(t)
+        rot, c, s = pose[:9].reshape(3, 3), pose[9:12], pose[12:15]
+        return (pts - c) @ rot.T + c + s, tri, nrm @ rot.T
+
+    def _body_faces(self, n_seg):
         if self.stype == MESH:
             return self.verts, self.tris, self.sign * self.fnrm
         c, ax, rad = self.prm[:3], self.prm[3:6], self.prm[6]
@@ -342,16 +438,16 @@ class SurfaceWall:
         return put_back_rows(self, pa, t, counters)
 
 
-def sphere_wall(center, radius, fluid="inside", name=None) -> SurfaceWall:
+def sphere_wall(center, radius, fluid="inside", name=None, motion=None) -> SurfaceWall:
     if not radius > 0.0:
         raise ValueError("sphere radius must be > 0")
     prm = np.zeros(7)
     prm[:3] = center
     prm[6] = radius
-    return SurfaceWall(SPHERE, prm, 1.0 if fluid == "outside" else -1.0, name)
+    return SurfaceWall(SPHERE, prm, 1.0 if fluid == "outside" else -1.0, name, motion=motion)
 
 
-def cylinder_wall(point, axis, radius, fluid="inside", name=None) -> SurfaceWall:
+def cylinder_wall(point, axis, radius, fluid="inside", name=None, motion=None) -> SurfaceWall:
     ax = np.asarray(axis, float)
     if not radius > 0.0 or not np.linalg.norm(ax) > 0.0:
         raise ValueError("cylinder radius must be > 0 and its axis non-zero")
@@ -359,7 +455,7 @@ def cylinder_wall(point, axis, radius, fluid="inside", name=None) -> SurfaceWall
     prm[:3] = point
     prm[3:6] = ax / np.linalg.norm(ax)
     prm[6] = radius
-    return SurfaceWall(CYLINDER, prm, 1.0 if fluid == "outside" else -1.0, name)
+    return SurfaceWall(CYLINDER, prm, 1.0 if fluid == "outside" else -1.0, name, motion=motion)
 
 
 def read_triangles(path, scale=1.0, offset=(0.0, 0.0, 0.0)):
@@ -391,7 +487,7 @@ FEATURE_ANGLE = 20.0
 _GROUPS = [0]
 
 
-def mesh_walls(verts, tris, reach, fluid="outside", name=None, feature_angle=FEATURE_ANGLE) -> list:
+def mesh_walls(verts, tris, reach, fluid="outside", name=None, feature_angle=FEATURE_ANGLE, motion=None) -> list:
     """The patches of a triangulated surface as SurfaceWalls (vertices merged to 1e-9 of its size,
     degenerate triangles dropped). Where the fluid sees an inside corner sharper than
     ``feature_angle`` degrees (the bottom and a side of a tank), one mirror per particle would leave
@@ -441,11 +537,11 @@ def mesh_walls(verts, tris, reach, fluid="outside", name=None, feature_angle=FEA
     out = []
     for pch in range(n_patch):
         sel = np.flatnonzero(label == pch)
-        out.append(_patch(verts, tris[sel], fnrm[sel], reach, sign, name, group))
+        out.append(_patch(verts, tris[sel], fnrm[sel], reach, sign, name, group, motion))
     return out
 
 
-def _patch(verts, tris, fnrm, reach, sign, name, group) -> SurfaceWall:
+def _patch(verts, tris, fnrm, reach, sign, name, group, motion=None) -> SurfaceWall:
     """One patch: its edges' and vertices' pseudo-normals (zero on its border: the plane goes on
     there) and its search grid (cells of size ``reach``)."""
     edges = np.stack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]], axis=1)
@@ -484,12 +580,14 @@ def _patch(verts, tris, fnrm, reach, sign, name, group) -> SurfaceWall:
     np.cumsum(np.bincount(cells, minlength=int(np.prod(ncell))), out=cstart[1:])
     grid = (lo, reach, ncell, cstart, owners[order])
     return SurfaceWall(MESH, np.zeros(7), sign, name, group=group, verts=verts, tris=np.ascontiguousarray(tris),
-                       fnrm=np.ascontiguousarray(fnrm), epn=np.ascontiguousarray(epn), vpn=vpn, grid=grid)
+                       fnrm=np.ascontiguousarray(fnrm), epn=np.ascontiguousarray(epn), vpn=vpn, grid=grid,
+                       motion=motion)
 
 
-def surface_file_walls(path, reach, fluid="outside", name=None, scale=1.0, offset=(0.0, 0.0, 0.0)) -> list:
+def surface_file_walls(path, reach, fluid="outside", name=None, scale=1.0, offset=(0.0, 0.0, 0.0),
+                       motion=None) -> list:
     """:func:`mesh_walls` of a surface file (:func:`read_triangles`)."""
     if not Path(path).is_file():
         raise ValueError(f"{path}: no such file")
     verts, tris = read_triangles(path, scale, offset)
-    return mesh_walls(verts, tris, reach, fluid, name)
+    return mesh_walls(verts, tris, reach, fluid, name, motion=motion)

@@ -15,7 +15,7 @@ import numpy as np
 from ..boundaries import Boundaries, MirrorWall, PeriodicBox
 from ..boundaries.walls import box_walls, segment_wall
 from ..boundaries.curved import WallMotion, arc_wall, polyline_wall
-from ..boundaries.surfaces import cylinder_wall, sphere_wall, surface_file_walls
+from ..boundaries.surfaces import SurfaceMotion, cylinder_wall, sphere_wall, surface_file_walls
 from ..boundaries.inlet_outlet import InletBox
 from ..config.schema import SURFACE_SHAPES, ConfigError
 from ..kernels import KAPPA
@@ -204,12 +204,19 @@ def surface_walls(w, reach, i):
     """The SurfaceWalls of the sphere, cylinder or mesh entry ``walls.i`` (a mesh: one per patch;
     ``reach``: its search cells, at least the ghost band); a mesh file that cannot be read is
     refused naming the key."""
+    motion = None
+    vel = np.zeros(3) if w.velocity is None else np.asarray(w.velocity, float)
+    if vel.any() or w.omega != 0.0:
+        c = w.center_of_rotation if w.center_of_rotation is not None else \
+            w.center if w.shape == "sphere" else w.point if w.shape == "cylinder" else (0.0, 0.0, 0.0)
+        ax = np.asarray(w.rotation_axis, float)
+        motion = SurfaceMotion(vel, float(w.omega), ax / np.linalg.norm(ax), np.asarray(c, float), float(w.ramp_time))
     if w.shape == "sphere":
-        return [sphere_wall(w.center, w.radius, w.side, w.name)]
+        return [sphere_wall(w.center, w.radius, w.side, w.name, motion)]
     if w.shape == "cylinder":
-        return [cylinder_wall(w.point, w.axis, w.radius, w.side, w.name)]
+        return [cylinder_wall(w.point, w.axis, w.radius, w.side, w.name, motion)]
     try:
-        return surface_file_walls(w.file, reach, w.side, w.name, w.scale, w.offset)
+        return surface_file_walls(w.file, reach, w.side, w.name, w.scale, w.offset, motion)
     except Exception as e:  # meshio's own errors name the format, the file, the line
         raise ConfigError(f"bad value for walls.{i}.file = {w.file!r}: {e}", f"walls.{i}.file") from None
 

@@ -265,7 +265,17 @@ class PolylineWall(_RigidMotion):
 
 
 class _NamedGroup(Section):
-    """The wall-group keys of the 3D surfaces (sphere, cylinder, mesh)."""
+    """The wall-group and rigid-motion keys of the 3D surfaces (sphere, cylinder, mesh)."""
+
+    velocity: Optional[Vec] = F(None, "m/s", "translation velocity (unset: at rest); rigid motion of the body: "
+                                "the geometry is given at t = 0, its rotation centre translates at 'velocity' and "
+                                "the body turns about 'rotation_axis' through it at 'omega', both ramped over "
+                                "'ramp_time'")
+    omega: float = F(0.0, "rad/s", "angular velocity about 'rotation_axis' (right-handed)")
+    rotation_axis: Vec = F((0.0, 0.0, 1.0), "", "axis of the rotation (3D, non-zero)")
+    center_of_rotation: Optional[Vec] = F(None, "m", "a point of the rotation axis at t = 0 (unset: a sphere's "
+                                          "centre, a cylinder's point, the origin for a mesh)")
+    ramp_time: float = F(0.0, "s", "velocity and omega ramped smoothly from 0 over this time (0: impulsive)", ge=0)
 
     name: Optional[str] = F(None, "", "wall group name (letters, digits, '_'; walls sharing a name form one "
                             "group): its load goes to forces.csv as NAME_fx, NAME_fy, NAME_torque (3D: NAME_fz and "
@@ -710,6 +720,15 @@ class Config(Section):
             vec(f"{key}.offset", w.offset)
             if not w.file.strip():
                 raise ConfigError(f"bad value for {key}.file: empty", f"{key}.file")
+        if w.velocity is not None:
+            vec(f"{key}.velocity", w.velocity)
+        if w.center_of_rotation is not None:
+            vec(f"{key}.center_of_rotation", w.center_of_rotation)
+        vec(f"{key}.rotation_axis", w.rotation_axis)
+        if not any(w.rotation_axis):
+            raise ConfigError(f"bad value for {key}.rotation_axis: must be non-zero", f"{key}.rotation_axis")
+        if not math.isfinite(w.omega):
+            raise ConfigError(f"bad value for {key}.omega = {w.omega!r}: must be finite", f"{key}.omega")
         if any(getattr(v, "slip", "free") == "no_slip" for v in self.walls):
             raise ConfigError(f"bad value for {key}.shape = '{w.shape}' with a no-slip wall in the case: surface "
                               "walls are free-slip and cannot be combined with slip = 'no_slip' yet", f"{key}.shape")

@@ -267,7 +267,7 @@ def curved_walls_mesh(curved, t=0.0, index0=0):
     base = 0
     for k, cw in enumerate(curved):
         if hasattr(cw, "faces"):  # a 3D surface (boundaries/surfaces.py): its triangles
-            pts, faces, nrm = cw.faces()
+            pts, faces, nrm = cw.faces(t)
             points.append(np.asarray(pts, float))
             tri.append(faces + base)
             tri_n.append(nrm)
