@@ -276,10 +276,10 @@ def refresh_mirrors(g0, g1, src, x, base_a, base_b, stype, prm, sign, verts, tri
     for g in prange(g0, g1):
         s = src[g]
         k = g - g0
-        y = np.empty(3)
-        for a in range(3):
-            y[a] = base_a[a, 0, k] * x[0, s] + base_a[a, 1, k] * x[1, s] + base_a[a, 2, k] * x[2, s] + base_b[a, k]
-        q, nv, d, code, beyond, u = world_nearest(y[0], y[1], y[2], stype, prm, sign, verts, tris, fnrm, epn, vpn,
+        y0 = base_a[0, 0, k] * x[0, s] + base_a[0, 1, k] * x[1, s] + base_a[0, 2, k] * x[2, s] + base_b[0, k]
+        y1 = base_a[1, 0, k] * x[0, s] + base_a[1, 1, k] * x[1, s] + base_a[1, 2, k] * x[2, s] + base_b[1, k]
+        y2 = base_a[2, 0, k] * x[0, s] + base_a[2, 1, k] * x[1, s] + base_a[2, 2, k] * x[2, s] + base_b[2, k]
+        q, nv, d, code, beyond, u = world_nearest(y0, y1, y2, stype, prm, sign, verts, tris, fnrm, epn, vpn,
                                                   glo, cell, ncell, cstart, cidx, pose)
         if d >= _FAR:  # (out of every triangle's reach since the build: keep its last mirror)
             continue
