@@ -120,3 +120,24 @@ def test_a_file_without_faces_is_refused(tmp_path):
     with pytest.raises(ConfigError) as e:
         sph.run(sph.load_case(_still(), {**STILL, "walls": [{"shape": "mesh", "file": str(f)}]}))
     assert e.value.key == "walls.0.file" and "no triangle" in str(e.value)
+
+
+def test_the_run_says_what_the_surfaces_changed(tmp_path):
+    """notes: the blocks' particles left out behind a surface, and a closed mesh whose triangles face
+    into it (here the box written with its faces' winding reversed)."""
+    verts, tri = box_triangles()
+    f = tmp_path / "inward.stl"
+    meshio.write(f, meshio.Mesh(verts, [("triangle", tri[:, ::-1])]), binary=False)
+    over = {**STILL, "walls": [{"shape": "mesh", "file": str(f), "side": "inside"},
+                               {"shape": "sphere", "center": [0.2, 0.15, 0.1], "radius": 0.06, "side": "outside"}]}
+    from sphale.cases import generic
+    notes = generic.notes(sph.load_case(_still(), over))
+    assert any("face into it" in n and "side = 'outside'" in n for n in notes), notes
+    assert any(n.startswith("fluid_blocks.0:") and "left out" in n for n in notes), notes
+
+
+def test_blocks_entirely_behind_the_walls_are_refused():
+    over = {**STILL, "walls": [{"shape": "sphere", "center": [0.2, 0.15, 0.1], "radius": 1.0, "side": "outside"}]}
+    with pytest.raises(ConfigError) as e:
+        sph.run(sph.load_case(_still(), over))
+    assert e.value.key == "fluid_blocks"

@@ -29,6 +29,7 @@ curvature term), refinement next to a surface, no-slip surfaces.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -343,6 +344,8 @@ class SurfaceWall:
     torque_point: np.ndarray | None = None
     enforce: bool = True
     group: int = -1  # the patches of one mesh share it (a patch mirrors the ghosts of the ones before it)
+    #: a closed mesh's volume by its triangles' orientation (< 0: they face into the solid); None if open
+    enclosed_volume: float | None = None
     verts: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
     tris: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.int64))
     fnrm: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
@@ -530,6 +533,9 @@ def mesh_walls(verts, tris, reach, fluid="outside", name=None, feature_angle=FEA
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
+    closed = bool(np.all(counts == 2))
+    volume = float(np.einsum("ij,ij->i", verts[tris[:, 0]], np.cross(verts[tris[:, 1]], verts[tris[:, 2]])).sum()
+                   / 6.0) if closed else None
     adj = coo_matrix((np.ones(len(link_a)), (link_a, link_b)), shape=(k_tri, k_tri))
     n_patch, label = connected_components(adj, directed=False)
     group = _GROUPS[0]
@@ -537,7 +543,8 @@ def mesh_walls(verts, tris, reach, fluid="outside", name=None, feature_angle=FEA
     out = []
     for pch in range(n_patch):
         sel = np.flatnonzero(label == pch)
-        out.append(_patch(verts, tris[sel], fnrm[sel], reach, sign, name, group, motion))
+        out.append(dataclasses.replace(_patch(verts, tris[sel], fnrm[sel], reach, sign, name, group, motion),
+                                       enclosed_volume=volume))
     return out
 
 

@@ -124,6 +124,36 @@ def notes(cfg) -> list[str]:
             axes = ", ".join(f"axis {k}: {n[k]} particles at {s[k]:.6g} m" for k in off)
             out.append(f"fluid_blocks.{i} is not a whole number of dx = {dx:g} across; filled exactly "
                        f"({axes}), so that it holds all its volume")
+    if any(w.shape in SURFACE_SHAPES for w in cfg.walls):
+        out += _surface_notes(cfg)
+    return out
+
+
+def _surface_notes(cfg) -> list[str]:
+    """The 3D surfaces: the blocks' particles left out on their solid side, and a closed mesh whose
+    triangles face into the solid (the opposite of STL's convention: ``side`` then means the other
+    side of the surface)."""
+    dx = float(cfg.discretisation.dx)
+    h = float(cfg.discretisation.h_over_dx) * dx
+    out = []
+    surfaces = []
+    for i, w in enumerate(cfg.walls):
+        if w.shape not in SURFACE_SHAPES:
+            continue
+        sws = surface_walls(w, 2.0 * KAPPA * h, i)
+        surfaces += sws
+        vol = sws[0].enclosed_volume
+        if vol is not None and vol < 0.0:
+            out.append(f"walls.{i} ({w.file}): the closed surface's triangles face into it (enclosed volume "
+                       f"{vol:.4g} m^3 by their winding): side = '{w.side}' puts the fluid "
+                       f"{'outside' if w.side == 'inside' else 'inside'} the closed surface; if that is not "
+                       f"meant, set side = '{'outside' if w.side == 'inside' else 'inside'}'")
+    for i, b in enumerate(cfg.fluid_blocks):
+        x = block_particles(cfg, b)[0]
+        kept = _on_fluid_side((x,), surfaces, 0.25 * dx)[0].shape[1]
+        if kept < x.shape[1]:
+            out.append(f"fluid_blocks.{i}: {x.shape[1] - kept} of its {x.shape[1]} particles lie behind a surface "
+                       f"wall or within dx/4 of it and were left out")
     return out
 
 
@@ -158,6 +188,9 @@ def make_particles(cfg):
                 for sw in surface_walls(w, 2.0 * KAPPA * h, i)]
     if surfaces:  # the blocks' particles on the fluid side of every surface, a quarter spacing off it
         parts = [_on_fluid_side(p, surfaces, 0.25 * dx) for p in parts]
+        if parts and not sum(p[0].shape[1] for p in parts):
+            raise ConfigError("bad value for fluid_blocks: every particle of the blocks lies behind a surface wall "
+                              "(or within dx/4 of it): check the walls' side and the blocks", "fluid_blocks")
     n = sum(p[0].shape[1] for p in parts)
     pa = ParticleArrays.empty(dim, int(1.5 * n) + 256)
     for x, v, rho, p, w in parts:
