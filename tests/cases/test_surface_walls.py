@@ -46,7 +46,7 @@ def test_an_stl_tank_is_its_box_of_mirror_walls(tmp_path):
 
 
 def _tank_run(tmp_path, walls, t_end):
-    over = {**TANK, "discretisation.dx": 0.03125, "time.t_end": t_end,
+    over = {**TANK, "discretisation.dx": 0.25 / 6, "time.t_end": t_end,
             "fluid_blocks": [{"min": [0.0, 0.0, 0.0], "max": [0.5, 0.5, 0.25], "hydrostatic": True}], "walls": walls}
     res = sph.run(sph.load_case(STILL, over), out_dir=tmp_path)
     return res, read_table(tmp_path / "forces.csv"), read_table(tmp_path / "history.csv")
@@ -54,13 +54,13 @@ def _tank_run(tmp_path, walls, t_end):
 
 @pytest.mark.parametrize("shape", ["sphere", "cylinder"])
 def test_still_water_in_a_round_tank(tmp_path, shape):
-    """Water filling a sphere (R = 0.25 m, dx = R/8) or a horizontal cylinder closed by two planes
+    """Water filling a sphere (R = 0.25 m, dx = R/6) or a horizontal cylinder closed by two planes
     to its centre, 0.4 s: particles only on the fluid side (the block trimmed), none through the
-    wall, the wall carries the weight (measured 1.0012 and 1.0007 x over the second half), the
-    settling of the lattice cut by the round wall dies out (kinetic energy at the end 0.26 and 0.28
-    of its peak, the largest speed 0.022 and 0.025 sqrt(gR), measured). The cylinder's images of the
-    end planes' ghosts close the corner where the two meet: without them the largest speed was
-    0.12 sqrt(gR) (R/10, 0.5 s)."""
+    wall, the wall carries the weight (measured 0.9991 and 1.0005 x over the second half; R/8:
+    1.0012, 1.0007), the settling of the lattice cut by the round wall dies out (kinetic energy at
+    the end 0.32 and 0.22 of its peak, the largest speed 0.011 and 0.0055 sqrt(gR), measured). The
+    cylinder's images of the end planes' ghosts close the corner where the two meet: without them
+    the largest speed was 0.12 sqrt(gR) (R/10, 0.5 s)."""
     c = [0.25, 0.25, 0.25]
     if shape == "sphere":
         walls = [{"shape": "sphere", "center": c, "radius": 0.25, "side": "inside", "name": "tank"}]

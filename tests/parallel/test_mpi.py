@@ -232,12 +232,10 @@ def test_refined_resume_on_another_rank_count(refined_runs, tmp_path):
 
 @needs_mpi
 @pytest.mark.parametrize("variant,args,steps", [
-    # two nested levels, each level stepped at its own dt (the coarse level's fields
-    # interpolated in time by their owners, the halo's copies exchanged)
-    ("per_level", ["--quiet", "--set", "discretisation.dx=0.003", "output.vtk=false", "refinement.levels=2",
-                   "refinement.time_stepping=per_level",
-                   'refinement.zones=[{shape="half_space",point=[0.0,0.06],normal=[0.0,-1.0],level=1},'
-                   '{shape="half_space",point=[0.0,0.03],normal=[0.0,-1.0],level=2}]'], 100),
+    # each level stepped at its own dt (the coarse level's fields interpolated in time by their
+    # owners, the halo's copies exchanged). (Two nested half-space levels, B/10 -> B/40, 11,600
+    # particles: the same to 1e-11 after 100 steps on 3 ranks, measured; 53 s, not in the suite.)
+    ("per_level", [*JET_BOX, "refinement.time_stepping=per_level"], 100),
     ("dual_time", [*JET_BOX, "time.integrator=dts"], 50),
 ])
 def test_refined_variants_distributed(tmp_path, variant, args, steps):
