@@ -521,15 +521,15 @@ def mesh_walls(verts, tris, reach, fluid="outside", name=None, feature_angle=FEA
     counts = np.bincount(eid)
     starts = np.concatenate([[0], np.cumsum(counts)])
     face_of = np.repeat(np.arange(k_tri), 3)
-    link_a, link_b = [], []
-    for e in np.flatnonzero(counts == 2):
-        f1, f2 = face_of[order[starts[e]]], face_of[order[starts[e] + 1]]
-        cosang = float(fnrm[f1] @ fnrm[f2])
-        mid = verts[edges.reshape(-1, 2)[order[starts[e]]]].mean(axis=0)
-        rise = float((verts[tris[f2]].mean(axis=0) - mid) @ (sign * fnrm[f1]))
-        if cosang >= math.cos(math.radians(feature_angle)) or rise <= 0.0:
-            link_a.append(f1)
-            link_b.append(f2)
+    two = np.flatnonzero(counts == 2)
+    e1, e2 = order[starts[two]], order[starts[two] + 1]  # the two (face, edge) entries of each edge
+    f1, f2 = face_of[e1], face_of[e2]
+    cosang = (fnrm[f1] * fnrm[f2]).sum(axis=1)
+    mid = verts[edges.reshape(-1, 2)[e1]].mean(axis=1)
+    rise = ((verts[tris[f2]].mean(axis=1) - mid) * (sign * fnrm[f1])).sum(axis=1)
+    # faces joined across the edges that are not inside corners sharper than the feature angle
+    link = (cosang >= math.cos(math.radians(feature_angle))) | (rise <= 0.0)
+    link_a, link_b = f1[link], f2[link]
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -575,13 +575,16 @@ def _patch(verts, tris, fnrm, reach, sign, name, group, motion=None) -> SurfaceW
     ncell = np.maximum(np.ceil((pts.reshape(-1, 3).max(axis=0) + reach - lo) / reach).astype(np.int64), 1)
     tlo = np.floor((pts.min(axis=1) - reach - lo) / reach).astype(np.int64).clip(0, ncell - 1)
     thi = np.floor((pts.max(axis=1) + reach - lo) / reach).astype(np.int64).clip(0, ncell - 1)
-    cells, owners = [], []
-    for k in range(tris.shape[0]):
-        rng = np.meshgrid(*[np.arange(tlo[k, a], thi[k, a] + 1) for a in range(3)], indexing="ij")
-        flat = ((rng[0] * ncell[1] + rng[1]) * ncell[2] + rng[2]).ravel()
-        cells.append(flat)
-        owners.append(np.full(flat.size, k, np.int64))
-    cells, owners = np.concatenate(cells), np.concatenate(owners)
+    span = thi - tlo + 1  # cells per axis of each triangle's box
+    cnt = span.prod(axis=1)
+    owners = np.repeat(np.arange(tris.shape[0], dtype=np.int64), cnt)
+    local = np.arange(int(cnt.sum()), dtype=np.int64) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    sp = span[owners]
+    i0 = local // (sp[:, 1] * sp[:, 2])
+    i1 = (local // sp[:, 2]) % sp[:, 1]
+    i2 = local % sp[:, 2]
+    lo_o = tlo[owners]
+    cells = ((lo_o[:, 0] + i0) * ncell[1] + lo_o[:, 1] + i1) * ncell[2] + lo_o[:, 2] + i2
     order = np.argsort(cells, kind="stable")
     cstart = np.zeros(int(np.prod(ncell)) + 1, np.int64)
     np.cumsum(np.bincount(cells, minlength=int(np.prod(ncell))), out=cstart[1:])
