@@ -596,8 +596,20 @@ def _patch(verts, tris, fnrm, reach, sign, name, group, motion=None) -> SurfaceW
 
 def surface_file_walls(path, reach, fluid="outside", name=None, scale=1.0, offset=(0.0, 0.0, 0.0),
                        motion=None) -> list:
-    """:func:`mesh_walls` of a surface file (:func:`read_triangles`)."""
-    if not Path(path).is_file():
+    """:func:`mesh_walls` of a surface file (:func:`read_triangles`); a case builds its walls more
+    than once (notes, particles, boundaries): the patches of the same file (unchanged since), scale,
+    offset, side and reach are built once (the same group)."""
+    p = Path(path)
+    if not p.is_file():
         raise ValueError(f"{path}: no such file")
-    verts, tris = read_triangles(path, scale, offset)
-    return mesh_walls(verts, tris, reach, fluid, name, motion=motion)
+    key = (str(p.resolve()), p.stat().st_mtime_ns, float(scale), tuple(float(v) for v in offset), fluid, float(reach))
+    walls = _BUILT.get(key)
+    if walls is None:
+        verts, tris = read_triangles(path, scale, offset)
+        walls = _BUILT[key] = mesh_walls(verts, tris, reach, fluid)
+        while len(_BUILT) > 8:
+            _BUILT.pop(next(iter(_BUILT)))
+    return [dataclasses.replace(w, name=name, motion=motion) for w in walls]
+
+
+_BUILT: dict = {}  # the last few meshes built (surface_file_walls)

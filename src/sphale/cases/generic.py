@@ -134,13 +134,12 @@ def _surface_notes(cfg) -> list[str]:
     triangles face into the solid (the opposite of STL's convention: ``side`` then means the other
     side of the surface)."""
     dx = float(cfg.discretisation.dx)
-    h = float(cfg.discretisation.h_over_dx) * dx
     out = []
     surfaces = []
     for i, w in enumerate(cfg.walls):
         if w.shape not in SURFACE_SHAPES:
             continue
-        sws = surface_walls(w, 2.0 * KAPPA * h, i)
+        sws = surface_walls(w, _reach(cfg), i)
         surfaces += sws
         vol = sws[0].enclosed_volume
         if vol is not None and vol < 0.0:
@@ -185,7 +184,7 @@ def make_particles(cfg):
     dim = int(cfg.case.dim)
     parts = [block_particles(cfg, b) for b in cfg.fluid_blocks]
     surfaces = [sw for i, w in enumerate(cfg.walls) if w.shape in SURFACE_SHAPES
-                for sw in surface_walls(w, 2.0 * KAPPA * h, i)]
+                for sw in surface_walls(w, _reach(cfg), i)]
     if surfaces:  # the blocks' particles on the fluid side of every surface, a quarter spacing off it
         parts = [_on_fluid_side(p, surfaces, 0.25 * dx) for p in parts]
         if parts and not sum(p[0].shape[1] for p in parts):
@@ -200,6 +199,11 @@ def make_particles(cfg):
         vb = np.repeat(inlet.velocity[:, None], xb.shape[1], axis=1)
         pa.add(xb, vb, dx**dim, cfg.fluid.rho0, cfg.fluid.p0, h, kind=INLET)
     return pa
+
+
+def _reach(cfg) -> float:
+    """A mesh's search cells: the ghost band of level 0 (the support radius and the skin), with room."""
+    return 1.5 * KAPPA * cfg.discretisation.h_over_dx * cfg.discretisation.dx * (1.0 + cfg.neighbours.skin)
 
 
 def _on_fluid_side(part, surfaces, d_min):
@@ -268,8 +272,7 @@ def _plain_walls(w):
 def boundaries(cfg):
     walls = []
     curved = []
-    # a mesh's search cells: the ghost band of level 0 (the support radius and the skin), with room
-    reach = 1.5 * KAPPA * cfg.discretisation.h_over_dx * cfg.discretisation.dx * (1.0 + cfg.neighbours.skin)
+    reach = _reach(cfg)
     for i, w in enumerate(cfg.walls):
         tp = None if w.torque_point is None else np.asarray(w.torque_point, float)
         if w.shape in ("arc", "polyline"):
