@@ -117,9 +117,10 @@ def make_ghosts(pa, bnd, r_g, t=0.0, info=None):
         # those of its patches before it (the images at an inside corner, as box walls make them:
         # boundaries/surfaces.py)
         cand = ~is_wall
-        grp = getattr(cw, "group", None)
+        grp = getattr(cw, "group", None)  # (a 3D surface has one: -1 but for a mesh's patches)
         if grp is not None:
-            same = [len(bnd.walls) + i for i in range(j) if grp >= 0 and getattr(curved_walls[i], "group", -1) == grp]
+            same = [len(bnd.walls) + i for i in range(j) if getattr(curved_walls[i], "group", -1) == grp] \
+                if grp >= 0 else []
             cand |= is_wall & ((wall_of < len(bnd.walls)) | np.isin(wall_of, same))
         cand = np.flatnonzero(cand)
         r = cw.nearest(pos[:, cand], t)

@@ -17,7 +17,7 @@ from ..boundaries.walls import box_walls, segment_wall
 from ..boundaries.curved import WallMotion, arc_wall, polyline_wall
 from ..boundaries.surfaces import SurfaceMotion, cylinder_wall, sphere_wall, surface_file_walls
 from ..boundaries.inlet_outlet import InletBox
-from ..config.schema import SURFACE_SHAPES, ConfigError
+from ..config.schema import CURVED_SHAPES, SURFACE_SHAPES, ConfigError
 from ..kernels import KAPPA
 from ..particles.arrays import FLUID, INLET, ParticleArrays
 from ..physics.eos import tait_p
@@ -136,10 +136,7 @@ def _surface_notes(cfg) -> list[str]:
     dx = float(cfg.discretisation.dx)
     out = []
     surfaces = []
-    for i, w in enumerate(cfg.walls):
-        if w.shape not in SURFACE_SHAPES:
-            continue
-        sws = surface_walls(w, _reach(cfg), i)
+    for i, w, sws in _surfaces_of(cfg):
         surfaces += sws
         vol = sws[0].enclosed_volume
         if vol is not None and vol < 0.0:
@@ -183,8 +180,7 @@ def make_particles(cfg):
     h = float(cfg.discretisation.h_over_dx) * dx
     dim = int(cfg.case.dim)
     parts = [block_particles(cfg, b) for b in cfg.fluid_blocks]
-    surfaces = [sw for i, w in enumerate(cfg.walls) if w.shape in SURFACE_SHAPES
-                for sw in surface_walls(w, _reach(cfg), i)]
+    surfaces = [sw for _, _, sws in _surfaces_of(cfg) for sw in sws]
     if surfaces:  # the blocks' particles on the fluid side of every surface, a quarter spacing off it
         parts = [_on_fluid_side(p, surfaces, 0.25 * dx) for p in parts]
         if parts and not sum(p[0].shape[1] for p in parts):
@@ -199,6 +195,12 @@ def make_particles(cfg):
         vb = np.repeat(inlet.velocity[:, None], xb.shape[1], axis=1)
         pa.add(xb, vb, dx**dim, cfg.fluid.rho0, cfg.fluid.p0, h, kind=INLET)
     return pa
+
+
+def _surfaces_of(cfg) -> list:
+    """(index, [[walls]] entry, its SurfaceWalls) of every sphere, cylinder and mesh entry."""
+    reach = _reach(cfg)
+    return [(i, w, surface_walls(w, reach, i)) for i, w in enumerate(cfg.walls) if w.shape in SURFACE_SHAPES]
 
 
 def _reach(cfg) -> float:
@@ -275,10 +277,10 @@ def boundaries(cfg):
     reach = _reach(cfg)
     for i, w in enumerate(cfg.walls):
         tp = None if w.torque_point is None else np.asarray(w.torque_point, float)
-        if w.shape in ("arc", "polyline"):
+        if w.shape in CURVED_SHAPES:
             curved.append(dataclasses.replace(curved_wall(w), torque_point=tp))
             continue
-        if w.shape in ("sphere", "cylinder", "mesh"):
+        if w.shape in SURFACE_SHAPES:
             curved += [dataclasses.replace(sw, torque_point=tp) for sw in surface_walls(w, reach, i)]
             continue
         if tp is not None:
