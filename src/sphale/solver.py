@@ -200,6 +200,8 @@ class Solver:
             self.hapr = Hapr(cfg.refinement, self.dim, self.dx, self.h0, self.skin, self.kid, self.motion_id == 0,
                              (self.rho0, self.c0, self.gamma, self.p0))
             self.hapr.walls = guarded
+        # the correction of the guards' Lagrangian motion (the slides' HAPR-SPH-ALE-DTS)
+        self.guard_motion = self.hapr is not None and self.motion_corr and bool(cfg.refinement.guard_motion)
         # per-level time stepping: each level its own CFL step, the finer ones sub-cycled
         self.per_level = (self.hapr is not None and self.hapr.top > 0
                           and cfg.refinement.time_stepping == "per_level")
@@ -537,7 +539,7 @@ class Solver:
                 add_motion_correction(pa.n_real, pa.v0, wk.dv0)
             else:
                 update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
-                                          FULL_SUPPORT, self.dv0_max, wk.dv0)
+                                          FULL_SUPPORT, self.dv0_max, wk.dv0, self.guard_motion)
         if self.wall_guard:
             limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self.wall_geo, 0.25 * self.dx,
                                 0.5 * self.dx)

@@ -191,3 +191,16 @@ def test_refined_dual_time_converges_and_takes_its_validated_scheme():
     assert s["n_hybrids"] > 0
     assert s["dts_steps_not_converged"] == 0 and s["dts_substeps"] == 0
     assert s["pseudo_iterations_per_step"] < 15  # measured 9.25 (max_iter is 50)
+
+
+@pytest.mark.slow
+def test_the_box_zone_jet_with_the_motion_correction_runs_when_its_guards_are_corrected():
+    """B/10 -> B/20 in the stagnation box with the motion correction: with the guards moving by
+    their interpolated velocity alone it blew up at 5.4 B/U (t = 0.0163 s, step 1814, in a
+    de-refined wall jet); with the correction of the guards' Lagrangian motion (the default) it
+    runs (to 20 B/U: e_cp 0.0050, cp_fluct 0.032 against 0.055 without any correction, docs/validation.md)."""
+    over = {**JET_BOX, "time.t_end": 0.02, "jet.average_from": 0.012, "scheme.corrections": ["motion"]}
+    s = sph.run(sph.load_case("jet-plate", over)).summary
+    assert s["status"] == "completed" and s["steps"] > 2000
+    assert s["refinements"] > 0 and s["derefinements"] > 0 and s["wall_crossings"] == 0
+    assert abs(s["plate_force_n"] - 1.0) < 0.03 and abs(s["mass_balance"]) < 3e-3

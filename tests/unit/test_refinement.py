@@ -265,6 +265,42 @@ def test_plain_apr_has_no_hybrids():
     assert solver.hapr.census(state.particles)["n_hybrids"] == 0
 
 
+@pytest.mark.parametrize("guard_motion", [True, False])
+def test_guards_carry_the_motion_correction_of_their_own_level(guard_motion):
+    """The correction of the guards' Lagrangian motion (the slides' HAPR-SPH-ALE-DTS): with the
+    motion correction on, a guard moves with v0 = v_interp + alpha c0 h b, b = sum_j w_j grad W_ij
+    over its own level's particles (brute force here), where its support is full; off
+    (``refinement.guard_motion = false``), with the interpolated velocity alone."""
+    from sphale.kernels import kernel_fac, kernel_w
+    from sphale.solver import FULL_SUPPORT
+
+    cfg, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]},
+                                        {"scheme.corrections": ["motion"], "refinement.guard_motion": guard_motion})
+    pa = state.particles
+    n = pa.n_real
+    rng = np.random.default_rng(7)
+    pa.x[:, :n] += 0.1 * 0.05 * (0.5 ** pa.level[:n]) * rng.uniform(-1.0, 1.0, (2, n))  # a disordered tiling
+    solver.rebuild(state)
+    solver.guards_stale = True
+    solver.rates(pa, 0)
+    n = pa.n_real
+    kind, lv = pa.kind[:n], pa.level[:n]
+    checked = 0
+    for g in np.flatnonzero(kind == GUARD):
+        same = np.flatnonzero((lv == lv[g]) & (kind != DORMANT))
+        d = pa.x[:, g:g + 1] - pa.x[:, same]
+        r = np.sqrt((d * d).sum(axis=0))
+        near = (r < KAPPA * pa.h[g]) & (same != g)
+        sh = pa.w[g] * kernel_w(solver.kid, 0.0, pa.h[g], 2) + sum(
+            pa.w[j] * kernel_w(solver.kid, rr, pa.h[g], 2) for j, rr in zip(same[near], r[near]))
+        b = sum(pa.w[j] * kernel_fac(solver.kid, rr, pa.h[g], 2) * d[:, k]
+                for k, (j, rr) in zip(np.flatnonzero(near), zip(same[near], r[near])))
+        expect = solver.alpha * solver.c0 * pa.h[g] * b if (guard_motion and sh >= FULL_SUPPORT) else 0.0
+        np.testing.assert_allclose(pa.v0[:, g] - pa.v[:, g], expect, rtol=1e-9, atol=1e-12)
+        checked += bool(sh >= FULL_SUPPORT and np.abs(b).max() * pa.h[g] > 1e-3)
+    assert checked > 20  # guards of both levels with full supports and a visible correction
+
+
 def test_no_daughter_is_created_behind_a_wall():
     """A mother within dx/4 of the plate would put two of its daughters behind it (the box
     zone's 12 fluid wall crossings); they are moved along the normal to the fine level's wall

@@ -395,6 +395,9 @@ class RefinementSection(Section):
     shift_dormant: bool = F(True, "", "shift the dormant mothers down their level's particle-concentration "
                             "gradient once a step (scheme.alpha c0 dt h b, as the motion correction), so "
                             "that they leave a zone as a tiling of the fluid")
+    guard_motion: bool = F(True, "", "with the motion correction (scheme.corrections), correct the guards' "
+                           "Lagrangian motion too: v0 = v_interp + alpha c0 h b over their level's "
+                           "particles, so that the guard bands stay a tiling of their level")
     time_stepping: Literal["global", "per_level"] = F(
         "global", "", "one time step for every level, from the finest (global), or each level at "
                       "its own CFL step, a finer level sub-cycled twice per coarser step with its "

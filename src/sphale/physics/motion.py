@@ -11,18 +11,22 @@ surface; its normal component must go, so particles without a full support
 (Shepard sum below ``full_support``) are not shifted.
 """
 from .._numba import pnjit, prange
-from ..particles.arrays import FLUID
+from ..particles.arrays import FLUID, GUARD
 
 
 
 @pnjit(size_arg="n_real")
-def update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max, dv0):
-    """Add the correction to v0 (fresh from the motion model: v, or 0 when Eulerian); dv0 = it."""
+def update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max, dv0, guards=False):
+    """Add the correction to v0 (fresh from the motion model: v, or 0 when Eulerian); dv0 = it.
+
+    Fluid particles, and with ``guards`` the HAPR guards too (the correction of the guards'
+    Lagrangian motion: their v0, the interpolated velocity, corrected over their own level's
+    particles, so that a guard band stays a tiling of its level)."""
     dim = v0.shape[0]
     for i in prange(n_real):
         for a in range(dim):
             dv0[a, i] = 0.0
-        if kind[i] != FLUID:
+        if kind[i] != FLUID and not (guards and kind[i] == GUARD):
             continue
         if shepard[i] < full_support:
             continue
