@@ -540,6 +540,8 @@ class Solver:
             else:
                 update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
                                           FULL_SUPPORT, self.dv0_max, wk.dv0, self.guard_motion)
+                if self.guard_motion:
+                    self.hapr.correct_guard_motion(pa, wk.dv0)
         if self.wall_guard:
             limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self.wall_geo, 0.25 * self.dx,
                                 0.5 * self.dx)

@@ -268,9 +268,10 @@ def test_plain_apr_has_no_hybrids():
 @pytest.mark.parametrize("guard_motion", [True, False])
 def test_guards_carry_the_motion_correction_of_their_own_level(guard_motion):
     """The correction of the guards' Lagrangian motion (the slides' HAPR-SPH-ALE-DTS): with the
-    motion correction on, a guard moves with v0 = v_interp + alpha c0 h b, b = sum_j w_j grad W_ij
-    over its own level's particles (brute force here), where its support is full; off
-    (``refinement.guard_motion = false``), with the interpolated velocity alone."""
+    motion correction on, a guard moves with v0 = v_interp + alpha c0 h b_t, b = sum_j w_j grad W_ij
+    over its own level's particles (brute force here) where its support is full, b_t its part
+    along the band (the normal of the box zone's distance taken out: the free-surface rule at the
+    band's far edge); off (``refinement.guard_motion = false``), with the interpolated velocity alone."""
     from sphale.kernels import kernel_fac, kernel_w
     from sphale.solver import FULL_SUPPORT
 
@@ -295,8 +296,25 @@ def test_guards_carry_the_motion_correction_of_their_own_level(guard_motion):
             pa.w[j] * kernel_w(solver.kid, rr, pa.h[g], 2) for j, rr in zip(same[near], r[near]))
         b = sum(pa.w[j] * kernel_fac(solver.kid, rr, pa.h[g], 2) * d[:, k]
                 for k, (j, rr) in zip(np.flatnonzero(near), zip(same[near], r[near])))
+        # the box's outward normal where the guard is: to its nearest point outside, of its nearest face inside
+        x = pa.x_ref[:, g]
+        q = np.clip(x, 0.6, 1.4)
+        if np.any(q != x):
+            nrm = (x - q) / np.linalg.norm(x - q)
+        else:
+            faces = np.concatenate([x - 0.6, 1.4 - x])
+            k = int(np.argmin(faces))
+            if np.sort(faces)[1] - faces[k] < 1e-4:  # (the solver differentiates the distance over 1e-3 dx)
+                continue  # equidistant from two faces: no normal to compare with
+            nrm = np.zeros(2)
+            nrm[k % 2] = 1.0
+        if not isinstance(b, np.ndarray):
+            b = np.zeros(2)
+        b = b - (b @ nrm) * nrm
         expect = solver.alpha * solver.c0 * pa.h[g] * b if (guard_motion and sh >= FULL_SUPPORT) else 0.0
-        np.testing.assert_allclose(pa.v0[:, g] - pa.v[:, g], expect, rtol=1e-9, atol=1e-12)
+        # (rtol: the solver's normal is a central difference over 1e-3 dx, exact on faces; near a
+        # box corner it errs by ~(1e-3 dx / r)^2)
+        np.testing.assert_allclose(pa.v0[:, g] - pa.v[:, g], expect, rtol=1e-6, atol=1e-12)
         checked += bool(sh >= FULL_SUPPORT and np.abs(b).max() * pa.h[g] > 1e-3)
     assert checked > 20  # guards of both levels with full supports and a visible correction
 

@@ -127,6 +127,21 @@ def _tiling_shift(kid, targets, ptr, idx, x, w, h, coef, full_support, cap, out)
                 out[a, k] *= cap / math.sqrt(n2)
 
 
+@pnjit
+def _tangential_only(targets, normal, v0, dv0):
+    """Remove the component along ``normal[:, k]`` of the motion correction dv0 of each target
+    (v0 with it)."""
+    dim = v0.shape[0]
+    for k in prange(targets.shape[0]):
+        i = targets[k]
+        dn = 0.0
+        for a in range(dim):
+            dn += dv0[a, i] * normal[a, k]
+        for a in range(dim):
+            dv0[a, i] -= dn * normal[a, k]
+            v0[a, i] -= dn * normal[a, k]
+
+
 class Group:
     """Targets of one level interpolated from one donor level, with their gather list."""
 
@@ -176,6 +191,8 @@ class Hapr:
         self._h_const = None
         self.interpolations = 0  # target evaluations (the misses' denominator)
         self.hybrids = np.zeros(0, np.int64)
+        self.guards = np.zeros(0, np.int64)  # and their bands' normals (prepare)
+        self.guard_normal = np.zeros((dim, 0))
         self.skin_max = skin
         self.walls = []  # the walls whose side the fluid keeps (set by the solver): daughters stay off them
         # a distributed run (set by its solver): the other ranks' answers to adapt's questions
@@ -435,6 +452,7 @@ class Hapr:
                                      lambda i: (pa.level[i] == l) & (pa.kind[i] != INLET))
                 ptr, idx = cross_neighbours(pa.x, dor, own, KAPPA * self.h[l] + self.skin_max)
                 self.tiling.append((l, dor, ptr, idx))
+        self._guard_normals(pa)
         # hybrids keep the volume they had as guards (the daughters' w_m / 2^d): their density is
         # blended with the other level's, so their own volume rate would drift without restoring force
         self.hybrids = np.flatnonzero((kind == FLUID) & (role == HYBRID)).astype(np.int64)
@@ -474,6 +492,48 @@ class Hapr:
                 g = Group(targets, chi, ptr, idx, hc, dor, l, ld)
                 g.v = np.empty((self.dim, targets.size))
                 self.groups.append(g)
+
+    def _guard_normals(self, pa) -> None:
+        """The guards and the unit normals of their bands (the gradient of the distance to the
+        interface a guard completes: d_l for a daughter outside Z_l, d_{l+1} for a mother inside
+        Z_{l+1}; central differences, zero where it vanishes), for :meth:`correct_guard_motion`."""
+        n = pa.n_real
+        g = np.flatnonzero(pa.kind[:n] == GUARD).astype(np.int64)
+        normal = np.zeros((self.dim, g.size))
+        lv = pa.level[g]
+        xs = pa.x_ref[:, g]
+        for l in range(self.top + 1):
+            on = np.flatnonzero(lv == l)
+            if on.size == 0:
+                continue
+            x = xs[:, on]
+            band = np.full(on.size, l + 1)  # mothers inside Z_{l+1}
+            if l >= 1:
+                band[self.distance(l, x) > 0.0] = l  # daughters outside Z_l
+            eps = 1e-3 * self.dx[l]
+            for lb in np.unique(band).tolist():
+                sel = band == lb
+                xb = x[:, sel]
+                grad = np.empty_like(xb)
+                for a in range(self.dim):
+                    e = np.zeros((self.dim, 1))
+                    e[a] = eps
+                    grad[a] = (self.distance(lb, xb + e) - self.distance(lb, xb - e)) / (2.0 * eps)
+                norm = np.sqrt((grad * grad).sum(axis=0))
+                normal[:, on[sel]] = np.where(norm > 1e-6, grad / np.maximum(norm, 1e-300), 0.0)
+        self.guards = g
+        self.guard_normal = normal
+
+    def correct_guard_motion(self, pa, dv0) -> None:
+        """The correction of the guards' Lagrangian motion: the motion correction dv0 = alpha c0 h b
+        (over their own level, added by the solver like the fluid's) keeps its components along
+        the band only. A guard band is one support radius wide and its far edge is a free
+        boundary of its level, where b points back into the band: with the normal component the
+        bands spread outwards (Taylor-Green with a static zone, n = 50: material mass drift -13 %
+        over t = 1, against -1.8 % with the guards uncorrected); the free-surface rule of the
+        motion correction, applied to the band."""
+        if self.guards.size:
+            _tangential_only(self.guards, self.guard_normal, pa.v0, dv0)
 
     def _and_halo(self, pa, local, where):
         """Indices ``local`` (of this rank's particles) and, in a distributed run, those of the
