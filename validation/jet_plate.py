@@ -65,6 +65,20 @@ RUNSET = {
     "hapr_box15": ("HAPR box: B/15 -> B/30 in |x| <= 2 B, y <= 1.5 B",
                    {"discretisation.dx": B / 15, "refinement.zones": [
                        {"shape": "box", "min": [-2 * B, -B / 3], "max": [2 * B, 1.5 * B]}]}),
+    # eleventh session: HAPR-RK3 with the motion correction (and the guards', refinement.guard_motion)
+    "hapr_rh15_motion": ("HAPR RH + motion correction", {"discretisation.dx": B / 15, "jet.refine_below": 1.7 * B,
+                                                         "scheme.corrections": ["motion"]}),
+    "hapr_rh15_motion_noguard": ("HAPR RH + motion correction, guards uncorrected",
+                                 {"discretisation.dx": B / 15, "jet.refine_below": 1.7 * B,
+                                  "scheme.corrections": ["motion"], "refinement.guard_motion": False}),
+    "hapr_rb15_motion": ("HAPR RB + motion correction", {"discretisation.dx": B / 15, "jet.refine_below": 0.7 * B,
+                                                         "scheme.corrections": ["motion"]}),
+    "hapr_box15_motion": ("HAPR box + motion correction",
+                          {"discretisation.dx": B / 15, "scheme.corrections": ["motion"], "refinement.zones": [
+                              {"shape": "box", "min": [-2 * B, -B / 3], "max": [2 * B, 1.5 * B]}]}),
+    "tall_hapr_pl_motion": ("tall jet, HAPR RH per-level steps + motion correction",
+                            {"discretisation.dx": B / 15, "jet.inlet_height": 12 * B, "jet.refine_below": 1.7 * B,
+                             "refinement.time_stepping": "per_level", "scheme.corrections": ["motion"]}),
     # the tall jet (inlet at 12 B): where refinement should pay, global and per-level steps
     "tall_u15": ("tall jet, uniform B/15", {"discretisation.dx": B / 15, "jet.inlet_height": 12 * B}),
     "tall_u30": ("tall jet, uniform B/30", {"discretisation.dx": B / 30, "jet.inlet_height": 12 * B}),

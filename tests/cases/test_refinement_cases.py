@@ -144,14 +144,20 @@ def test_per_level_hydrostatic_tank_matches_the_global_step():
     assert abs(per["mass_drift"]) < 1e-5
 
 
-def test_taylor_green_with_a_static_zone_conserves_closely():
-    """Particles cross the interface both ways: the material mass drift is reported and small."""
-    over = {"taylor_green.n": 20, "time.t_end": 0.1,
+@pytest.mark.parametrize("guard_motion, drift", [(True, 1.5e-2), (False, 2e-3)])
+def test_taylor_green_with_a_static_zone_conserves_closely(guard_motion, drift):
+    """Particles cross the interface both ways: the material mass drift is reported and small.
+    The case has the motion correction, so its guards' motion is corrected too (the default):
+    their transport velocity then differs from the flow's, and the one-sided mass fluxes between
+    the material particles and the guards cost material mass at this coarse n = 20 (measured
+    -9.5e-3 over these 67 steps, against +6.3e-4 with ``refinement.guard_motion = false``; n = 50
+    to t = 1: -2.3 % against -1.8 %, docs/validation.md)."""
+    over = {"taylor_green.n": 20, "time.t_end": 0.1, "refinement.guard_motion": guard_motion,
             "refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
     s = sph.run(sph.load_case("taylor-green", over)).summary
     assert s["status"] == "completed" and s["refinements"] > 0
     assert np.isfinite(s["kinetic_energy_ratio"]) and 0.5 < s["kinetic_energy_ratio"] <= 1.0 + 1e-9
-    assert abs(s["mass_drift"]) < 2e-3 and abs(s["momentum_drift"]) < 2e-3
+    assert abs(s["mass_drift"]) < drift and abs(s["momentum_drift"]) < 2e-3
 
 
 def test_three_dimensional_refinement_runs():

@@ -138,6 +138,13 @@ def test_dual_time_alone_gives_the_validated_configuration():
     assert (rk.time.cfl, rk.scheme.corrections) == (0.3, ())
     own = sph.load_case("jet-plate", {"time.integrator": "dts", "time.cfl": 2.0, "scheme.corrections": []})
     assert (own.time.cfl, own.scheme.corrections) == (2.0, ())
+    # refinement zones: no correction (HAPR-RK3 and HAPR-DTS as validated); a [refinement] section
+    # without zones changes nothing
+    ref = {"jet.refine_below": 0.051}
+    assert sph.load_case("jet-plate", ref).scheme.corrections == ()
+    assert sph.load_case("jet-plate", {**ref, "time.integrator": "dts"}).scheme.corrections == ()
+    assert sph.load_case("jet-plate", {"refinement.levels": 1}).scheme.corrections == ()
+    assert sph.load_case("jet-plate", {"refinement.levels": 1, "time.integrator": "dts"}).scheme.corrections == ("motion",)
 
 
 def test_unconverged_steps_are_not_a_plain_success():

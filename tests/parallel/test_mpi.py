@@ -178,11 +178,16 @@ def test_resume_on_another_rank_count(jet_runs, tmp_path):
 
 
 #: HAPR: the Taylor-Green box (particles cross the interface both ways all the time) and the
-#: jet's stagnation box (the wall jets leave it and are de-refined)
-TG_BOX = ["--quiet", "--set", "taylor_green.n=20", "output.vtk=false",
+#: jet's stagnation box (the wall jets leave it and are de-refined). The Taylor-Green box without
+#: the guards' motion correction: with it (the case has the motion correction) the round-off of
+#: the sums' order grows by e every ~7 steps at this n = 20 (2 ranks against 1: 1.6e-12 after 100
+#: steps, 5e-6 after 200; the same counters of every kind), which says nothing of the distribution;
+#: the jet box runs the motion correction and the guards' on every rank count (JET_BOX_MOTION)
+TG_BOX = ["--quiet", "--set", "taylor_green.n=20", "output.vtk=false", "refinement.guard_motion=false",
           'refinement.zones=[{shape="box",min=[0.25,0.25],max=[0.75,0.75]}]']
 JET_BOX = ["--quiet", "--set", "discretisation.dx=0.003", "output.vtk=false",
            'refinement.zones=[{shape="box",min=[-0.06,-0.01],max=[0.06,0.045]}]']
+JET_BOX_MOTION = [*JET_BOX, 'scheme.corrections=["motion"]']
 
 
 @pytest.fixture(scope="module")
@@ -190,7 +195,7 @@ def refined_runs(tmp_path_factory):
     """200 steps of each refined case on 1, 2 and 3 ranks."""
     base = tmp_path_factory.mktemp("mpi_hapr")
     out = {}
-    for name, case, args in (("tg", "taylor-green", TG_BOX), ("jet", "jet-plate", JET_BOX)):
+    for name, case, args in (("tg", "taylor-green", TG_BOX), ("jet", "jet-plate", JET_BOX_MOTION)):
         for n in (1, 2, 3):
             d = base / f"{name}{n}"
             out[name, n] = _run(n, d, case, "--out", str(d), *args, "time.max_steps=200")
@@ -221,7 +226,7 @@ def test_refined_resume_on_another_rank_count(refined_runs, tmp_path):
     """A refined jet written by 2 ranks at step 100, resumed on 3 and on 1: the 200-step run."""
     base, _ = refined_runs
     out = tmp_path / "r"
-    _run(2, out, "jet-plate", "--out", str(out), *JET_BOX, "time.max_steps=100")
+    _run(2, out, "jet-plate", "--out", str(out), *JET_BOX_MOTION, "time.max_steps=100")
     shutil.copytree(out, tmp_path / "r1")
     _run(3, out, str(out), "--quiet", "--set", "time.max_steps=200", command="resume")
     _run(1, tmp_path / "r1", str(tmp_path / "r1"), "--quiet", "--set", "time.max_steps=200", command="resume")

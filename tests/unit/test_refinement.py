@@ -296,25 +296,28 @@ def test_guards_carry_the_motion_correction_of_their_own_level(guard_motion):
             pa.w[j] * kernel_w(solver.kid, rr, pa.h[g], 2) for j, rr in zip(same[near], r[near]))
         b = sum(pa.w[j] * kernel_fac(solver.kid, rr, pa.h[g], 2) * d[:, k]
                 for k, (j, rr) in zip(np.flatnonzero(near), zip(same[near], r[near])))
-        # the box's outward normal where the guard is: to its nearest point outside, of its nearest face inside
+        # the box's normal where the guard is, on its faces only: there the solver's central
+        # difference over half the guard's spacing is exact (corners and inner diagonals left out)
         x = pa.x_ref[:, g]
-        q = np.clip(x, 0.6, 1.4)
-        if np.any(q != x):
-            nrm = (x - q) / np.linalg.norm(x - q)
+        eps = 0.5 * 0.05 * 0.5 ** lv[g]
+        out = (x < 0.6) | (x > 1.4)
+        if out.any():
+            k = int(np.flatnonzero(out)[0])
+            if out.all() or min(abs(x[k] - 0.6), abs(x[k] - 1.4)) < 1.5 * eps or not (
+                    0.6 + 1.5 * eps < x[1 - k] < 1.4 - 1.5 * eps):
+                continue
         else:
             faces = np.concatenate([x - 0.6, 1.4 - x])
             k = int(np.argmin(faces))
-            if np.sort(faces)[1] - faces[k] < 1e-4:  # (the solver differentiates the distance over 1e-3 dx)
-                continue  # equidistant from two faces: no normal to compare with
-            nrm = np.zeros(2)
-            nrm[k % 2] = 1.0
+            if np.sort(faces)[1] - faces[k] < 3.0 * eps:
+                continue
+        nrm = np.zeros(2)
+        nrm[k % 2] = 1.0
         if not isinstance(b, np.ndarray):
             b = np.zeros(2)
         b = b - (b @ nrm) * nrm
         expect = solver.alpha * solver.c0 * pa.h[g] * b if (guard_motion and sh >= FULL_SUPPORT) else 0.0
-        # (rtol: the solver's normal is a central difference over 1e-3 dx, exact on faces; near a
-        # box corner it errs by ~(1e-3 dx / r)^2)
-        np.testing.assert_allclose(pa.v0[:, g] - pa.v[:, g], expect, rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose(pa.v0[:, g] - pa.v[:, g], expect, rtol=1e-9, atol=1e-12)
         checked += bool(sh >= FULL_SUPPORT and np.abs(b).max() * pa.h[g] > 1e-3)
     assert checked > 20  # guards of both levels with full supports and a visible correction
 

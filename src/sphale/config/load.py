@@ -190,14 +190,16 @@ def finish(cfg: Config) -> Config:
     if cfg.time.cfl is None:
         cfg = cfg.with_updates({"time.cfl": DTS_CFL if dts else RK_CFL})
     if cfg.scheme.corrections is None:
-        # with refinement, none: HAPR was validated without the motion correction, and with it
-        # the box-zone jet (B/10 -> B/20) blew up in the de-refined wall jets, with Runge-Kutta
-        # (5.4 B/U) and dual time (6 B/U) alike (docs/validation.md)
-        # beyond K_CFL 2 (Newton-Krylov), none either: frozen over a K_CFL 5 step it took 7 % of
-        # the plate's force (B/30: force ratio 0.927, e_cp 0.036; without it 1.005, 0.0035)
+        # with refinement zones, none: HAPR was validated without it. With Runge-Kutta it helps
+        # the jet's half-space zone and hurts its box zone (B/15 -> B/30: RH e_cp 0.0023 against
+        # 0.0059, box cp_fluct 0.074 against 0.024); under dual time the hybrids lose head with it
+        # (the RH jet B/10 -> B/20: cp0 0.87 against 0.98 without; docs/validation.md).
+        # Beyond K_CFL 2 (Newton-Krylov), none either: frozen over a K_CFL 5 step it took 7 % of
+        # the plate's force (B/30: force ratio 0.927, e_cp 0.036; without it 1.005, 0.0035).
         from ..time.dual import AUTO_NEWTON_CFL
 
-        motion = dts and cfg.refinement is None and float(cfg.time.cfl) <= AUTO_NEWTON_CFL
+        refined = cfg.refinement is not None and len(cfg.refinement.zones) > 0
+        motion = dts and not refined and float(cfg.time.cfl) <= AUTO_NEWTON_CFL
         cfg = cfg.with_updates({"scheme.corrections": ["motion"] if motion else []})
     if cfg.refinement is not None:
         check_refinement(cfg)

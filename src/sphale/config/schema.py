@@ -88,8 +88,9 @@ class SchemeSection(Section):
         "minmod", "", "MUSCL slope limiter ('none': first order, 'unlimited': raw gradients)")
     motion: Literal["lagrangian", "eulerian"] = F("lagrangian", "", "particle motion (ALE frame)")
     corrections: Optional[tuple[Literal["motion", "gradient"], ...]] = F(
-        None, "", "corrections applied: subset of 'motion', 'gradient' (unset: none with Runge-Kutta, "
-                  "['motion'] with dual time up to K_CFL 2, none beyond or with [refinement], as validated)")
+        None, "", "corrections applied: subset of 'motion', 'gradient' (unset, as validated: none with "
+                  "Runge-Kutta, ['motion'] with dual time up to K_CFL 2, none beyond or with refinement "
+                  "zones)")
     eta: float = F(3.0, "", "low-dissipation Riemann factor", ge=0)
     alpha: float = F(-0.05, "", "motion-correction coefficient")
 
@@ -396,8 +397,9 @@ class RefinementSection(Section):
                             "gradient once a step (scheme.alpha c0 dt h b, as the motion correction), so "
                             "that they leave a zone as a tiling of the fluid")
     guard_motion: bool = F(True, "", "with the motion correction (scheme.corrections), correct the guards' "
-                           "Lagrangian motion too: v0 = v_interp + alpha c0 h b over their level's "
-                           "particles, so that the guard bands stay a tiling of their level")
+                           "Lagrangian motion too: v0 = v_interp + alpha c0 h b_t, b over their level's "
+                           "particles, b_t its part along the band, so that a guard band stays a tiling of "
+                           "its level")
     time_stepping: Literal["global", "per_level"] = F(
         "global", "", "one time step for every level, from the finest (global), or each level at "
                       "its own CFL step, a finer level sub-cycled twice per coarser step with its "

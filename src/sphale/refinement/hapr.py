@@ -7,7 +7,8 @@ particles this module manages:
 
 * **guards** (kind ``GUARD``): daughters outside the refined zone Z_l and mothers just inside
   it, whose fields are interpolated from the other level; they complete the supports of their
-  level's particles and get no rates of their own;
+  level's particles and get no rates of their own; they move with the interpolated velocity,
+  corrected with the motion correction along their band (:meth:`Hapr.correct_guard_motion`);
 * **hybrids** (kind ``FLUID``, role ``HYBRID``): daughters in a band just outside Z_l,
   integrated by their level's SPH like material particles (volume kept), then blended with the
   fields interpolated from the coarse material particles,
@@ -496,7 +497,12 @@ class Hapr:
     def _guard_normals(self, pa) -> None:
         """The guards and the unit normals of their bands (the gradient of the distance to the
         interface a guard completes: d_l for a daughter outside Z_l, d_{l+1} for a mother inside
-        Z_{l+1}; central differences, zero where it vanishes), for :meth:`correct_guard_motion`."""
+        Z_{l+1}; zero where it vanishes), for :meth:`correct_guard_motion`.
+
+        Central differences over half the guard's spacing: exact along a face, and smooth across
+        the kinks of the distance (a box's inner diagonals, a union's seams), where a small step
+        would make the normal jump within 1e-3 dx and amplify round-off (a refined Taylor-Green
+        box on 2 ranks against 1: 5e-6 after 200 steps with 1e-3 dx, against 1e-11 before)."""
         n = pa.n_real
         g = np.flatnonzero(pa.kind[:n] == GUARD).astype(np.int64)
         normal = np.zeros((self.dim, g.size))
@@ -510,7 +516,7 @@ class Hapr:
             band = np.full(on.size, l + 1)  # mothers inside Z_{l+1}
             if l >= 1:
                 band[self.distance(l, x) > 0.0] = l  # daughters outside Z_l
-            eps = 1e-3 * self.dx[l]
+            eps = 0.5 * self.dx[l]
             for lb in np.unique(band).tolist():
                 sel = band == lb
                 xb = x[:, sel]
