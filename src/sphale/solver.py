@@ -544,11 +544,11 @@ class Solver:
                     self.hapr.correct_guard_motion(pa, wk.dv0)
         if self.wall_guard:
             limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self.wall_geo, 0.25 * self.dx,
-                                0.5 * self.dx)
+                                0.5 * self.dx, self.guard_motion)
         if self.curved_guard:
             for cw in self.curved:
                 if cw.enforce:
-                    cw.limit(pa, self.wall_t, 0.25 * self.dx, 0.5 * self.dx)
+                    cw.limit(pa, self.wall_t, 0.25 * self.dx, 0.5 * self.dx, self.guard_motion)
         if self.motion_corr or self.wall_guard or self.curved_guard:  # the ghosts' v0 from their sources' new v0
             update_ghost_v0(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.v0)
             if self.moving_walls:

@@ -297,7 +297,7 @@ def test_guards_carry_the_motion_correction_of_their_own_level(guard_motion):
         b = sum(pa.w[j] * kernel_fac(solver.kid, rr, pa.h[g], 2) * d[:, k]
                 for k, (j, rr) in zip(np.flatnonzero(near), zip(same[near], r[near])))
         # the box's normal where the guard is, on its faces only: there the solver's central
-        # difference over half the guard's spacing is exact (corners and inner diagonals left out)
+        # difference is exact (corners and inner diagonals left out, with a margin)
         x = pa.x_ref[:, g]
         eps = 0.5 * 0.05 * 0.5 ** lv[g]
         out = (x < 0.6) | (x > 1.4)

@@ -362,13 +362,13 @@ def add_ghost_transport_velocity(g0, g1, gu, v0):
 
 
 @pnjit(size_arg="n_real")
-def limit_curved_approach(n_real, kind, x, v0, level, ptype, prm, sign, closed, pose, d_min, d_max):
+def limit_curved_approach(n_real, kind, x, v0, level, ptype, prm, sign, closed, pose, d_min, d_max, guards=False):
     r"""``walls.limit_wall_approach`` for a curved wall group: the wall-ward normal part of the
     transport velocity relative to the wall, :math:`(v_0 - u_w)\cdot n < 0` with n the normal at
     the nearest wall point, is kept only in the fraction :math:`s = (d - d_{min})/(d_{max} - d_{min})`
-    (clipped to [0, 1]) at a distance d < d_max (halved per HAPR level)."""
+    (clipped to [0, 1]) at a distance d < d_max (halved per HAPR level); ``guards``: HAPR's guards too."""
     for i in prange(n_real):
-        if kind[i] != FLUID and kind[i] != DORMANT:
+        if kind[i] != FLUID and kind[i] != DORMANT and not (guards and kind[i] == GUARD):
             continue
         scale = 1.0 / (1 << level[i])
         lo = d_min * scale
@@ -426,10 +426,10 @@ class CurvedWall:
         refresh_local_mirrors(g0, g1, pa.src, pa.x, base_a, base_b, self.ptype, self.prm, self.sign, self.closed,
                               self.pose(t), pa.ga, pa.gb, gu, frame)
 
-    def limit(self, pa, t, d_min, d_max) -> None:
+    def limit(self, pa, t, d_min, d_max, guards=False) -> None:
         """The approach limiter of the transport velocity (:func:`limit_curved_approach`)."""
         limit_curved_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, self.ptype, self.prm, self.sign,
-                              self.closed, self.pose(t), d_min, d_max)
+                              self.closed, self.pose(t), d_min, d_max, guards)
 
     def points(self, n_arc=64):
         """Body-frame vertices of the chain (arcs sampled), for drawing and extents."""

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from .._numba import njit, pnjit, prange
-from ..particles.arrays import DORMANT, FLUID
+from ..particles.arrays import DORMANT, FLUID, GUARD
 
 SPHERE = 0
 CYLINDER = 1
@@ -305,12 +305,12 @@ def refresh_mirrors(g0, g1, src, x, base_a, base_b, stype, prm, sign, verts, tri
 
 @pnjit(size_arg="n_real")
 def limit_approach(n_real, kind, x, v0, level, stype, prm, sign, verts, tris, fnrm, epn, vpn, glo, cell, ncell,
-                   cstart, cidx, pose, d_min, d_max):
+                   cstart, cidx, pose, d_min, d_max, guards=False):
     r"""``walls.limit_wall_approach`` for a surface: the wall-ward normal part of the transport
     velocity, :math:`v_0\cdot n < 0`, kept only in the fraction (d - d_min)/(d_max - d_min) (clipped
-    to [0, 1]) at a distance d < d_max (halved per HAPR level)."""
+    to [0, 1]) at a distance d < d_max (halved per HAPR level); ``guards``: HAPR's guards too."""
     for i in prange(n_real):
-        if kind[i] != FLUID and kind[i] != DORMANT:
+        if kind[i] != FLUID and kind[i] != DORMANT and not (guards and kind[i] == GUARD):
             continue
         scale = 1.0 / (1 << level[i])
         lo = d_min * scale
@@ -384,9 +384,10 @@ class SurfaceWall:
         refresh_mirrors(g0, g1, pa.src, pa.x, base_a, base_b, *self._geometry(), self.pose(t), pa.ga, pa.gb, gu,
                         frame)
 
-    def limit(self, pa, t, d_min, d_max) -> None:
+    def limit(self, pa, t, d_min, d_max, guards=False) -> None:
         """The approach limiter of the transport velocity (:func:`limit_approach`)."""
-        limit_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self._geometry(), self.pose(t), d_min, d_max)
+        limit_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self._geometry(), self.pose(t), d_min, d_max,
+                       guards)
 
     def extent(self):
         """The largest distance of the surface from the rotation centre (drawn points)."""

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._numba import pnjit, prange
-from ..particles.arrays import DORMANT, FLUID
+from ..particles.arrays import DORMANT, FLUID, GUARD
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,7 @@ def wall_arrays(walls):
 
 
 @pnjit(size_arg="n_real")
-def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, length, d_min, d_max):
+def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, length, d_min, d_max, guards=False):
     r"""ALE transport velocity near walls: no approach closer than ``d_min``.
 
     A fluid particle at distance d < d_max of a wall keeps only the fraction
@@ -112,12 +112,14 @@ def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, leng
     HAPR's dormant mothers (tracers carried by their level's interpolated transport velocity)
     are held off the walls the same way: one that reached the wall (thousands of
     ``dormant_wall_crossings`` on a refined jet) came back to life there when it left its zone,
-    and its new daughters, dx/4 around it, lay behind the wall.
+    and its new daughters, dx/4 around it, lay behind the wall. ``guards``: HAPR's guards too,
+    when their motion is corrected (``refinement.guard_motion``: the correction moved guards
+    through the plate, 168 put back in 6.7 B/U on the box-zone jet B/10 -> B/20).
     """
     dim = x.shape[0]
     m = point.shape[0]
     for i in prange(n_real):
-        if kind[i] != FLUID and kind[i] != DORMANT:
+        if kind[i] != FLUID and kind[i] != DORMANT and not (guards and kind[i] == GUARD):
             continue  # dormant mothers too: they become material again outside their zone
         scale = 1.0 / (1 << level[i])
         lo = d_min * scale

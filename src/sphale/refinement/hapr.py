@@ -499,10 +499,8 @@ class Hapr:
         interface a guard completes: d_l for a daughter outside Z_l, d_{l+1} for a mother inside
         Z_{l+1}; zero where it vanishes), for :meth:`correct_guard_motion`.
 
-        Central differences over half the guard's spacing: exact along a face, and smooth across
-        the kinks of the distance (a box's inner diagonals, a union's seams), where a small step
-        would make the normal jump within 1e-3 dx and amplify round-off (a refined Taylor-Green
-        box on 2 ranks against 1: 5e-6 after 200 steps with 1e-3 dx, against 1e-11 before)."""
+        Central differences over 1e-3 of the guard's spacing: exact along a face and at a sphere
+        to ~1e-6, a mix of the two faces' normals within 1e-3 dx of a box's inner diagonals."""
         n = pa.n_real
         g = np.flatnonzero(pa.kind[:n] == GUARD).astype(np.int64)
         normal = np.zeros((self.dim, g.size))
@@ -516,7 +514,7 @@ class Hapr:
             band = np.full(on.size, l + 1)  # mothers inside Z_{l+1}
             if l >= 1:
                 band[self.distance(l, x) > 0.0] = l  # daughters outside Z_l
-            eps = 0.5 * self.dx[l]
+            eps = 1e-3 * self.dx[l]
             for lb in np.unique(band).tolist():
                 sel = band == lb
                 xb = x[:, sel]
