@@ -202,6 +202,8 @@ class Solver:
             self.hapr.walls = guarded
         # the correction of the guards' Lagrangian motion (the slides' HAPR-SPH-ALE-DTS)
         self.guard_motion = self.hapr is not None and self.motion_corr and bool(cfg.refinement.guard_motion)
+        if self.hapr is not None:
+            self.hapr.guard_motion = self.guard_motion
         # per-level time stepping: each level its own CFL step, the finer ones sub-cycled
         self.per_level = (self.hapr is not None and self.hapr.top > 0
                           and cfg.refinement.time_stepping == "per_level")

@@ -128,12 +128,12 @@ def _tiling_shift(kid, targets, ptr, idx, x, w, h, coef, full_support, cap, out)
                 out[a, k] *= cap / math.sqrt(n2)
 
 
-@pnjit
-def _tangential_only(targets, normal, v0, dv0):
-    """Remove the component along ``normal[:, k]`` of the motion correction dv0 of each target
-    (v0 with it)."""
+@pnjit(size_arg="n")
+def _tangential_only(n, targets, normal, v0, dv0):
+    """Remove the component along ``normal[:, k]`` of the motion correction dv0 of each of the n
+    targets (v0 with it)."""
     dim = v0.shape[0]
-    for k in prange(targets.shape[0]):
+    for k in prange(n):
         i = targets[k]
         dn = 0.0
         for a in range(dim):
@@ -192,6 +192,7 @@ class Hapr:
         self._h_const = None
         self.interpolations = 0  # target evaluations (the misses' denominator)
         self.hybrids = np.zeros(0, np.int64)
+        self.guard_motion = False  # the guards' motion corrected (set by the solver): their normals needed
         self.guards = np.zeros(0, np.int64)  # and their bands' normals (prepare)
         self.guard_normal = np.zeros((dim, 0))
         self.skin_max = skin
@@ -453,7 +454,8 @@ class Hapr:
                                      lambda i: (pa.level[i] == l) & (pa.kind[i] != INLET))
                 ptr, idx = cross_neighbours(pa.x, dor, own, KAPPA * self.h[l] + self.skin_max)
                 self.tiling.append((l, dor, ptr, idx))
-        self._guard_normals(pa)
+        if self.guard_motion:
+            self._guard_normals(pa)
         # hybrids keep the volume they had as guards (the daughters' w_m / 2^d): their density is
         # blended with the other level's, so their own volume rate would drift without restoring force
         self.hybrids = np.flatnonzero((kind == FLUID) & (role == HYBRID)).astype(np.int64)
@@ -537,7 +539,7 @@ class Hapr:
         over t = 1, against -1.8 % with the guards uncorrected); the free-surface rule of the
         motion correction, applied to the band."""
         if self.guards.size:
-            _tangential_only(self.guards, self.guard_normal, pa.v0, dv0)
+            _tangential_only(self.guards.size, self.guards, self.guard_normal, pa.v0, dv0)
 
     def _and_halo(self, pa, local, where):
         """Indices ``local`` (of this rank's particles) and, in a distributed run, those of the
