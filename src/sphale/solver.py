@@ -200,10 +200,8 @@ class Solver:
             self.hapr = Hapr(cfg.refinement, self.dim, self.dx, self.h0, self.skin, self.kid, self.motion_id == 0,
                              (self.rho0, self.c0, self.gamma, self.p0))
             self.hapr.walls = guarded
-        # the correction of the guards' Lagrangian motion (the slides' HAPR-SPH-ALE-DTS)
-        self.guard_motion = self.hapr is not None and self.motion_corr and bool(cfg.refinement.guard_motion)
-        if self.hapr is not None:
-            self.hapr.guard_motion = self.guard_motion
+            # the correction of the guards' Lagrangian motion (the slides' HAPR-SPH-ALE-DTS)
+            self.hapr.guard_motion = self.motion_corr and bool(cfg.refinement.guard_motion)
         # per-level time stepping: each level its own CFL step, the finer ones sub-cycled
         self.per_level = (self.hapr is not None and self.hapr.top > 0
                           and cfg.refinement.time_stepping == "per_level")
@@ -214,6 +212,11 @@ class Solver:
         self.nl = None
         self.work = None
         self.ranges = None
+
+    @property
+    def guard_motion(self) -> bool:
+        """HAPR's guards move with the motion correction too (Hapr.correct_guard_motion)."""
+        return self.hapr is not None and self.hapr.guard_motion
 
     # ------------------------------------------------------------------ set-up
     def initial_state(self) -> State:

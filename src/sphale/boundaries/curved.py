@@ -32,6 +32,7 @@ import numpy as np
 
 from .._numba import njit, pnjit, prange
 from ..particles.arrays import DORMANT, FLUID, GUARD
+from .walls import held_off_walls
 from .inlet_outlet import ramp  # the inlets' smooth start, 3 s^2 - 2 s^3
 
 #: primitive types
@@ -368,7 +369,7 @@ def limit_curved_approach(n_real, kind, x, v0, level, ptype, prm, sign, closed, 
     the nearest wall point, is kept only in the fraction :math:`s = (d - d_{min})/(d_{max} - d_{min})`
     (clipped to [0, 1]) at a distance d < d_max (halved per HAPR level); ``guards``: HAPR's guards too."""
     for i in prange(n_real):
-        if kind[i] != FLUID and kind[i] != DORMANT and not (guards and kind[i] == GUARD):
+        if not held_off_walls(kind[i], guards):
             continue
         scale = 1.0 / (1 << level[i])
         lo = d_min * scale

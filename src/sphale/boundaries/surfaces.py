@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from .._numba import njit, pnjit, prange
-from ..particles.arrays import DORMANT, FLUID, GUARD
+from .walls import held_off_walls
 
 SPHERE = 0
 CYLINDER = 1
@@ -310,7 +310,7 @@ def limit_approach(n_real, kind, x, v0, level, stype, prm, sign, verts, tris, fn
     velocity, :math:`v_0\cdot n < 0`, kept only in the fraction (d - d_min)/(d_max - d_min) (clipped
     to [0, 1]) at a distance d < d_max (halved per HAPR level); ``guards``: HAPR's guards too."""
     for i in prange(n_real):
-        if kind[i] != FLUID and kind[i] != DORMANT and not (guards and kind[i] == GUARD):
+        if not held_off_walls(kind[i], guards):
             continue
         scale = 1.0 / (1 << level[i])
         lo = d_min * scale

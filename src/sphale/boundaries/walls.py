@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._numba import pnjit, prange
+from .._numba import njit, pnjit, prange
 from ..particles.arrays import DORMANT, FLUID, GUARD
 
 
@@ -92,6 +92,14 @@ def wall_arrays(walls):
     return point, normal, tangent, length
 
 
+@njit(inline="always")
+def held_off_walls(k, guards):
+    """Whether the wall-approach limiters (plane, curved, surface walls) act on a particle of kind
+    ``k``: fluid particles, HAPR's dormant mothers and, with ``guards`` (their motion corrected),
+    its guards."""
+    return k == FLUID or k == DORMANT or (guards and k == GUARD)
+
+
 @pnjit(size_arg="n_real")
 def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, length, d_min, d_max, guards=False):
     r"""ALE transport velocity near walls: no approach closer than ``d_min``.
@@ -113,13 +121,15 @@ def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, leng
     are held off the walls the same way: one that reached the wall (thousands of
     ``dormant_wall_crossings`` on a refined jet) came back to life there when it left its zone,
     and its new daughters, dx/4 around it, lay behind the wall. ``guards``: HAPR's guards too,
-    when their motion is corrected (``refinement.guard_motion``: the correction moved guards
-    through the plate, 168 put back in 6.7 B/U on the box-zone jet B/10 -> B/20).
+    when their motion is corrected (``refinement.guard_motion``): the correction can push a guard
+    towards a wall (with its band normals differentiated over half a spacing, a version not
+    kept, the box-zone jet B/10 -> B/20 put 168 guards through the plate in 6.7 B/U; with the
+    normals kept, none, limited or not).
     """
     dim = x.shape[0]
     m = point.shape[0]
     for i in prange(n_real):
-        if kind[i] != FLUID and kind[i] != DORMANT and not (guards and kind[i] == GUARD):
+        if not held_off_walls(kind[i], guards):
             continue  # dormant mothers too: they become material again outside their zone
         scale = 1.0 / (1 << level[i])
         lo = d_min * scale

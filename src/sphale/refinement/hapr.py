@@ -192,8 +192,8 @@ class Hapr:
         self._h_const = None
         self.interpolations = 0  # target evaluations (the misses' denominator)
         self.hybrids = np.zeros(0, np.int64)
-        self.guard_motion = False  # the guards' motion corrected (set by the solver): their normals needed
-        self.guards = np.zeros(0, np.int64)  # and their bands' normals (prepare)
+        self.guard_motion = False  # the guards' motion corrected (set by the solver: needs the motion correction)
+        self.guards = np.zeros(0, np.int64)  # then the guards and their bands' normals (prepare)
         self.guard_normal = np.zeros((dim, 0))
         self.skin_max = skin
         self.walls = []  # the walls whose side the fluid keeps (set by the solver): daughters stay off them
@@ -454,19 +454,26 @@ class Hapr:
                                      lambda i: (pa.level[i] == l) & (pa.kind[i] != INLET))
                 ptr, idx = cross_neighbours(pa.x, dor, own, KAPPA * self.h[l] + self.skin_max)
                 self.tiling.append((l, dor, ptr, idx))
-        if self.guard_motion:
-            self._guard_normals(pa)
         # hybrids keep the volume they had as guards (the daughters' w_m / 2^d): their density is
         # blended with the other level's, so their own volume rate would drift without restoring force
         self.hybrids = np.flatnonzero((kind == FLUID) & (role == HYBRID)).astype(np.int64)
+        guards, normals = [], []  # with the guards' motion corrected: the guards and their bands' normals
         for l in range(self.top + 1):
             on_l = lv == l
             hybrid = on_l & (kind == FLUID) & (role == HYBRID)
             guard = on_l & (kind == GUARD)
             outside = np.zeros(n, dtype=bool)
-            if l >= 1 and guard.any():
+            if guard.any():
                 sel = np.flatnonzero(guard)
-                outside[sel] = self.distance(l, pa.x_ref[:, sel]) > 0.0
+                if l >= 1:
+                    outside[sel] = self.distance(l, pa.x_ref[:, sel]) > 0.0
+                if self.guard_motion:
+                    # the interface each guard completes: Z_l for a daughter outside it, Z_{l+1} for a
+                    # mother inside it
+                    for lb, on in ((l, outside[sel]), (l + 1, ~outside[sel])):
+                        if on.any():
+                            guards.append(sel[on])
+                            normals.append(self._band_normals(lb, pa.x_ref[:, sel[on]], self.dx[l]))
             # daughters outside Z_l and hybrids: from level l-1; mothers inside Z_{l+1}: from l+1
             dormant = on_l & (kind == DORMANT)
             for ld, tsel, dor in ((l - 1, hybrid | (guard & outside), False), (l + 1, guard & ~outside, False),
@@ -495,40 +502,22 @@ class Hapr:
                 g = Group(targets, chi, ptr, idx, hc, dor, l, ld)
                 g.v = np.empty((self.dim, targets.size))
                 self.groups.append(g)
+        self.guards = np.concatenate(guards).astype(np.int64) if guards else np.zeros(0, np.int64)
+        self.guard_normal = np.concatenate(normals, axis=1) if normals else np.zeros((self.dim, 0))
 
-    def _guard_normals(self, pa) -> None:
-        """The guards and the unit normals of their bands (the gradient of the distance to the
-        interface a guard completes: d_l for a daughter outside Z_l, d_{l+1} for a mother inside
-        Z_{l+1}; zero where it vanishes), for :meth:`correct_guard_motion`.
-
-        Central differences over 1e-3 of the guard's spacing: exact along a face and at a sphere
-        to ~1e-6, a mix of the two faces' normals within 1e-3 dx of a box's inner diagonals."""
-        n = pa.n_real
-        g = np.flatnonzero(pa.kind[:n] == GUARD).astype(np.int64)
-        normal = np.zeros((self.dim, g.size))
-        lv = pa.level[g]
-        xs = pa.x_ref[:, g]
-        for l in range(self.top + 1):
-            on = np.flatnonzero(lv == l)
-            if on.size == 0:
-                continue
-            x = xs[:, on]
-            band = np.full(on.size, l + 1)  # mothers inside Z_{l+1}
-            if l >= 1:
-                band[self.distance(l, x) > 0.0] = l  # daughters outside Z_l
-            eps = 1e-3 * self.dx[l]
-            for lb in np.unique(band).tolist():
-                sel = band == lb
-                xb = x[:, sel]
-                grad = np.empty_like(xb)
-                for a in range(self.dim):
-                    e = np.zeros((self.dim, 1))
-                    e[a] = eps
-                    grad[a] = (self.distance(lb, xb + e) - self.distance(lb, xb - e)) / (2.0 * eps)
-                norm = np.sqrt((grad * grad).sum(axis=0))
-                normal[:, on[sel]] = np.where(norm > 1e-6, grad / np.maximum(norm, 1e-300), 0.0)
-        self.guards = g
-        self.guard_normal = normal
+    def _band_normals(self, level, x, dx):
+        """Unit normals at x of the band of the interface of Z_``level`` (the gradient of d_level, by
+        central differences over 1e-3 dx: exact along a face and at a sphere to ~1e-6, a mix of the
+        two faces' normals within 1e-3 dx of a box's inner diagonals; zero where it vanishes), for
+        :meth:`correct_guard_motion`."""
+        eps = 1e-3 * dx
+        grad = np.empty_like(x)
+        for a in range(self.dim):
+            e = np.zeros((self.dim, 1))
+            e[a] = eps
+            grad[a] = (self.distance(level, x + e) - self.distance(level, x - e)) / (2.0 * eps)
+        norm = np.sqrt((grad * grad).sum(axis=0))
+        return np.where(norm > 1e-6, grad / np.maximum(norm, 1e-300), 0.0)
 
     def correct_guard_motion(self, pa, dv0) -> None:
         """The correction of the guards' Lagrangian motion: the motion correction dv0 = alpha c0 h b
