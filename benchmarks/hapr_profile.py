@@ -4,7 +4,7 @@ Times the refinement's functions inside the steps of a refined jet (wrapping the
 timers, no change to the numerics) and prints each one's share of the step:
 
     python benchmarks/hapr_profile.py [--threads 1] [--dx 0.002] [--steps 300] [--refine-below 0.051]
-                                      [--per-level] [--inlet-height 0.36]
+                                      [--per-level] [--inlet-height 0.36] [--interpolation mls2]
 """
 import argparse
 import time
@@ -41,6 +41,8 @@ def main():
     ap.add_argument("--refine-below", type=float, default=0.051, help="H_a (m)")
     ap.add_argument("--per-level", action="store_true", help="refinement.time_stepping = per_level")
     ap.add_argument("--inlet-height", type=float, default=None, help="jet.inlet_height (m): 0.36 for the tall jet")
+    ap.add_argument("--interpolation", choices=["mls", "mls2", "shepard"], default=None,
+                    help="refinement.interpolation (default: the case's)")
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
     timed(hapr.Hapr, "refresh", "interpolation (refresh)")
@@ -57,6 +59,8 @@ def main():
         over["refinement.time_stepping"] = "per_level"
     if args.inlet_height:
         over["jet.inlet_height"] = args.inlet_height
+    if args.interpolation:
+        over["refinement.interpolation"] = args.interpolation
     cfg = sph.load_case("jet-plate", over)
     sim = Simulation(cfg)
     solver = sim.solver_cls(cfg, sim.case_module)

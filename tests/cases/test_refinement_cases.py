@@ -67,6 +67,11 @@ def test_refined_jet_runs_with_roles_and_reports_them():
     assert set(np.unique(f["role"][fluid]).tolist()) <= {SPH, HYBRID}
 
 
+#: half a B/U (333 global steps, 83 per-level ones): the levels fill and the guards find donors
+#: from the first steps on (1 B/U took 33-35 s a run in a fresh clone)
+T_NESTED = 0.0015
+
+
 @pytest.mark.parametrize("stepping", ["global", "per_level"])
 def test_two_nested_levels_run_on_the_jet(stepping):
     """B/10 -> B/20 -> B/40 (nested half-space zones): both refined levels populated, every guard
@@ -74,7 +79,7 @@ def test_two_nested_levels_run_on_the_jet(stepping):
     the level-2 fluid: from level 1 alone 13 % of the updates missed), nobody through the
     plate; per-level steps take a quarter of the global count. (Over so short a window the
     material mass moves by a coarse row at each rebuild as rows change role: no balance here.)"""
-    over = {**JET, "time.t_end": 0.003, "refinement.levels": 2, "refinement.time_stepping": stepping,
+    over = {**JET, "time.t_end": T_NESTED, "refinement.levels": 2, "refinement.time_stepping": stepping,
             "refinement.zones": [{"shape": "half_space", "point": [0.0, 0.06], "normal": [0.0, -1.0], "level": 1},
                                  {"shape": "half_space", "point": [0.0, 0.03], "normal": [0.0, -1.0], "level": 2}]}
     res = sph.run(sph.load_case("jet-plate", over))
@@ -85,7 +90,7 @@ def test_two_nested_levels_run_on_the_jet(stepping):
     assert res.fields["x"][1][res.fields["kind"] == FLUID].min() > 0.0
     if stepping == "per_level":
         dt0 = res.config.time.cfl * 2.0 * 0.003 / res.config.fluid.c0  # the coarse level's step
-        assert s["steps"] == pytest.approx(0.003 / dt0, abs=1)
+        assert s["steps"] == pytest.approx(T_NESTED / dt0, abs=1)
 
 
 @pytest.mark.parametrize("integrator", ["rk3", "dts", "rk3-per-level"])
@@ -160,9 +165,37 @@ def test_taylor_green_with_a_static_zone_conserves_closely(guard_motion, drift):
     assert abs(s["mass_drift"]) < drift and abs(s["momentum_drift"]) < 2e-3
 
 
-def test_three_dimensional_refinement_runs():
+def test_second_order_interpolation_keeps_the_vortices_energy():
+    """Taylor-Green across a static zone, n = 20 to t = 0.3: with MLS-2 the guards' and hybrids'
+    fields no longer smooth the vortices where they cross the bands; kinetic energy and velocity
+    error those of the uniform coarse run (measured 0.919 / 0.042 against uniform 0.929 / 0.038;
+    MLS-1, the default: 0.776 / 0.138)."""
+    zone = {"refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
+    base = {"taylor_green.n": 20, "time.t_end": 0.3}
+    s = sph.run(sph.load_case("taylor-green", {**base, **zone, "refinement.interpolation": "mls2"})).summary
+    u = sph.run(sph.load_case("taylor-green", base)).summary
+    assert s["refinements"] > 0 and s["derefinements"] > 0
+    assert s["kinetic_energy_ratio"] >= u["kinetic_energy_ratio"] - 0.02
+    assert s["velocity_l1_error"] <= 1.25 * u["velocity_l1_error"]
+    assert abs(s["mass_drift"]) < 1.5e-2
+
+
+@pytest.mark.slow
+def test_second_order_interpolation_meets_the_taylor_green_target():
+    """Issue 12's Taylor-Green target, n = 50 to t = 1 with the box zone: KE(t = 1)/KE0 at least
+    that of the uniform coarse run (measured with MLS-2 0.971 against 0.968; MLS-1 0.849)."""
+    zone = {"refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
+    base = {"taylor_green.n": 50, "time.t_end": 1.0}
+    s = sph.run(sph.load_case("taylor-green", {**base, **zone, "refinement.interpolation": "mls2"})).summary
+    u = sph.run(sph.load_case("taylor-green", base)).summary
+    assert s["kinetic_energy_ratio"] >= u["kinetic_energy_ratio"]
+    assert s["velocity_l1_error"] <= 1.25 * u["velocity_l1_error"]
+
+
+@pytest.mark.parametrize("interpolation", ["mls", "mls2"])
+def test_three_dimensional_refinement_runs(interpolation):
     over = {"taylor_green.n": 12, "time.max_steps": 5, "discretisation.h_over_dx": 1.3,
-            "refinement.hybrid_width": 0.5,
+            "refinement.hybrid_width": 0.5, "refinement.interpolation": interpolation,
             "refinement.zones": [{"shape": "box", "min": [0.15, 0.15, 0.15], "max": [0.85, 0.85, 0.85]}]}
     s = sph.run(sph.load_case("taylor-green-3d", over)).summary
     assert s["status"] == "max_steps" and s["n_particles_by_level"][1] > 0 and s["n_guards"] > 0

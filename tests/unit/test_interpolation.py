@@ -1,9 +1,10 @@
 """Donor -> target interpolation for HAPR refinement (sphale.refinement.interpolation).
 
 cross_neighbours equals the brute force; Shepard reproduces constants, MLS-1 linear fields
-(donors all around, on one side of a plane, coarse/fine levels); MLS falls back to Shepard
-on collinear/coplanar donors; no donor gives status 2 and NaN; results are bitwise the
-same on 1 and 2 threads.
+(donors all around, on one side of a plane, coarse/fine levels), MLS-2 quadratic ones; MLS
+falls back to Shepard on collinear/coplanar donors, MLS-2 to MLS-1 where its Lebesgue
+constant exceeds its bound; no donor gives status 2 and NaN; results are bitwise the same
+on 1 and 2 threads.
 """
 import numba
 import numpy as np
@@ -13,13 +14,18 @@ from hypothesis import given, settings, strategies as st
 from sphale.kernels import KAPPA, kernel_w
 from sphale.refinement.interpolation import (
     DEFAULT_COND_MIN,
+    DEFAULT_LEBESGUE2_MAX,
     METHOD_NAMES,
+    STATUS_MLS,
+    STATUS_MLS2,
+    STATUS_SHEPARD,
     cross_neighbours,
     interpolate,
 )
 
 SHEPARD = METHOD_NAMES["shepard"]
 MLS = METHOD_NAMES["mls"]
+MLS2 = METHOD_NAMES["mls2"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -98,12 +104,21 @@ class Setup:
         return out_rho, out_v, status
 
 
-def reference(s, method, kid):
-    """NumPy reference: Shepard, or MLS-1 by a weighted least-squares solve (lstsq)."""
+def _quadratic_basis(d):
+    """Columns 1, d_a, d_a d_b (a <= b) of the offsets d (dim, n): the MLS-2 basis, unscaled."""
+    dim = d.shape[0]
+    cols = [np.ones(d.shape[1])] + [d[a] for a in range(dim)]
+    cols += [d[a] * d[b] for a in range(dim) for b in range(a, dim)]
+    return np.vstack(cols).T
+
+
+def reference(s, method, kid, lebesgue=False):
+    """NumPy reference: Shepard, or MLS-1 / MLS-2 by a weighted least-squares solve (lstsq);
+    ``lebesgue``: also the Lebesgue constant sum_j |L_j| of the fit, per target."""
     dim = s.dim
     xd = s.x[:, s.donors]
     hd = s.h[s.donors]
-    out = []
+    out, leb = [], []
     for t in s.targets:
         d = xd - s.x[:, t : t + 1]
         r = np.sqrt((d**2).sum(axis=0))
@@ -113,11 +128,15 @@ def reference(s, method, kid):
         phi = np.vstack([s.rho[j], s.v[:, j]])  # (1 + dim, n_near)
         if method == SHEPARD:
             out.append(phi @ a / a.sum())
+            leb.append(1.0)
         else:
-            P = np.vstack([np.ones(r.size), d]).T * np.sqrt(a)[:, None]
-            coef = np.linalg.lstsq(P, (phi * np.sqrt(a)).T, rcond=None)[0]
+            P = np.vstack([np.ones(r.size), d]).T if method == MLS else _quadratic_basis(d)
+            coef = np.linalg.lstsq(P * np.sqrt(a)[:, None], (phi * np.sqrt(a)).T, rcond=None)[0]
             out.append(coef[0])
-    return np.array(out).T  # (1 + dim, nt)
+            # the weights L_j of phi_t = sum_j L_j phi_j: a_j p_j . M^-1 e_0
+            c = np.linalg.solve((P * a[:, None]).T @ P, np.eye(P.shape[1])[0])
+            leb.append(np.abs(a * (P @ c)).sum())
+    return (np.array(out).T, np.array(leb)) if lebesgue else np.array(out).T  # (1 + dim, nt)
 
 
 # ---------------------------------------------------------------------------------------
@@ -415,17 +434,75 @@ def test_bitwise_same_on_1_and_2_threads(dim):
         for nth in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
             numba.set_num_threads(nth)
             ptr, idx = cross_neighbours(s.x, s.targets, s.donors, KAPPA * 2.0 * dx)
-            results.append([ptr, idx] + [a for m in (SHEPARD, MLS) for a in s.run(m)])
+            results.append([ptr, idx] + [a for m in (SHEPARD, MLS, MLS2) for a in s.run(m)])
     finally:
         numba.set_num_threads(n_threads)
     for a, b in zip(results[0], results[-1]):
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
     # and the same twice in a row
     again = s.run(MLS)
-    for a, b in zip(results[-1][5:], again):
+    for a, b in zip(results[-1][5:8], again):
         assert a.tobytes() == b.tobytes()
 
 
 def test_method_names():
-    assert METHOD_NAMES == {"shepard": 0, "mls": 1}
-    assert 0.0 < DEFAULT_COND_MIN < 1.0
+    assert METHOD_NAMES == {"shepard": 0, "mls": 1, "mls2": 2}
+    assert 0.0 < DEFAULT_COND_MIN < 1.0 < DEFAULT_LEBESGUE2_MAX
+
+
+def _set_quadratic(s, rng):
+    """A random quadratic field in rho and every velocity component; its values at the targets."""
+    dim = s.dim
+    coef = rng.uniform(-1.0, 1.0, (1 + dim, 1 + dim + dim * (dim + 1) // 2))
+    fields = coef @ _quadratic_basis(s.x).T
+    s.rho, s.v = fields[0], fields[1:]
+    return fields[:, s.targets]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("hdx", [1.5, 2.0])
+def test_mls2_quadratic_donors_all_around(dim, hdx):
+    """MLS-2 is exact for a quadratic field where MLS-1 is not, and equals the weighted
+    least-squares reference on a non-polynomial field."""
+    rng = np.random.default_rng(300 + dim + int(10 * hdx))
+    dx = 0.05
+    hi = 1.0 if dim == 2 else 0.5
+    xd = lattice(dim, dx, 0.0, hi, rng)
+    s = Setup(xd, hdx * dx, interior_targets(dim, rng, 40, KAPPA * hdx * dx, hi - KAPPA * hdx * dx))
+    exact = _set_quadratic(s, rng)
+    rho, v, status = s.run(MLS2)
+    assert np.all(status == STATUS_MLS2)  # donors all around: Lebesgue constant ~1.3-1.6
+    assert np.max(np.abs(rho - exact[0])) < 1e-11 and np.max(np.abs(v - exact[1:])) < 1e-11
+    rho1, _, status1 = s.run(MLS)
+    assert np.all(status1 == STATUS_MLS) and np.max(np.abs(rho1 - exact[0])) > 1e-5  # the test has teeth
+    s.rho = np.cos(5 * s.x[0]) * s.x[-1]
+    rho, v, status = s.run(MLS2)
+    assert np.allclose(rho, reference(s, MLS2, 0)[0], rtol=1e-9, atol=1e-11)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_mls2_falls_back_above_its_lebesgue_bound(dim):
+    """Targets on and beyond the edge of a one-sided donor set: MLS-2 where its Lebesgue constant
+    (computed here in NumPy) is within the bound, MLS-1 elsewhere (Shepard further out, where
+    MLS-1's own test fails)."""
+    rng = np.random.default_rng(400 + dim)
+    dx = 0.05
+    hi = 1.0 if dim == 2 else 0.5
+    xd = lattice(dim, dx, 0.0, hi, rng)
+    xd = xd[:, xd[0] >= 0.5 * hi]
+    xt = np.full((dim, 60), 0.5 * hi) + rng.uniform(-0.15 * hi, 0.15 * hi, (dim, 60))
+    xt[0] = 0.5 * hi + np.linspace(-1.5 * dx, 1.5 * dx, 60)  # from outside the donors to inside
+    s = Setup(xd, 1.5 * dx, xt)
+    _set_quadratic(s, rng)
+    rho, v, status = s.run(MLS2)
+    ref2, leb = reference(s, MLS2, 0, lebesgue=True)
+    ref1 = reference(s, MLS, 0)
+    quad = status == STATUS_MLS2
+    lin = status == STATUS_MLS
+    assert quad.any() and lin.any()  # both occur in this layout
+    assert np.all(quad | lin | (status == STATUS_SHEPARD))
+    margin = 1e-9 * DEFAULT_LEBESGUE2_MAX  # the bound's test, away from round-off ties
+    assert np.all(leb[quad] <= DEFAULT_LEBESGUE2_MAX + margin)
+    assert np.all(leb[~quad] > DEFAULT_LEBESGUE2_MAX - margin)
+    assert np.allclose(rho[quad], ref2[0][quad], rtol=1e-9, atol=1e-11)
+    assert np.allclose(rho[lin], ref1[0][lin], rtol=1e-9, atol=1e-11)

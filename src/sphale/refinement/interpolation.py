@@ -76,15 +76,26 @@ from ..kernels import kernel_w
 from ..neighbours.cell_list import bin_points, row_offsets, sort_rows
 
 #: method names (configuration strings) to the ids :func:`interpolate` takes
-METHOD_NAMES = {"shepard": 0, "mls": 1}
+METHOD_NAMES = {"shepard": 0, "mls": 1, "mls2": 2}
 
 #: default lower bound of det(M)/M00^(d+1) below which MLS falls back to Shepard
 DEFAULT_COND_MIN = 1e-3
+
+#: default upper bound of MLS-2's Lebesgue constant sum_j |L_j| above which it falls back to
+#: MLS-1 (see :func:`interpolate`)
+DEFAULT_LEBESGUE2_MAX = 3.0
 
 #: status codes written by :func:`interpolate`
 STATUS_MLS = 0
 STATUS_SHEPARD = 1
 STATUS_NO_DONOR = 2
+STATUS_MLS2 = 3
+
+
+@njit
+def basis_size(method, dim):
+    """Number of basis functions: 1 (Shepard), 1 + d (MLS-1), (d + 1)(d + 2)/2 (MLS-2)."""
+    return 1 if method == 0 else (dim + 1 if method == 1 else (dim + 1) * (dim + 2) // 2)
 
 
 # --------------------------------------------------------------------------------------
@@ -258,8 +269,9 @@ def _solve_first(m, b, n, nrhs, out):
 
 
 @pnjit
-def interpolate(method, kid, targets, ptr, idx, x, w, rho, v, h, cond_min, out_rho, out_v, status):
-    r"""Shepard (method 0) or MLS-1 (method 1) values of rho and v at the targets.
+def interpolate(method, kid, targets, ptr, idx, x, w, rho, v, h, cond_min, out_rho, out_v, status,
+                lebesgue2_max=DEFAULT_LEBESGUE2_MAX):
+    r"""Shepard (method 0), MLS-1 (method 1) or MLS-2 (method 2) values of rho and v at the targets.
 
     Target k sits at ``x[:, targets[k]]``; its donors are ``idx[ptr[k]:ptr[k+1]]``
     (particle indices, from :func:`cross_neighbours`), weighted by
@@ -269,28 +281,36 @@ def interpolate(method, kid, targets, ptr, idx, x, w, rho, v, h, cond_min, out_r
     * 0: MLS-1 value (module docstring);
     * 1: Shepard value, requested (method 0) or MLS fallback where
       :math:`\det(M)/M_{00}^{d+1} <` ``cond_min`` (see :data:`DEFAULT_COND_MIN`);
-    * 2: no donor within reach (:math:`\sum_j a_j = 0`): the values are NaN.
+    * 2: no donor within reach (:math:`\sum_j a_j = 0`): the values are NaN;
+    * 3: MLS-2 value: the quadratic basis :math:`p_j = [1, q, q_a q_b (a \le b)]`, exact for a
+      quadratic field, where its Lebesgue constant :math:`\sum_j |L_j|` (how much it can
+      amplify the donors' noise: :math:`\phi_t = \sum_j L_j \phi_j`,
+      :math:`L_j = a_j p_j^T M_2^{-1} e_0`) is at most ``lebesgue2_max``
+      (:data:`DEFAULT_LEBESGUE2_MAX`); else MLS-1 (status 0), or Shepard (1), as above.
 
     The sums run along each row in its (sorted) order: the result does not depend on the
     number of threads.
     """
     dim = x.shape[0]
-    n = dim + 1
+    n1 = dim + 1
+    n = basis_size(method, dim) if method == 2 else n1
     nrhs = dim + 1  # rho, then the velocity components
-    nb = n if method == 1 else 1  # Shepard needs row 0 only (the sums of a_j and a_j phi_j)
+    nb = n if method >= 1 else 1  # Shepard needs row 0 only (the sums of a_j and a_j phi_j)
     n_t = targets.shape[0]
     for chunk in prange((n_t + _CHUNK - 1) // _CHUNK):
         # the small work arrays once per chunk of targets (one allocation per target cost
         # about a third of the pass)
         m = np.empty((n, n))
-        b = np.empty((n, nrhs))
+        b = np.empty((n, nrhs + 1))  # MLS-2: one more column, e_0 (its Lebesgue constant)
+        m1 = np.empty((n1, n1))
+        b1 = np.empty((n1, nrhs))
         q = np.empty(n)
         phi = np.empty(nrhs)
         shep = np.empty(nrhs)
-        sol = np.empty(nrhs)
+        sol = np.empty(nrhs + 1)
         for k in range(chunk * _CHUNK, min(n_t, (chunk + 1) * _CHUNK)):
-            _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_min, out_rho, out_v, status,
-                             m, b, q, phi, shep, sol, dim, n, nrhs, nb)
+            _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_min, lebesgue2_max, out_rho,
+                             out_v, status, m, b, m1, b1, q, phi, shep, sol, dim, n, nrhs, nb)
 
 
 #: targets per chunk of :func:`interpolate` (its work arrays are allocated once per chunk)
@@ -298,9 +318,10 @@ _CHUNK = 16
 
 
 @njit(inline="always")
-def _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_min, out_rho, out_v, status,
-                     m, b, q, phi, shep, sol, dim, n, nrhs, nb):
-    """Target k of :func:`interpolate`, with the chunk's work arrays m, b, q, phi, shep, sol."""
+def _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_min, lebesgue2_max, out_rho, out_v,
+                     status, m, b, m1, b1, q, phi, shep, sol, dim, n, nrhs, nb):
+    """Target k of :func:`interpolate`, with the chunk's work arrays m, b (m1, b1: MLS-2's
+    fallback), q, phi, shep, sol."""
     t = targets[k]
     m[:, :] = 0.0
     b[:, :] = 0.0
@@ -323,8 +344,7 @@ def _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_mi
         return
     for c in range(nrhs):
         shep[c] = b[0, c] / s0
-    use_mls = False
-    if method == 1:
+    if method >= 1:
         # normalise by M00 = s0: the determinant of the scaled matrix is the measure
         # det(M)/M00^(d+1) (module docstring); the solution is unchanged
         inv = 1.0 / s0
@@ -334,23 +354,87 @@ def _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_mi
                 m[c, r] = m[r, c]
             for c in range(nrhs):
                 b[r, c] *= inv
+    if method == 2:
+        n1 = dim + 1
+        for r in range(n1):  # MLS-1's system is the leading block (the basis starts 1, q)
+            for c in range(n1):
+                m1[r, c] = m[r, c]
+            for c in range(nrhs):
+                b1[r, c] = b[r, c]
+        for r in range(n):
+            b[r, nrhs] = 1.0 if r == 0 else 0.0
+        det = _solve_first(m, b, n, nrhs + 1, sol)  # b[:, nrhs] then holds M2^-1 e_0
+        if (det != 0.0 and _all_finite(sol, nrhs)
+                and _lebesgue(kid, t, lo, hi, idx, x, w, h, hs, b, nrhs, q, dim, n) <= lebesgue2_max * s0):
+            status[k] = STATUS_MLS2
+            _write(k, sol, dim, out_rho, out_v)
+            return
+        det = _solve_first(m1, b1, n1, nrhs, sol)
+        if det != 0.0 and det >= cond_min and _all_finite(sol, nrhs):
+            status[k] = STATUS_MLS
+            _write(k, sol, dim, out_rho, out_v)
+            return
+    elif method == 1:
         det = _solve_first(m, b, n, nrhs, sol)
         # det == 0.0: a zero pivot, sol not written (matters with cond_min <= 0 only)
-        use_mls = det != 0.0 and det >= cond_min
-        for c in range(nrhs):
-            if use_mls and not math.isfinite(sol[c]):
-                use_mls = False
-    if use_mls:
-        status[k] = STATUS_MLS
-        out_rho[k] = sol[0]
-        for a in range(dim):
-            out_v[a, k] = sol[a + 1]
-    else:
-        status[k] = STATUS_SHEPARD
-        out_rho[k] = shep[0]
-        for a in range(dim):
-            out_v[a, k] = shep[a + 1]
+        if det != 0.0 and det >= cond_min and _all_finite(sol, nrhs):
+            status[k] = STATUS_MLS
+            _write(k, sol, dim, out_rho, out_v)
+            return
+    status[k] = STATUS_SHEPARD
+    _write(k, shep, dim, out_rho, out_v)
 
+
+@njit(inline="always")
+def _lebesgue(kid, t, lo, hi, idx, x, w, h, hs, b, col, q, dim, n):
+    """s0 times MLS-2's Lebesgue constant: sum_j a_j |p_j . c| with c = ``b[:, col]`` = M2^-1 e_0
+    (M2 normalised by s0 = sum_j a_j), over the donors of target t (as :func:`_moments`)."""
+    tot = 0.0
+    for s in range(lo, hi):
+        j = idx[s]
+        r2 = 0.0
+        for a in range(dim):
+            d = x[a, j] - x[a, t]
+            r2 += d * d
+        aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], dim)
+        if aj == 0.0:
+            continue
+        _basis(q, x, j, t, hs, dim, n)
+        pc = 0.0
+        for r in range(n):
+            pc += q[r] * b[r, col]
+        tot += aj * abs(pc)
+    return tot
+
+
+@njit(inline="always")
+def _basis(q, x, j, t, hs, dim, n):
+    """q = (1, (x_j - x_t)/h_s[, the quadratic monomials q_a q_b, a <= b, when n > d + 1])."""
+    q[0] = 1.0
+    for a in range(dim):
+        q[a + 1] = (x[a, j] - x[a, t]) / hs
+    if n > dim + 1:
+        c = dim + 1
+        for a in range(dim):
+            for a2 in range(a, dim):
+                q[c] = q[a + 1] * q[a2 + 1]
+                c += 1
+
+
+@njit(inline="always")
+def _all_finite(sol, nrhs):
+    for c in range(nrhs):
+        if not math.isfinite(sol[c]):
+            return False
+    return True
+
+
+@njit(inline="always")
+def _write(k, val, dim, out_rho, out_v):
+    """out_rho[k], out_v[:, k] from val = (rho, v)."""
+    out_rho[k] = val[0]
+    for a in range(dim):
+        out_v[a, k] = val[a + 1]
 
 
 @njit(inline="always")
@@ -369,9 +453,7 @@ def _moments(kid, t, lo, hi, idx, x, w, rho, v, h, hs, m, b, q, phi, dim, n, nrh
         phi[0] = rho[j]
         for a in range(dim):
             phi[a + 1] = v[a, j]
-        q[0] = 1.0
-        for a in range(dim):
-            q[a + 1] = (x[a, j] - x[a, t]) / hs
+        _basis(q, x, j, t, hs, dim, n)
         # m[0, 0] = sum a_j; row 0 of b holds the Shepard numerators sum a_j phi_j
         for r in range(nb):
             aq = aj * q[r]
