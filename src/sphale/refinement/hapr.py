@@ -58,7 +58,7 @@ from ..kernels import KAPPA
 from ..particles.arrays import DORMANT, FLUID, GUARD, HYBRID, INLET, NO_PARENT, ROLE_DORMANT, ROLE_GUARD, SPH
 from ..physics.eos import tait_p
 from ..kernels import kernel_fac, kernel_w
-from .interpolation import DEFAULT_COND_MIN, METHOD_NAMES, cross_neighbours, interpolate
+from .interpolation import DEFAULT_COND_MIN, DEFAULT_LEBESGUE2_MAX, METHOD_NAMES, cross_neighbours, interpolate
 from .zones import Zone, level_distance
 
 
@@ -184,6 +184,7 @@ class Hapr:
         self.shift_dormant = bool(ref.shift_dormant)
         self.method = int(METHOD_NAMES[ref.interpolation])
         self.cond_min = DEFAULT_COND_MIN
+        self.lebesgue2_max = DEFAULT_LEBESGUE2_MAX
         self.kid = kid
         self.lagrangian = lagrangian
         self.rho0, self.c0, self.gamma, self.p0 = fluid
@@ -431,7 +432,8 @@ class Hapr:
         rr = np.concatenate([pa.rho[:m], far["rho"], np.zeros(nq)])
         vv = np.concatenate([pa.v[:, :m], far["v"], np.zeros((self.dim, nq))], axis=1)
         hh = np.concatenate([pa.h[:m], far["h"], np.zeros(nq)])
-        interpolate(self.method, self.kid, tq, ptr, idx, x_all, w, rr, vv, hh, self.cond_min, rho, v, status)
+        interpolate(self.method, self.kid, tq, ptr, idx, x_all, w, rr, vv, hh, self.cond_min, rho, v, status,
+                    self.lebesgue2_max)
         miss = status == 2
         if miss.any():  # no donor in reach: the reference state at rest
             rho[miss] = self.rho0
@@ -562,7 +564,7 @@ class Hapr:
             if donors is not None and donors[0] == g.donor_level:
                 _, x, w, rho, v = donors
             interpolate(self.method, self.kid, g.targets, g.ptr, g.idx, x, w, rho, v, h_k,
-                        self.cond_min, g.rho, g.v, g.status)
+                        self.cond_min, g.rho, g.v, g.status, self.lebesgue2_max)
             _apply_interpolated(g.targets, g.chi, g.rho, g.v, g.status, pa.w, pa.m, pa.mv, pa.rho,
                                 pa.v, pa.v0, pa.p, self.lagrangian, self.rho0, self.c0, self.gamma, self.p0,
                                 blend, g.misses)
