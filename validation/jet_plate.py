@@ -87,9 +87,6 @@ RUNSET = {
     "hapr_box15_mls2": ("HAPR box, MLS-2 interpolation",
                         {"discretisation.dx": B / 15, "refinement.interpolation": "mls2", "refinement.zones": [
                             {"shape": "box", "min": [-2 * B, -B / 3], "max": [2 * B, 1.5 * B]}]}),
-    "hapr_rh15_motion_mls2": ("HAPR RH + motion correction, MLS-2 interpolation",
-                              {"discretisation.dx": B / 15, "jet.refine_below": 1.7 * B,
-                               "scheme.corrections": ["motion"], "refinement.interpolation": "mls2"}),
     # the tall jet (inlet at 12 B): where refinement should pay, global and per-level steps
     "tall_u15": ("tall jet, uniform B/15", {"discretisation.dx": B / 15, "jet.inlet_height": 12 * B}),
     "tall_u30": ("tall jet, uniform B/30", {"discretisation.dx": B / 30, "jet.inlet_height": 12 * B}),

@@ -92,11 +92,6 @@ STATUS_NO_DONOR = 2
 STATUS_MLS2 = 3
 
 
-@njit
-def basis_size(method, dim):
-    """Number of basis functions: 1 (Shepard), 1 + d (MLS-1), (d + 1)(d + 2)/2 (MLS-2)."""
-    return 1 if method == 0 else (dim + 1 if method == 1 else (dim + 1) * (dim + 2) // 2)
-
 
 # --------------------------------------------------------------------------------------
 # cross neighbour search: targets against donors
@@ -293,7 +288,7 @@ def interpolate(method, kid, targets, ptr, idx, x, w, rho, v, h, cond_min, out_r
     """
     dim = x.shape[0]
     n1 = dim + 1
-    n = basis_size(method, dim) if method == 2 else n1
+    n = (dim + 1) * (dim + 2) // 2 if method == 2 else n1  # MLS-2: 1, q, q_a q_b (a <= b)
     nrhs = dim + 1  # rho, then the velocity components
     nb = n if method >= 1 else 1  # Shepard needs row 0 only (the sums of a_j and a_j phi_j)
     n_t = targets.shape[0]
@@ -354,13 +349,15 @@ def _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_mi
                 m[c, r] = m[r, c]
             for c in range(nrhs):
                 b[r, c] *= inv
+    n1 = dim + 1
+    mm, bb = m, b  # MLS-1's system: m, b themselves (method 1), their leading block (method 2)
     if method == 2:
-        n1 = dim + 1
         for r in range(n1):  # MLS-1's system is the leading block (the basis starts 1, q)
             for c in range(n1):
                 m1[r, c] = m[r, c]
             for c in range(nrhs):
                 b1[r, c] = b[r, c]
+        mm, bb = m1, b1
         for r in range(n):
             b[r, nrhs] = 1.0 if r == 0 else 0.0
         det = _solve_first(m, b, n, nrhs + 1, sol)  # b[:, nrhs] then holds M2^-1 e_0
@@ -369,13 +366,8 @@ def _interpolate_one(method, kid, k, targets, ptr, idx, x, w, rho, v, h, cond_mi
             status[k] = STATUS_MLS2
             _write(k, sol, dim, out_rho, out_v)
             return
-        det = _solve_first(m1, b1, n1, nrhs, sol)
-        if det != 0.0 and det >= cond_min and _all_finite(sol, nrhs):
-            status[k] = STATUS_MLS
-            _write(k, sol, dim, out_rho, out_v)
-            return
-    elif method == 1:
-        det = _solve_first(m, b, n, nrhs, sol)
+    if method >= 1:
+        det = _solve_first(mm, bb, n1, nrhs, sol)
         # det == 0.0: a zero pivot, sol not written (matters with cond_min <= 0 only)
         if det != 0.0 and det >= cond_min and _all_finite(sol, nrhs):
             status[k] = STATUS_MLS
