@@ -13,6 +13,10 @@ DX       ?= 0.0015
 RUN_ARGS ?=
 OUT      ?= runs/$(CASE)
 PYTEST_ARGS ?=
+# pytest-xdist workers for `make test` (0: one process). Whole files go to a worker (--dist
+# loadfile), so a module's fixtures run once; the MPI file's ranks then share the cores with the
+# other worker's tests
+TEST_JOBS ?= 2
 # the test run compiles into a fresh Numba cache (the cache does not see edits in other files)
 TEST_CACHE ?= $(CURDIR)/build/numba-cache-test
 
@@ -40,7 +44,7 @@ run: $(STAMP)
 # CI: every Numba loop compiled afresh, so a stale cache can never hide a compile error
 test: $(STAMP)
 	rm -rf $(TEST_CACHE)
-	NUMBA_CACHE_DIR=$(TEST_CACHE) $(BIN)/python -m pytest $(PYTEST_ARGS)
+	NUMBA_CACHE_DIR=$(TEST_CACHE) $(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadfile $(PYTEST_ARGS)
 
 # edit-test loop: compiled loops kept between calls. Numba's cache notices edits to the file
 # of a compiled function, not to the files it calls into (an inlined helper, a constant):

@@ -143,7 +143,7 @@ def _muscl_component(lim_id, grad, a, i, j, phi_i, phi_j, e0, e1, e2, dim):
     return phi_i + 0.5 * limited_slope(lim_id, s_i, delta), phi_j - 0.5 * limited_slope(lim_id, s_j, delta)
 
 
-@pnjit
+@njit  # serial: a test reference compiles faster without parallel=True
 def _interact_sph_ale_reference(n_real, kid, rs_id, lim_id, x, h, w, rho, v, v0, kind,
                       grad_rho, grad_v, ptr, idx, rho0, c0, gamma, p0, eta, gravity,
                       dw, dm, dmv, dm_in):

@@ -100,7 +100,7 @@ class Setup:
         out_v = np.full((self.dim, nt), -1.0)
         status = np.full(nt, -1, dtype=np.int8)
         interpolate(method, kid, self.targets, ptr, idx, self.x, self.w, self.rho, self.v, self.h,
-                    cond_min, out_rho, out_v, status)
+                    cond_min, out_rho, out_v, status, DEFAULT_LEBESGUE2_MAX)  # the solver's signature: one compile
         return out_rho, out_v, status
 
 
