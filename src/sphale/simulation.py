@@ -756,26 +756,36 @@ def _final_message(summary, out_dir, stop, max_steps) -> str:
 
 
 class _Bar:
-    """Rich progress bar: simulated time, ETA, steps/s, particles, the case's live metric."""
+    """Progress: simulated time, ETA, steps/s, particles, the case's live metric.
+
+    On a terminal, a live rich bar. Elsewhere (a batch job's log, stderr redirected to a file)
+    a live bar prints nothing until the end, so a plain line is written instead every
+    ``output.log_every`` wall seconds (and one at the end).
+    """
 
     def __init__(self, sim: Simulation, t_end: float):
+        con = sim._con()
+        self._t_end = t_end
+        self._last = 0.0
+        self._plain = not (con.is_terminal or con.is_jupyter)
+        if self._plain:
+            self._file = con.file
+            self._name = sim.cfg.case.name
+            self._every = float(sim.cfg.output.log_every)
+            self._last = time.monotonic()  # the first line after log_every
+            return
         from rich.progress import BarColumn, Progress, TextColumn
 
         self._p = Progress(
             BarColumn(bar_width=24),
             TextColumn("{task.fields[info]}"),
-            console=sim._con(), transient=False, refresh_per_second=4,
+            console=con, transient=False, refresh_per_second=4,
         )
-        self._t_end = t_end
         self._task = self._p.add_task(sim.cfg.case.name, total=t_end, info="starting")
-        self._last = 0.0
         self._p.start()
 
-    def update(self, p: Progress, force: bool = False) -> None:
-        now = time.monotonic()
-        if not force and now - self._last < 0.1:
-            return
-        self._last = now
+    @staticmethod
+    def info(p: Progress) -> str:
         eta = "-" if not math.isfinite(p.eta_s) else time.strftime("%H:%M:%S", time.gmtime(p.eta_s))
         sps = "-" if not math.isfinite(p.steps_per_s) else f"{p.steps_per_s:.3g}"
         if p.by_level and len(p.by_level) > 1:
@@ -787,7 +797,24 @@ class _Bar:
             info += f"  {p.n_inner} it/step"
         if p.metric:
             info += f"  {p.metric[0]} {p.metric[1]:.4g}"
-        self._p.update(self._task, completed=p.t, info=info)
+        return info
+
+    def update(self, p: Progress, force: bool = False) -> None:
+        now = time.monotonic()
+        if self._plain:
+            if self._every <= 0.0 or not (force or now - self._last >= self._every):
+                return
+            self._last = now
+            done = 100.0 * p.t / p.t_end if p.t_end > 0 else 100.0
+            wall = time.strftime("%H:%M:%S", time.gmtime(p.wall_s))
+            self._file.write(f"{self._name}: {done:5.1f} %  step {p.step}  wall {wall}  {self.info(p)}\n")
+            self._file.flush()
+            return
+        if not force and now - self._last < 0.1:
+            return
+        self._last = now
+        self._p.update(self._task, completed=p.t, info=self.info(p))
 
     def close(self) -> None:
-        self._p.stop()
+        if not self._plain:
+            self._p.stop()

@@ -171,3 +171,23 @@ def test_progress_bar_and_quiet(tmp_path):
     r = sphale("run", "fake", "--out", tmp_path / "b", "--quiet", "--threads", "1", fake=True)
     assert r.returncode == 0 and r.stderr == ""
     assert json.loads((tmp_path / "b" / "summary.json").read_text())["threads"] == 1
+
+
+def test_progress_lines_when_stderr_is_not_a_terminal(tmp_path):
+    """A batch job's log gets a progress line every output.log_every wall seconds (the live bar
+    would print nothing before the end), the last one at t_end; log_every = 0 gives none."""
+    import re
+
+    line = re.compile(r"^\S+: +(\d+\.\d) %  step (\d+)  wall \d\d:\d\d:\d\d  t \S+/0\.1 s  ETA ")
+    r = sphale("run", "fake", "--out", tmp_path / "a", "--set", "output.log_every=0.1", fake=True,
+               extra_env={"SPHALE_FAKE_SLEEP": 0.02})
+    assert r.returncode == 0, r.stderr
+    found = [m for m in map(line.match, r.stderr.splitlines()) if m]
+    assert len(found) >= 3, r.stderr
+    done = [float(m.group(1)) for m in found]
+    steps = [int(m.group(2)) for m in found]
+    assert done == sorted(done) and steps == sorted(steps) and steps[0] < steps[-1]
+    assert done[-1] == 100.0 and 0.0 < done[0] < 100.0
+    r = sphale("run", "fake", "--out", tmp_path / "b", "--set", "output.log_every=0", fake=True)
+    assert r.returncode == 0, r.stderr
+    assert not any(map(line.match, r.stderr.splitlines())), r.stderr

@@ -162,6 +162,9 @@ class OutputSection(Section):
                                         "wall-clock time (0: off)", ge=0)
     probe_every: Optional[float] = F(None, "s", "sampling interval of probes.csv, gauges.csv and "
                                      "history.csv in simulated time (unset: every step)", gt=0)
+    log_every: float = F(60.0, "s (wall)", "when the terminal is not one (a batch job, output redirected to a "
+                         "file), a progress line on stderr this often in wall-clock time, in place of the live "
+                         "bar (0: none)", ge=0)
 
 
 # ---------------------------------------------------------------------------
