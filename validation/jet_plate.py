@@ -68,6 +68,9 @@ RUNSET = {
     # eleventh session: HAPR-RK3 with the motion correction (and the guards', refinement.guard_motion)
     "hapr_rh15_motion": ("HAPR RH + motion correction", {"discretisation.dx": B / 15, "jet.refine_below": 1.7 * B,
                                                          "scheme.corrections": ["motion"]}),
+    # thirteenth session: the thesis' RH at its resolution, B/30 -> B/60, with the motion correction
+    "hapr_rh30_motion": ("HAPR RH B/30 -> B/60 + motion correction", {"jet.refine_below": 1.7 * B,
+                                                                     "scheme.corrections": ["motion"]}),
     "hapr_rh15_motion_noguard": ("HAPR RH + motion correction, guards uncorrected",
                                  {"discretisation.dx": B / 15, "jet.refine_below": 1.7 * B,
                                   "scheme.corrections": ["motion"], "refinement.guard_motion": False}),
