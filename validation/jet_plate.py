@@ -180,6 +180,8 @@ def figures():
 
     FIG.mkdir(parents=True, exist_ok=True)
     cp_figure(plt, jet_plate, jet_theory, ("b10", "b20", "b30", "b60", "b20_acoustic"), "jet_cp_convergence.png")
+    cp_figure(plt, jet_plate, jet_theory, ("hapr_rh30_motion",), "jet_hapr_rh30_cp.png",
+              "HAPR RH at B/30 -> B/60 with the motion correction")
     dts_figures(plt, jet_plate, jet_theory)
     hapr_figures(plt, jet_plate, jet_theory)
     for n in ("b30",):
