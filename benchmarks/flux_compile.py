@@ -34,7 +34,7 @@ def measure(n_side: int, rounds: int) -> dict:
     import numpy as np
 
     import sphale.api as sph
-    from sphale.bench import cpu_model
+    from sphale.machine import cpu_model
     from sphale.cases import get_case_module
     from sphale.fluxes.sph_ale import interact_sph_ale_batched, interact_sph_ale_pairs
     from sphale.kernels import KAPPA
@@ -60,7 +60,7 @@ def measure(n_side: int, rounds: int) -> dict:
                                   s.rho0, s.c0, s.p0, s.eta, buf)
 
     loops = {"pairs": lambda: pairs(False), "pairs_grad_corr": lambda: pairs(True), "batched": batched}
-    rec = {"n_particles": int(n), "cpu": cpu_model(), "rounds": rounds}
+    rec = {"n_particles": int(n), "cpu_model": cpu_model(), "rounds": rounds}
     for name, f in loops.items():
         t0 = time.perf_counter()
         f()
@@ -84,7 +84,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     _drop_flux_cache()
     rec = measure(a.n_side, a.rounds)
-    print(f"N = {rec['n_particles']} ({rec['cpu']})")
+    print(f"N = {rec['n_particles']} ({rec['cpu_model']})")
     for name in ("pairs", "pairs_grad_corr", "batched"):
         print(f"  {name:<16} first call {rec['first_call_s_' + name]:7.2f} s   "
               f"median call {rec['call_ms_' + name]:8.3f} ms")

@@ -47,6 +47,8 @@ import sys
 import time
 from pathlib import Path
 
+from .machine import cpu_model
+
 #: full suite: (template case, dim, particles per side)
 FULL_TG = [("taylor-green", 2, 100), ("taylor-green", 2, 316), ("taylor-green", 2, 1000),
            ("taylor-green-3d", 3, 46)]
@@ -105,19 +107,6 @@ def _layer() -> str:
         return str(numba.threading_layer())
     except ValueError:
         return str(numba.config.THREADING_LAYER)
-
-
-def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``; ``platform.processor()`` elsewhere)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or platform.machine()
 
 
 def _llvm_cpu() -> str:

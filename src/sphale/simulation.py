@@ -44,6 +44,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .machine import cpu_model
 from . import __version__
 from .config.schema import Config, ConfigError
 
@@ -386,6 +387,7 @@ class Simulation:
             "particle_steps_per_s": psteps / wall if wall > 0 else float("nan"),
             "threads": int(numba.get_num_threads()),
             "threading_layer": layer,
+            "cpu_model": cpu_model(),
             "versions": _versions(),
         })
         return out

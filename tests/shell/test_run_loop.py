@@ -45,9 +45,9 @@ def test_outputs_and_cadence(tmp_path, fake_env):
     assert not list(tmp_path.glob(".*.tmp")) and not list(tmp_path.glob("*.tmp"))
     summary = json.loads((tmp_path / "summary.json").read_text())
     for key in ("wall_seconds", "steps", "particle_steps_per_s", "n_particles", "threads",
-                "threading_layer", "versions", "fake_energy"):
+                "threading_layer", "cpu_model", "versions", "fake_energy"):
         assert key in summary, key
-    assert summary["versions"]["numba"]
+    assert summary["versions"]["numba"] and summary["cpu_model"]
     # snapshots: t = 0, then every 0.02 s of simulated time, the last at t_end
     entries = read_pvd(tmp_path / "snapshots.pvd")
     times = [t for t, _ in entries]
