@@ -117,7 +117,8 @@ def run(name):
         return json.loads((out / "summary.json").read_text())
     desc, over = RUNSET[name]
     over = dict(over)
-    over.setdefault("output.vtk", name in ("b30", "b30_rk3", "b30_dts1", "hapr_rh15", "hapr_rb15", "u15", "u30"))
+    over.setdefault("output.vtk", name in ("b30", "b30_rk3", "b30_dts1", "hapr_rh15", "hapr_rb15", "u15", "u30",
+                                           "hapr_rh30_motion"))
     print(f"[{name}] {desc} ...", flush=True)
     res = sph.run(sph.load_case("jet-plate", over), out_dir=out, quiet=True)
     return res.summary
