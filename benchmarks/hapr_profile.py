@@ -4,7 +4,7 @@ Times the refinement's functions inside the steps of a refined jet (wrapping the
 timers, no change to the numerics) and prints each one's share of the step:
 
     python benchmarks/hapr_profile.py [--threads 1] [--dx 0.002] [--steps 300] [--refine-below 0.051]
-                                      [--per-level] [--inlet-height 0.36] [--interpolation mls2]
+                                      [--per-level] [--inlet-height 0.36] [--interpolation mls2] [--motion]
 """
 import argparse
 import time
@@ -43,6 +43,8 @@ def main():
     ap.add_argument("--inlet-height", type=float, default=None, help="jet.inlet_height (m): 0.36 for the tall jet")
     ap.add_argument("--interpolation", choices=["mls", "mls2", "shepard"], default=None,
                     help="refinement.interpolation (default: the case's)")
+    ap.add_argument("--motion", action="store_true",
+                    help="scheme.corrections = [\"motion\"] (the RH validation runs; the guards' correction timed)")
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
     timed(hapr.Hapr, "refresh", "interpolation (refresh)")
@@ -50,6 +52,7 @@ def main():
     timed(hapr.Hapr, "prepare", "cross-level gathers (prepare)")
     timed(hapr.Hapr, "assign_roles", "roles")
     timed(hapr.Hapr, "regularise_dormant", "dormant mothers' shift")
+    timed(hapr.Hapr, "correct_guard_motion", "guards' motion correction")
     timed(solver_mod, "build_level_neighbours", "per-level neighbour lists")
     timed(solver_mod, "level_cell_order", "per-level cell sort")
     timed(solver_mod.Solver, "step", "step (total)")
@@ -61,6 +64,8 @@ def main():
         over["jet.inlet_height"] = args.inlet_height
     if args.interpolation:
         over["refinement.interpolation"] = args.interpolation
+    if args.motion:
+        over["scheme.corrections"] = ["motion"]
     cfg = sph.load_case("jet-plate", over)
     sim = Simulation(cfg)
     solver = sim.solver_cls(cfg, sim.case_module)
