@@ -71,6 +71,7 @@ RUNSET = {
     # thirteenth session: the thesis' RH at its resolution, B/30 -> B/60, with the motion correction
     "hapr_rh30_motion": ("HAPR RH B/30 -> B/60 + motion correction", {"jet.refine_below": 1.7 * B,
                                                                      "scheme.corrections": ["motion"]}),
+    "b60_rk3": ("uniform B/60, today's defaults (the thesis' fine reference)", {"discretisation.dx": B / 60}),
     "hapr_rh15_motion_noguard": ("HAPR RH + motion correction, guards uncorrected",
                                  {"discretisation.dx": B / 15, "jet.refine_below": 1.7 * B,
                                   "scheme.corrections": ["motion"], "refinement.guard_motion": False}),
