@@ -767,7 +767,6 @@ class _Bar:
 
     def __init__(self, sim: Simulation, t_end: float):
         con = sim._con()
-        self._t_end = t_end
         self._last = 0.0
         self._plain = not (con.is_terminal or con.is_jupyter)
         if self._plain:
