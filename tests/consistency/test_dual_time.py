@@ -277,3 +277,42 @@ def test_large_steps_in_a_periodic_box_conserve_mass(cfl):
     assert s["status"] == "completed" and s["dts_steps_not_converged"] == 0
     assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-9
     assert s["rebuilds"] > 2  # the wraps happened (step-start builds)
+
+
+def test_a_particle_born_since_the_last_step_advances_a_whole_bdf2_step(monkeypatch):
+    """A fluid particle with no Psi^{n-1} (an inlet row become fluid, a HAPR guard become hybrid)
+    must still advance one whole step. With Psi^{n-1} = Psi^n, BDF2's update (4 Psi^n -
+    Psi^n)/3 + (2/3) dt R moved it two thirds of a step: where daughters become hybrids at every
+    rebuild, that lost 8 % of the head (HAPR-DTS with the motion correction, B/10 -> B/20,
+    docs/validation.md). Here a third of the Taylor-Green vortex loses its history at step 6:
+    its displacement must match the one it makes with its history."""
+    from sphale.time import dual
+
+    over = {"time.max_steps": 6, "time.t_end": 10.0, "dual_time.physical": "bdf2"}
+    before = _run({**over, "time.max_steps": 5}).fields
+    plain = _run(over).fields
+    calls = []
+    index = dual.history_index
+
+    def forgetting(prev_gid, gid):
+        src, found = index(prev_gid, gid)
+        calls.append(1)
+        if len(calls) == 5:  # the history of step 6: every third particle has none
+            found = found & (gid % 3 != 0)
+        return src, found
+
+    monkeypatch.setattr(dual, "history_index", forgetting)
+    res = _run(over)
+    assert len(calls) == 5
+
+    def by_gid(f):
+        return f["x"][:, np.argsort(f["gid"])]
+
+    x0 = by_gid(before)
+    d_plain, d_born = by_gid(plain) - x0, by_gid(res.fields) - x0
+    sel = np.sort(res.fields["gid"]) % 3 == 0
+    step = np.linalg.norm(d_plain[:, sel], axis=0)
+    err = np.linalg.norm(d_born[:, sel] - d_plain[:, sel], axis=0)
+    # measured: median 0.012 of the step, at most 0.028; with x^{n-1} = x^n, 0.34 and 0.35
+    assert step.min() > 0.0
+    assert np.median(err / step) < 0.05 and (err / step).max() < 0.1

@@ -236,7 +236,7 @@ class DualTime:
         cs = state.case_state
         # BDF2 needs Psi^{n-1} at the same dt, matched by particle id: the order changes at
         # every rebuild and the inlet and outlets change the set; a particle born since the
-        # last step has no Psi^{n-1} and takes Psi^n (BDF2 then reads as BDF1 for it)
+        # last step has none (seed_born below)
         have_prev = (self.bdf2 and state.counters.get("dts_prev_valid", 0.0) == 1.0
                      and state.counters.get("dts_prev_dt", 0.0) == dt and "_dts_prev_gid" in cs)
         for name, arr in fields.items():
@@ -248,34 +248,66 @@ class DualTime:
         # (box jet B/10: every step unconverged). The norm is the material particles' residual.
         hybrids = np.flatnonzero(fl & (pa.role[:n] == HYBRID))
         n_fluid_here = int(fl.sum()) - hybrids.size
+        # the material particles, whose mass the balance counts (mass_increment)
+        mat = fl.copy()
+        mat[hybrids] = False
         y_nm1 = wk.y_prev
         if have_prev:
             src, found = history_index(cs["_dts_prev_gid"], pa.gid[:n])
             for name in fields:
                 y_nm1[name][:, :n] = np.where(found, cs["_dts_prev_" + name][:, src], wk.y0[name][:, :n])
             # (4 m^n - m^{n-1})/3 = m^n + (m^n - m^{n-1})/3: the history part of the mass update
-            self._hist_dm = float((wk.y0["m"][0, :n][fl] - y_nm1["m"][0, :n][fl]).sum())
+            self._hist_dm = float((wk.y0["m"][0, :n][mat] - y_nm1["m"][0, :n][mat]).sum())
+            born = np.flatnonzero(fl & ~found)
         else:
             y_nm1 = wk.y0
             self._hist_dm = 0.0
+            born = np.zeros(0, np.int64)
+
+        def seed_born():
+            # a fluid particle with no Psi^{n-1} (born since the last step: an inlet row become
+            # fluid, a HAPR guard become hybrid or material) takes x^{n-1} = x^n - dt v0(Psi^n),
+            # once the first evaluation gave v0: with x^{n-1} = x^n, BDF2's (4 x^n - x^n)/3 +
+            # (2/3) dt v0 moved it two thirds of a step, which lost 8 % of the head where
+            # daughters become hybrids (HAPR-DTS with the motion correction, B/10 -> B/20). Its
+            # w, m, mv keep Psi^{n-1} = Psi^n: sum_i (m_i^n - m_i^{n-1}) then still telescopes, so
+            # mass and momentum stay conserved to round-off (seeded from R as well, the same jet
+            # gained nothing: e_cp 0.0052 against 0.0049)
+            if born.size:
+                y_nm1["x"][:, born] = wk.y0["x"][:, born] - dt * wk.k["x"][0][:, born]
         r0 = None
         r = 0.0
         m_iter = 0
 
+        # a hybrid's own SPH state, iterated like a material particle's and blended after each
+        # update (refinement/hapr.py): psi = chi psi_own + (1 - chi) psi_interp with psi_own =
+        # psi^n + dt R(psi) at convergence, as a Runge-Kutta stage blends psi^n + dt sum(a k). The
+        # blended iterate updated in place instead converges to (1 - chi)(psi - psi_interp) =
+        # chi dtau F: its own share scaled by dtau/dt, which lost head in the hybrid band
+        own = (pa.m[hybrids].copy(), pa.mv[:, hybrids].copy()) if hybrids.size else None
+
         def sweep(mode):
             k = wk.k
             solver.guards_stale = solver.guards_stale or mode != 0  # HAPR: the state changed
+            if own is not None:
+                blended = (pa.m[hybrids].copy(), pa.mv[:, hybrids].copy())
+                pa.m[hybrids], pa.mv[:, hybrids] = own
             _pseudo_step(n, mode, pa.kind, pa.h, solver.c0, self.k_pseudo, dt, have_prev, pa.x, pa.w[None, :],
                          pa.m[None, :], pa.mv, wk.y0["x"], wk.y0["w"], wk.y0["m"], wk.y0["mv"], y_nm1["x"],
                          y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"], k["mv"], pa.rho, pa.v,
                          pa.v0, pa.p, solver.motion_id, solver.rho0, solver.gamma, solver.p0, wk.res)
+            if own is not None:
+                if mode == 0:  # the iterate unchanged: blended as it was
+                    pa.m[hybrids], pa.mv[:, hybrids] = blended
+                else:  # the own state updated; the next evaluation's refresh blends it
+                    own[0][:], own[1][:] = pa.m[hybrids], pa.mv[:, hybrids]
             wk.res[hybrids] = 0.0  # out of the norm (exact, where a difference of sums would cancel)
             # (a distributed run: the sum and the count of all ranks; one process: as they are)
             tot = solver.allreduce(np.array([float(wk.res[:n].sum()), float(n_fluid_here)]))
             return math.sqrt(float(tot[0]) / max(float(tot[1]), 1.0))
 
         if self.newton:
-            m_iter, r, r0 = self._newton_krylov(solver, pa, n, dt, have_prev, y_nm1, sweep)
+            m_iter, r, r0 = self._newton_krylov(solver, pa, n, dt, have_prev, y_nm1, sweep, seed=seed_born)
             if math.isfinite(r):
                 # as the pseudo-time loop ends: the conservative update where it converged
                 sweep(2 if r <= max(FINAL_TOL * r0, self.atol) else 1)
@@ -291,6 +323,8 @@ class DualTime:
             # motion correction frozen after the first iterate: a smooth, fixed transport-velocity
             # correction over the step, which the pseudo-iterations converge with
             solver.freeze_motion = self.freeze_motion
+            if r0 is None:
+                seed_born()
             r = sweep(0)  # residual of the current iterate
             m_iter += 1
             history.append(r)
@@ -352,14 +386,14 @@ class DualTime:
         ok = math.isfinite(r) and (self.fixed is not None or r <= self.tol * r0 or r <= self.atol)
         return m_iter, r / r0, ok
 
-    def _newton_krylov(self, solver, pa, n, dt, bdf2, y_nm1, sweep, r0=None):
+    def _newton_krylov(self, solver, pa, n, dt, bdf2, y_nm1, sweep, r0=None, seed=None):
         """Newton-Krylov (:meth:`_newton_krylov_solve`) with BLAS on one thread: GMRES's dot
         products of a few 1e4 entries, run by OpenBLAS's threads next to Numba's, took 80 % of
         the step (B/15 jet, K_CFL 5: 7.0 -> 1.4 s over 6 steps with one BLAS thread)."""
         with _blas_controller().limit(limits=1, user_api="blas"):
-            return self._newton_krylov_solve(solver, pa, n, dt, bdf2, y_nm1, sweep, r0)
+            return self._newton_krylov_solve(solver, pa, n, dt, bdf2, y_nm1, sweep, r0, seed)
 
-    def _newton_krylov_solve(self, solver, pa, n, dt, bdf2, y_nm1, sweep, r0=None):
+    def _newton_krylov_solve(self, solver, pa, n, dt, bdf2, y_nm1, sweep, r0=None, seed=None):
         r"""The implicit step by inexact Newton, the linear solves by GMRES (SciPy), matrix free.
 
         Unknowns: the fluid's z = (Psi - Psi^n)/S, S = (h, w^n, m^n, c0 m^n) for (x, w, m, mv);
@@ -368,7 +402,8 @@ class DualTime:
         product is one residual evaluation: (G(z + eps u) - G(z))/eps. Each Newton update is
         tested with the pseudo-time loop's norm and halved (one evaluation each) while it raises
         it. From Psi^n, or (r0 given: the pseudo-time iterations did not converge) from the
-        current iterate. Returns (residual evaluations, r, r0).
+        current iterate. ``seed()``, called once R(Psi^n) is known, completes BDF2's history
+        (DualTime.step). Returns (residual evaluations, r, r0).
         """
         from scipy.sparse.linalg import LinearOperator, gmres
 
@@ -395,6 +430,10 @@ class DualTime:
             solver.rates(pa, 0)
             solver.freeze_motion = self.freeze_motion
             count[0] += 1
+            return g_now()
+
+        def g_now():
+            """G of the current state from the rates already evaluated there."""
             _nk_residual(n, pa.kind, pa.h, c0, dt, bdf2, pa.x, pa.w[None, :], pa.m[None, :], pa.mv, y0["x"], y0["w"],
                          y0["m"], y0["mv"], y_nm1["x"], y_nm1["w"], y_nm1["m"], y_nm1["mv"], k["x"], k["w"], k["m"],
                          k["mv"], g_buf)
@@ -419,6 +458,9 @@ class DualTime:
         else:
             z = solver.whole_vector(np.zeros(nv * n))
             g = g_of(z)
+            if seed is not None:
+                seed()
+                g = g_now()
             r0 = max(sweep(0), 1e-300)
             r = r0
             # the first guess: Psi^n extrapolated along the last step (BDF2 history), or at
@@ -476,7 +518,9 @@ class DualTime:
         BDF2 updates m^{n+1} - m^n = (m^n - m^{n-1})/3 + (2/3) dt R_m per particle; summed
         over the fluid, the pair terms cancel and R_m leaves the inlet's rate, so the step
         changes the fluid mass by the history term plus (2/3) dt (inlet rate): counted so,
-        the mass balance of an open case closes to round-off if the scheme conserves.
+        the mass balance of an open case closes to round-off if the scheme conserves. The
+        history term sums the material particles, whose mass the balance counts (HAPR: not
+        the hybrids, blended with the other level).
         """
         if self._used_bdf2:
             return self._hist_dm / 3.0 + 2.0 / 3.0 * dt_rate
