@@ -72,6 +72,17 @@ RUNSET = {
     "hapr_rh30_motion": ("HAPR RH B/30 -> B/60 + motion correction", {"jet.refine_below": 1.7 * B,
                                                                      "scheme.corrections": ["motion"]}),
     "b60_rk3": ("uniform B/60, today's defaults (the thesis' fine reference)", {"discretisation.dx": B / 60}),
+    # fourteenth session: the four-way table's dual-time entries, after the BDF2 fix of the particles
+    # born since the last step
+    "hapr_dts_rh30_motion": ("HAPR-DTS RH B/30 -> B/60 + motion correction",
+                             {"jet.refine_below": 1.7 * B, "time.integrator": "dts", "scheme.corrections": ["motion"]}),
+    "b30_dts": ("N-DTS at B/30, the defaults (time.integrator = dts alone)", {"time.integrator": "dts"}),
+    "hapr_dts_box15": ("HAPR-DTS box B/15 -> B/30, no correction",
+                       {"discretisation.dx": B / 15, "time.integrator": "dts", "scheme.corrections": [],
+                        "refinement.zones": [{"shape": "box", "min": [-2 * B, -B / 3], "max": [2 * B, 1.5 * B]}]}),
+    "hapr_dts_box15_motion": ("HAPR-DTS box B/15 -> B/30 + motion correction",
+                              {"discretisation.dx": B / 15, "time.integrator": "dts", "scheme.corrections": ["motion"],
+                               "refinement.zones": [{"shape": "box", "min": [-2 * B, -B / 3], "max": [2 * B, 1.5 * B]}]}),
     "hapr_rh15_motion_noguard": ("HAPR RH + motion correction, guards uncorrected",
                                  {"discretisation.dx": B / 15, "jet.refine_below": 1.7 * B,
                                   "scheme.corrections": ["motion"], "refinement.guard_motion": False}),
@@ -101,6 +112,10 @@ RUNSET = {
                       "refinement.time_stepping": "per_level"}),
 }
 HAPR_RUNS = ["u15", "u30", "hapr_rh15", "hapr_rb15", "hapr_box15"]
+#: the thesis' four-way table (issue 13): coarse B/30, fine B/60 below H_a = 1.7 B
+FOURWAY_RUNS = ["b30_rk3", "hapr_rh30_motion", "b30_dts", "hapr_dts_rh30_motion"]
+FOURWAY_METRICS = ["e_cp", "cp0", "cp_fluct", "disorder", "mass_balance", "n_particles", "steps", "wall_seconds",
+                   "pseudo_iterations_per_step", "cpu_model"]
 TALL_RUNS = ["tall_u15", "tall_u30", "tall_hapr_gl", "tall_hapr_pl"]
 HAPR_METRICS = ["e_cp", "cp0", "cp_fluct", "force_ratio", "plate_force_n", "mass_balance", "disorder",
                 "wall_crossings", "n_particles_by_level", "n_guards", "n_hybrids", "n_dormant", "refinements",
@@ -119,7 +134,7 @@ def run(name):
     desc, over = RUNSET[name]
     over = dict(over)
     over.setdefault("output.vtk", name in ("b30", "b30_rk3", "b30_dts1", "hapr_rh15", "hapr_rb15", "u15", "u30",
-                                           "hapr_rh30_motion"))
+                                           "hapr_rh30_motion", "hapr_dts_rh30_motion", "b30_dts"))
     print(f"[{name}] {desc} ...", flush=True)
     res = sph.run(sph.load_case("jet-plate", over), out_dir=out, quiet=True)
     return res.summary
@@ -150,8 +165,8 @@ def table(names, metrics=METRICS):
 
 def cp_figure(plt, jet_plate, jet_theory, names, file, title=None):
     """Time-mean plate Cp of the runs ``names`` (those present) against the theory."""
-    if not any((RUNS / n / "plate_cp.csv").exists() for n in names):
-        return  # none of these runs here: keep the figure as it is
+    if not all((RUNS / n / "plate_cp.csv").exists() for n in names):
+        return  # a run missing here: keep the figure as it is (a part would replace the whole)
     fig, ax = plt.subplots(figsize=(7, 4))
     xs = np.linspace(-3, 3, 601)
     ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
@@ -186,6 +201,7 @@ def figures():
               "HAPR RH at B/30 -> B/60 with the motion correction")
     dts_figures(plt, jet_plate, jet_theory)
     hapr_figures(plt, jet_plate, jet_theory)
+    fourway_figures(plt, jet_plate, jet_theory)
     for n in ("b30",):
         if (RUNS / n / "cp.png").exists():
             (FIG / f"jet_cp_{n}.png").write_bytes((RUNS / n / "cp.png").read_bytes())
@@ -219,6 +235,57 @@ def dts_figures(plt, jet_plate, jet_theory):
     axes[0].set_ylabel("y / B")
     fig.colorbar(sc, ax=axes, label="Cp = p / (rho U^2 / 2)", shrink=0.8)
     fig.savefig(FIG / "jet_pressure_rk3_dts.png", dpi=130)
+    plt.close(fig)
+
+
+def fourway_figures(plt, jet_plate, jet_theory):
+    """Issue 13: the four-way table's mean plate Cp, and the pressure of its material particles at
+    the end of each run (N-RK3, HAPR-RK3, N-DTS, HAPR-DTS)."""
+    if all((RUNS / n / "plate_cp.csv").exists() for n in FOURWAY_RUNS):
+        # the four means lie within 1e-2 of the theory: their difference from it, beside them
+        fig, (ax, ad) = plt.subplots(1, 2, figsize=(11, 4))
+        xs = np.linspace(-3, 3, 601)
+        ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
+        for n in FOURWAY_RUNS:
+            xb, mean, _, _ = jet_plate.read_profile(RUNS / n)
+            ax.plot(xb, mean, label=RUNSET[n][0])
+            ad.plot(xb, mean - jet_theory.cp_plate(np.abs(xb)), label=RUNSET[n][0])
+        ax.set_ylabel("time-mean Cp")
+        ad.set_ylabel("time-mean Cp - theory")
+        ad.axhline(0.0, color="k", lw=0.5)
+        for a_ in (ax, ad):
+            a_.set_xlim(-3, 3)
+            a_.set_xlabel("x / B")
+            a_.grid(alpha=0.3)
+        ad.legend(fontsize=7)
+        fig.suptitle("coarse B/30, fine B/60 below H_a = 1.7 B, averaged over [10, 30] B/U", fontsize=10)
+        fig.tight_layout()
+        fig.savefig(FIG / "jet_fourway_cp.png", dpi=120)
+        plt.close(fig)
+    snaps = [(n, _last_snapshot(n)[0]) for n in FOURWAY_RUNS]
+    snaps = [(n, m) for n, m in snaps if m is not None]
+    if len(snaps) < len(FOURWAY_RUNS):
+        return  # a run (or its snapshots) missing: keep the figure as it is
+    q = 0.5 * 1000.0 * 10.0**2
+    fig, axes = plt.subplots(2, 2, figsize=(11, 3.6), sharex=True, sharey=True)
+    for ax, (n, m) in zip(axes.ravel(), snaps):
+        pd = m.point_data
+        mat = (pd["role"] == 0) & (pd["kind"] == 0)  # material fluid (no guard, hybrid, dormant, inlet)
+        x = m.points[mat] / B
+        sc = ax.scatter(x[:, 0], x[:, 1], c=pd["pressure"][mat] / q, s=0.8, cmap="viridis", vmin=-0.1, vmax=1.1,
+                        rasterized=True)
+        ax.set_title(RUNSET[n][0], fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_xlim(-4.2, 4.2)
+        ax.set_ylim(0, 3.1)
+        if "refine_below" in str(RUNSET[n][1]):
+            ax.axhline(1.7, color="w", lw=0.5)
+    for ax in axes[1]:
+        ax.set_xlabel("x / B")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("y / B")
+    fig.colorbar(sc, ax=axes, label="Cp = p / (rho U^2 / 2), last snapshot", shrink=0.8)
+    fig.savefig(FIG / "jet_fourway_pressure.png", dpi=130)
     plt.close(fig)
 
 
@@ -319,6 +386,8 @@ def main(argv=None):
     print(table(HAPR_RUNS, HAPR_METRICS))
     print()
     print(table(TALL_RUNS, HAPR_METRICS + ["particle_steps_per_s"]))
+    print()
+    print(table(FOURWAY_RUNS, FOURWAY_METRICS))
 
 
 if __name__ == "__main__":

@@ -190,10 +190,10 @@ def finish(cfg: Config) -> Config:
     if cfg.time.cfl is None:
         cfg = cfg.with_updates({"time.cfl": DTS_CFL if dts else RK_CFL})
     if cfg.scheme.corrections is None:
-        # with refinement zones, none: HAPR was validated without it. With Runge-Kutta it helps
-        # the jet's half-space zone and hurts its box zone (B/15 -> B/30: RH e_cp 0.0023 against
-        # 0.0059, box cp_fluct 0.074 against 0.024); under dual time the hybrids lose head with it
-        # (the RH jet B/10 -> B/20: cp0 0.87 against 0.98 without; docs/validation.md).
+        # with refinement zones, none: HAPR was validated without it. With either integrator it
+        # helps the jet's half-space zone and hurts its box zone (B/15 -> B/30, Runge-Kutta: RH
+        # e_cp 0.0023 against 0.0059, box cp_fluct 0.074 against 0.024; dual time: box cp_fluct
+        # 0.067 against 0.015; docs/validation.md).
         # Beyond K_CFL 2 (Newton-Krylov), none either: frozen over a K_CFL 5 step it took 7 % of
         # the plate's force (B/30: force ratio 0.927, e_cp 0.036; without it 1.005, 0.0035).
         from ..time.dual import AUTO_NEWTON_CFL
