@@ -77,6 +77,8 @@ RUNSET = {
     "hapr_dts_rh30_motion": ("HAPR-DTS RH B/30 -> B/60 + motion correction",
                              {"jet.refine_below": 1.7 * B, "time.integrator": "dts", "scheme.corrections": ["motion"]}),
     "b30_dts": ("N-DTS at B/30, the defaults (time.integrator = dts alone)", {"time.integrator": "dts"}),
+    "hapr_dts_rb30_motion": ("HAPR-DTS RB B/30 -> B/60 + motion correction",
+                             {"jet.refine_below": 0.7 * B, "time.integrator": "dts", "scheme.corrections": ["motion"]}),
     "hapr_dts_box15": ("HAPR-DTS box B/15 -> B/30, no correction",
                        {"discretisation.dx": B / 15, "time.integrator": "dts", "scheme.corrections": [],
                         "refinement.zones": [{"shape": "box", "min": [-2 * B, -B / 3], "max": [2 * B, 1.5 * B]}]}),
