@@ -165,24 +165,33 @@ def table(names, metrics=METRICS):
     return "\n".join(rows)
 
 
-def cp_figure(plt, jet_plate, jet_theory, names, file, title=None):
-    """Time-mean plate Cp of the runs ``names`` (those present) against the theory."""
+def cp_figure(plt, jet_plate, jet_theory, names, file, title=None, difference=False):
+    """Time-mean plate Cp of the runs ``names`` against the theory (``difference``: and, beside
+    it, their difference from the theory, for means that lie within 1e-2 of it)."""
     if not all((RUNS / n / "plate_cp.csv").exists() for n in names):
         return  # a run missing here: keep the figure as it is (a part would replace the whole)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4)) if difference else plt.subplots(figsize=(7, 4))
+    ax, ad = (axes if difference else (axes, None))
     xs = np.linspace(-3, 3, 601)
     ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
     for n in names:
-        if (RUNS / n / "plate_cp.csv").exists():
-            xb, mean, _, _ = jet_plate.read_profile(RUNS / n)
-            ax.plot(xb, mean, label=RUNSET[n][0])
-    ax.set_xlim(-3, 3)
-    ax.set_xlabel("x / B")
+        xb, mean, _, _ = jet_plate.read_profile(RUNS / n)
+        ax.plot(xb, mean, label=RUNSET[n][0])
+        if ad is not None:
+            ad.plot(xb, mean - jet_theory.cp_plate(np.abs(xb)), label=RUNSET[n][0])
     ax.set_ylabel("time-mean Cp")
-    if title:
+    for a_ in (ax, ad) if ad is not None else (ax,):
+        a_.set_xlim(-3, 3)
+        a_.set_xlabel("x / B")
+        a_.grid(alpha=0.3)
+    if ad is not None:
+        ad.set_ylabel("time-mean Cp - theory")
+        ad.axhline(0.0, color="k", lw=0.5)
+    if title and difference:
+        fig.suptitle(title, fontsize=10)
+    elif title:
         ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    (ad if ad is not None else ax).legend(fontsize=7)  # the difference panel has room for it
     fig.tight_layout()
     fig.savefig(FIG / file, dpi=120)
     plt.close(fig)
@@ -243,27 +252,8 @@ def dts_figures(plt, jet_plate, jet_theory):
 def fourway_figures(plt, jet_plate, jet_theory):
     """Issue 13: the four-way table's mean plate Cp, and the pressure of its material particles at
     the end of each run (N-RK3, HAPR-RK3, N-DTS, HAPR-DTS)."""
-    if all((RUNS / n / "plate_cp.csv").exists() for n in FOURWAY_RUNS):
-        # the four means lie within 1e-2 of the theory: their difference from it, beside them
-        fig, (ax, ad) = plt.subplots(1, 2, figsize=(11, 4))
-        xs = np.linspace(-3, 3, 601)
-        ax.plot(xs, jet_theory.cp_plate(np.abs(xs)), "k--", label="theory")
-        for n in FOURWAY_RUNS:
-            xb, mean, _, _ = jet_plate.read_profile(RUNS / n)
-            ax.plot(xb, mean, label=RUNSET[n][0])
-            ad.plot(xb, mean - jet_theory.cp_plate(np.abs(xb)), label=RUNSET[n][0])
-        ax.set_ylabel("time-mean Cp")
-        ad.set_ylabel("time-mean Cp - theory")
-        ad.axhline(0.0, color="k", lw=0.5)
-        for a_ in (ax, ad):
-            a_.set_xlim(-3, 3)
-            a_.set_xlabel("x / B")
-            a_.grid(alpha=0.3)
-        ad.legend(fontsize=7)
-        fig.suptitle("coarse B/30, fine B/60 below H_a = 1.7 B, averaged over [10, 30] B/U", fontsize=10)
-        fig.tight_layout()
-        fig.savefig(FIG / "jet_fourway_cp.png", dpi=120)
-        plt.close(fig)
+    cp_figure(plt, jet_plate, jet_theory, FOURWAY_RUNS, "jet_fourway_cp.png",
+              "coarse B/30, fine B/60 below H_a = 1.7 B, averaged over [10, 30] B/U", difference=True)
     snaps = [(n, _last_snapshot(n)[0]) for n in FOURWAY_RUNS]
     snaps = [(n, m) for n, m in snaps if m is not None]
     if len(snaps) < len(FOURWAY_RUNS):

@@ -242,10 +242,10 @@ class DualTime:
         for name, arr in fields.items():
             wk.y0[name][:, :n] = arr[:, :n]
         fl = pa.kind[:n] == FLUID
-        # HAPR's hybrids are iterated with the fluid, then blended with the other level's
-        # interpolation: at the fixed point of that blended iteration their residual is
-        # (1 - chi)(Psi - Psi_interp)/(chi dtau), not zero, and it held all of the residual left
-        # (box jet B/10: every step unconverged). The norm is the material particles' residual.
+        # HAPR's hybrids are blended with the other level's interpolation after each update; when
+        # the blended iterate itself was pseudo-stepped, its residual at the fixed point,
+        # (1 - chi)(Psi - Psi_interp)/(chi dtau), held all of the residual left (box jet B/10:
+        # every step unconverged). The norm is the material particles' residual, as validated.
         hybrids = np.flatnonzero(fl & (pa.role[:n] == HYBRID))
         n_fluid_here = int(fl.sum()) - hybrids.size
         # the material particles, whose mass the balance counts (mass_increment)
@@ -283,14 +283,16 @@ class DualTime:
         # update (refinement/hapr.py): psi = chi psi_own + (1 - chi) psi_interp with psi_own =
         # psi^n + dt R(psi) at convergence, as a Runge-Kutta stage blends psi^n + dt sum(a k). The
         # blended iterate updated in place instead converges to (1 - chi)(psi - psi_interp) =
-        # chi dtau F: its own share scaled by dtau/dt, which lost head in the hybrid band
+        # chi dtau F: its own share scaled by dtau/dt (not the head loss of the hybrid band, which
+        # was seed_born's: docs/validation.md)
         own = (pa.m[hybrids].copy(), pa.mv[:, hybrids].copy()) if hybrids.size else None
 
         def sweep(mode):
             k = wk.k
             solver.guards_stale = solver.guards_stale or mode != 0  # HAPR: the state changed
             if own is not None:
-                blended = (pa.m[hybrids].copy(), pa.mv[:, hybrids].copy())
+                if mode == 0:
+                    blended = (pa.m[hybrids].copy(), pa.mv[:, hybrids].copy())
                 pa.m[hybrids], pa.mv[:, hybrids] = own
             _pseudo_step(n, mode, pa.kind, pa.h, solver.c0, self.k_pseudo, dt, have_prev, pa.x, pa.w[None, :],
                          pa.m[None, :], pa.mv, wk.y0["x"], wk.y0["w"], wk.y0["m"], wk.y0["mv"], y_nm1["x"],
