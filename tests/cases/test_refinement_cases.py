@@ -155,8 +155,8 @@ def test_taylor_green_with_a_static_zone_conserves_closely(guard_motion, drift):
     The case has the motion correction, so its guards' motion is corrected too (the default):
     their transport velocity then differs from the flow's, and the one-sided mass fluxes between
     the material particles and the guards cost material mass at this coarse n = 20 (measured
-    -9.5e-3 over these 67 steps, against +6.3e-4 with ``refinement.guard_motion = false``; n = 50
-    to t = 1: -2.3 % against -1.8 %, docs/validation.md)."""
+    -9.5e-3 over these 67 steps, against +6.8e-4 with ``refinement.guard_motion = false``; n = 50
+    to t = 1: -2.0 %, docs/validation.md)."""
     over = {"taylor_green.n": 20, "time.t_end": 0.1, "refinement.guard_motion": guard_motion,
             "refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
     s = sph.run(sph.load_case("taylor-green", over)).summary
@@ -246,3 +246,16 @@ def test_the_box_zone_jet_with_the_motion_correction_runs_when_its_guards_are_co
     assert s["refinements"] > 0 and s["derefinements"] > 0
     assert s["wall_crossings"] == 0 and s["guard_wall_crossings"] == 0  # guards obey the approach limiter
     assert abs(s["plate_force_n"] - 1.0) < 0.03 and abs(s["mass_balance"]) < 2e-2
+
+
+@pytest.mark.slow
+def test_the_low_interface_jet_keeps_its_material_mass():
+    """The RB jet (B/10 -> B/20 below H_a = 0.7 B, 30 B/U averaged from 10 B/U), where the
+    pressure rises most along the daughters' way into the zone: the material mass balance within
+    the issue's 1e-3 (measured -4.7e-4; -1.5e-3 when guards kept their volume instead of their
+    mass, docs/validation.md). About 5 minutes on one core."""
+    over = {"discretisation.dx": 0.003, "jet.refine_below": 0.021, "output.vtk": False}
+    s = sph.run(sph.load_case("jet-plate", over)).summary
+    assert s["status"] == "completed" and s["wall_crossings"] == 0
+    assert abs(s["mass_balance"]) < 1e-3
+    assert abs(s["plate_force_n"] - 1.0) < 0.01

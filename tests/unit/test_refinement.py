@@ -201,7 +201,10 @@ def test_daughters_on_the_fixed_pattern_with_their_links():
         mine = dau[pa.parent[dau] == m_gid]
         off = np.round((pa.x[:, mine] - pa.x[:, m:m + 1]) / (dx / 4), 12)
         assert sorted(map(tuple, off.T.tolist())) == [(-1, -1), (-1, 1), (1, -1), (1, 1)]
-        np.testing.assert_allclose(pa.w[mine], pa.w[m] / 4, rtol=1e-14)
+        # the family's mass is the mother's; the volumes those of the interpolated densities
+        assert pa.m[mine].sum() == pytest.approx(pa.m[m], rel=1e-14)
+        np.testing.assert_allclose(pa.w[mine], pa.m[mine] / pa.rho[mine], rtol=1e-14)
+        np.testing.assert_allclose(pa.w[mine], pa.w[m] / 4, rtol=1e-3)
         np.testing.assert_allclose(pa.h[mine], pa.h[m] / 2, rtol=1e-14)
     # the mothers refined are those within the creation band of the zone
     hp = solver.hapr
@@ -345,3 +348,32 @@ def test_no_daughter_is_created_behind_a_wall():
     before = far.copy()
     hapr._off_walls(far, 1, counters)
     assert np.array_equal(far, before) and counters["daughters_off_walls"] == 2
+
+
+def test_guards_keep_their_mass_and_hybrids_their_volume():
+    """The interpolated fields written into the targets: a guard (or dormant mother, chi = 0)
+    keeps its mass and takes the volume of the interpolated density, as a Lagrangian particle
+    does; a hybrid (chi > 0) keeps its own SPH volume and its mass follows the blended density.
+    (A guard that kept its volume took on mass wherever the pressure rose along its way into the
+    zone: RB jet B/10 -> B/20, mass balance -1.5e-3 against -4.7e-4, docs/validation.md.)"""
+    from sphale.refinement.hapr import _apply_interpolated
+
+    targets = np.array([0, 1, 2])
+    chi = np.array([0.0, 0.5, 0.0])
+    rho_i = np.array([1003.0, 1002.0, 998.0])
+    v_i = np.array([[1.0, 2.0, 3.0], [0.5, -0.5, 0.0]])
+    status = np.array([0, 0, 2], dtype=np.int8)  # the third: no donor in reach
+    w = np.array([1e-4, 2e-4, 3e-4])
+    rho = np.array([1000.0, 1000.0, 1000.0])
+    m = w * rho
+    v = np.zeros((2, 3))
+    mv = m * v
+    v0, p, misses = np.zeros((2, 3)), np.zeros(3), np.zeros(3, dtype=np.int8)
+    w_before, m_before = w.copy(), m.copy()
+    _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, p, True, 1000.0, 100.0, 7.0, 0.0,
+                        True, misses)
+    assert m[0] == m_before[0] and w[0] == pytest.approx(m_before[0] / 1003.0, rel=1e-15)
+    assert rho[0] == pytest.approx(1003.0, rel=1e-15) and np.allclose(v[:, 0], [1.0, 0.5])
+    assert w[1] == w_before[1] and m[1] == pytest.approx(w_before[1] * 1001.0, rel=1e-15)
+    assert np.allclose(v[:, 1], [1.0, -0.25]) and np.allclose(v0[:, 1], v[:, 1])
+    assert misses.tolist() == [0, 0, 1] and w[2] == w_before[2] and m[2] == m_before[2]

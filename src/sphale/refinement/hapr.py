@@ -28,8 +28,9 @@ bit for bit):
    remove the pre-existing guard daughters inside its cell (those that left the zone with the
    fine flow; never those of the other mothers arriving with it), then create 2^d daughters on
    the fixed Cartesian pattern :math:`x_m + (\Delta x_{l-1}/4)(\pm 1, \pm 1[, \pm 1])` with
-   :math:`\omega_d = \omega_m / 2^d`, :math:`h_d = h_m / 2`, their fields interpolated from
-   level l-1 (not copied from the mother), ``parent`` = the mother's gid;
+   :math:`m_d = m_m / 2^d` (the family's mass is the mother's), :math:`h_d = h_m / 2`, their
+   fields interpolated from level l-1 (not copied from the mother), so that
+   :math:`\omega_d = m_d / \rho_d \approx \omega_m / 2^d`, ``parent`` = the mother's gid;
 3. roles, then (after the sort and the lists) the cross-level gathers of the guards,
    hybrids and dormant mothers (``interpolation.cross_neighbours``);
 
@@ -66,7 +67,9 @@ from .zones import Zone, level_distance
 def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, p, lagrangian,
                         rho0, c0, gamma, p0, blend, misses):
     """Write the interpolated fields into the targets: guards and dormant mothers take them,
-    hybrids blend them with their own state (weight chi on their own); m, mv, p and v0 follow.
+    hybrids blend them with their own state (weight chi on their own). A hybrid keeps its volume
+    (its mass follows the blended density), a guard or dormant mother its mass (its volume
+    follows the interpolated density); mv, p and v0 follow.
 
     A target with no donor in reach (status 2) keeps its fields; misses[k] = 1 marks it.
     ``blend=False`` leaves the hybrids as they are (blending twice the same state is not a
@@ -83,7 +86,17 @@ def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, 
             continue
         misses[k] = 0
         c = chi[k]
-        m[i] = w[i] * (c * rho[i] + (1.0 - c) * rho_i[k])
+        if c > 0.0:  # a hybrid: its volume is its own SPH's, its mass follows the blend
+            m[i] = w[i] * (c * rho[i] + (1.0 - c) * rho_i[k])
+        elif rho_i[k] > 0.0:
+            # a guard or a dormant mother keeps its mass and its volume follows the interpolated
+            # density, as a Lagrangian particle's does. With the volume kept instead (it gets no
+            # rates) and m = w rho, a daughter took on mass wherever the pressure rose along its
+            # way into the zone and brought it into the material count (RB jet B/10 -> B/20:
+            # mass balance -1.5e-3 against -4.7e-4 so). (A hybrid keeping its mass as well: the
+            # jet's balance -7.8e-5, but Taylor-Green across a zone lost 2 % of its energy by 0.1 s:
+            # the one-sided fluxes with the guards then accumulate in its mass and its volume)
+            w[i] = m[i] / rho_i[k]
         for a in range(dim):
             mv[a, i] = m[i] * (c * v[a, i] + (1.0 - c) * v_i[a, k])
         # the primitives from the conserved variables as primitives_of computes them, so that
@@ -355,10 +368,15 @@ class Hapr:
         nd = pattern.shape[1]
         xd = (pa.x[:, new][:, :, None] + 0.25 * dxm * pattern[:, None, :]).reshape(dim, -1)
         self._off_walls(xd, l, counters)
-        wd = np.repeat(pa.w[new] / nd, nd)
         hd = np.repeat(pa.h[new] * 0.5, nd)
         parent = np.repeat(pa.gid[new], nd)
         rho_d, v_d = self._interpolate_at(pa, xd, l - 1)
+        # the family's mass is the mother's: each daughter 1/2^d of it (guards keep their mass,
+        # _apply_interpolated), its volume that of its interpolated density: w_m / 2^d to within
+        # the interpolation's difference from the mother's density (1e-4 to 1e-3 on the jet).
+        # With w = w_m / 2^d and m = w rho_interp instead: RB jet B/10 mass balance -7.3e-4,
+        # against -4.7e-4
+        wd = np.repeat(pa.m[new] / nd, nd) / rho_d
         # ids by the mothers' ids (not their storage order): the same on any number of ranks
         rank, total = (self.peers.rank_among(pa.gid[new]) if self.peers is not None
                        else (np.argsort(np.argsort(pa.gid[new], kind="stable"), kind="stable"), new.size))
