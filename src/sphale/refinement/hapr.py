@@ -92,10 +92,8 @@ def _apply_interpolated(targets, chi, rho_i, v_i, status, w, m, mv, rho, v, v0, 
             # a guard or a dormant mother keeps its mass and its volume follows the interpolated
             # density, as a Lagrangian particle's does. With the volume kept instead (it gets no
             # rates) and m = w rho, a daughter took on mass wherever the pressure rose along its
-            # way into the zone and brought it into the material count (RB jet B/10 -> B/20:
-            # mass balance -1.5e-3 against -4.7e-4 so). (A hybrid keeping its mass as well: the
-            # jet's balance -7.8e-5, but Taylor-Green across a zone lost 2 % of its energy by 0.1 s:
-            # the one-sided fluxes with the guards then accumulate in its mass and its volume)
+            # way into the zone and brought it into the material count (RB jet B/10 -> B/20: mass
+            # balance -1.5e-3 against -4.7e-4 so; why hybrids keep their volume: docs/method.md)
             w[i] = m[i] / rho_i[k]
         for a in range(dim):
             mv[a, i] = m[i] * (c * v[a, i] + (1.0 - c) * v_i[a, k])
@@ -474,7 +472,7 @@ class Hapr:
                                      lambda i: (pa.level[i] == l) & (pa.kind[i] != INLET))
                 ptr, idx = cross_neighbours(pa.x, dor, own, KAPPA * self.h[l] + self.skin_max)
                 self.tiling.append((l, dor, ptr, idx))
-        # hybrids keep the volume they had as guards (the daughters' w_m / 2^d): their density is
+        # hybrids keep the volume they had as guards (m / rho_interp, about w_m / 2^d): their density is
         # blended with the other level's, so their own volume rate would drift without restoring force
         self.hybrids = np.flatnonzero((kind == FLUID) & (role == HYBRID)).astype(np.int64)
         guards, normals = [], []  # with the guards' motion corrected: the guards and their bands' normals
