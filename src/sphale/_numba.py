@@ -66,7 +66,9 @@ class SizedLoop:
         self.__wrapped__ = dispatcher.py_func
 
     def __call__(self, *args):
-        if args[self.size_arg] < SERIAL_BELOW:
+        sa = self.size_arg
+        size = args[sa] if isinstance(sa, int) else args[sa[1]] - args[sa[0]]
+        if size < SERIAL_BELOW:
             get, put = _thread_mask()
             threads = get()
             if threads > 1:
@@ -104,8 +106,9 @@ def _thread_mask():
 def pnjit(fn=None, size_arg=None, **kwargs):
     """``njit(parallel=True)``: for ``prange`` gather loops over particles.
 
-    ``size_arg``: the name of the argument that holds the loop's length; the loop then
-    runs on one thread below ``SERIAL_BELOW`` (:class:`SizedLoop`; Python callers only).
+    ``size_arg``: the name of the argument that holds the loop's length, or the names
+    (lo, hi) of a loop over [lo, hi); the loop then runs on one thread below
+    ``SERIAL_BELOW`` (:class:`SizedLoop`; Python callers only).
     """
     kwargs.setdefault("parallel", True)
 
@@ -113,6 +116,9 @@ def pnjit(fn=None, size_arg=None, **kwargs):
         d = njit(**kwargs)(f)
         if size_arg is None:
             return d
-        return SizedLoop(d, list(inspect.signature(f).parameters).index(size_arg))
+        names = list(inspect.signature(f).parameters)
+        if isinstance(size_arg, tuple):
+            return SizedLoop(d, tuple(names.index(a) for a in size_arg))
+        return SizedLoop(d, names.index(size_arg))
 
     return wrap if fn is None else wrap(fn)

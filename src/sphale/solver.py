@@ -207,6 +207,7 @@ class Solver:
                           and cfg.refinement.time_stepping == "per_level")
         self.level_plans = {}  # level -> (its rows of the list, their block plan)
         self.level_ctx = None  # inside a per-level step: (level, donors of the level below)
+        self.level_rows = None  # inside a per-level step: its level's rows [lo, hi)
         self.interp_misses = 0
         self.guards_stale = True  # the interpolated fields no longer match the state
         self.nl = None
@@ -357,9 +358,11 @@ class Solver:
             present = np.flatnonzero(self.allreduce(here, "max") > 0.0)
             self.level_plans = {}
             for l in present.tolist():
-                a, d = next(((a, d) for lv, a, d, b in self.ranges if lv == l), (0, 0))
+                a, d, b = next(((a, d, b) for lv, a, d, b in self.ranges if lv == l), (0, 0, 0))
                 sub = rows_subset(self.nl, a, d)
-                self.level_plans[l] = (sub, plan_blocks(sub))
+                # blocks over the level's rows, its dormant mothers included (their position
+                # rates): the per-particle passes of its step visit its rows only
+                self.level_plans[l] = (sub, plan_blocks(sub, rows=(a, b)))
         if self.work is None:
             self.work = Work.allocate(self.dim, pa.capacity, self.tableau.stages)
         elif self.work.shepard.size < pa.capacity:
@@ -543,12 +546,12 @@ class Solver:
                 # dual time, motion correction frozen over the step: the value of the first iterate
                 add_motion_correction(pa.n_real, pa.v0, wk.dv0)
             else:
-                update_motion_correction(pa.n_real, pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
+                update_motion_correction(*self.rows_of(pa), pa.kind, pa.v0, wk.b, wk.shepard, pa.h, self.alpha * self.c0,
                                           FULL_SUPPORT, self.dv0_max, wk.dv0, self.guard_motion)
                 if self.guard_motion:
-                    self.hapr.correct_guard_motion(pa, wk.dv0)
+                    self.hapr.correct_guard_motion(pa, wk.dv0, self.level_rows)
         if self.wall_guard:
-            limit_wall_approach(pa.n_real, pa.kind, pa.x, pa.v0, pa.level, *self.wall_geo, 0.25 * self.dx,
+            limit_wall_approach(*self.rows_of(pa), pa.kind, pa.x, pa.v0, pa.level, *self.wall_geo, 0.25 * self.dx,
                                 0.5 * self.dx, self.guard_motion)
         if self.curved_guard:
             for cw in self.curved:
@@ -617,12 +620,17 @@ class Solver:
         """The integrated fields (x, w, m, mv) as (components, capacity) views."""
         return {"x": pa.x, "w": pa.w[None, :], "m": pa.m[None, :], "mv": pa.mv}
 
+    def rows_of(self, pa):
+        """(lo, hi): the rows the per-particle passes update: every real particle, or the
+        level's rows inside a per-level step (the other levels are frozen)."""
+        return self.level_rows if self.level_rows is not None else (0, pa.n_real)
+
     def _combine(self, pa, coefs, n_k, dt):
         """Stage or final state Psi0 + dt sum_l coefs[l] K_l, with its primitives."""
         wk = self.work
         y0, k = wk.y0, wk.k
         self.guards_stale = True
-        combine(pa.n_real, y0["x"], y0["w"], y0["m"], y0["mv"], k["x"], k["w"], k["m"], k["mv"], coefs, n_k, dt,
+        combine(*self.rows_of(pa), y0["x"], y0["w"], y0["m"], y0["mv"], k["x"], k["w"], k["m"], k["mv"], coefs, n_k, dt,
                  pa.x, pa.w[None, :], pa.m[None, :], pa.mv, pa.kind, pa.rho, pa.v, pa.v0, pa.p, self.motion_id,
                  self.rho0, self.c0, self.gamma, self.p0)
 
@@ -922,7 +930,7 @@ class Solver:
         try:
             self._advance_level(state, 0, dt, None)
         finally:
-            self.level_ctx = None
+            self.level_ctx = self.level_rows = None
             self.pairs, self.blocks = self.nl, self.blocks_all
         self._end_step(state, dt)
         return StepStatus(ok=True, dt=dt)
@@ -956,12 +964,14 @@ class Solver:
     def _step_level(self, state, l, dt, lo, hi, coarse):
         """The explicit Runge-Kutta step of level l's particles [lo, hi), all others frozen."""
         pa = state.particles
-        n = pa.n_real
         wk = self.work
         tab = self.tableau
         self.pairs, self.blocks = self.level_plans[l]
+        # the passes over particles (rates, stage combinations, corrections) visit rows
+        # [lo, hi) only: the other levels keep their state exactly
+        self.level_rows = (lo, hi)
         for name, arr in self.conserved_fields(pa).items():
-            wk.y0[name][:, :n] = arr[:, :n]
+            wk.y0[name][:, lo:hi] = arr[:, lo:hi]
         self.sync_ghosts(pa)
         for s in range(tab.stages):
             if s > 0:
@@ -969,12 +979,9 @@ class Solver:
             self.guards_stale = True
             self.level_ctx = (l, None if coarse is None else coarse + (float(tab.c[s]),))
             self.rates(pa, s)
-            for arr in (wk.k["x"][s], wk.k["w"][s], wk.k["m"][s], wk.k["mv"][s], wk.m_in[s : s + 1]):
-                arr[:, :lo] = 0.0  # frozen: the other levels keep their state exactly
-                arr[:, hi:n] = 0.0
         self._combine(pa, tab.b, tab.stages, dt)
         if self.bnd.inlets:
-            state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, :n].sum(axis=1))
+            state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, lo:hi].sum(axis=1))
 
     def _donors_in_time(self, pa, coarse):
         """(donor level, x, w, rho, v): the particles' arrays with the coarser level's rows at

@@ -164,6 +164,43 @@ def test_rows_subset_keeps_one_levels_rows_entry_for_entry():
         assert np.array_equal(sub.idx, nl.idx[nl.ptr[a]:nl.ptr[d]]) and sub.n_pairs == nl.ptr[d] - nl.ptr[a]
 
 
+def test_a_levels_block_plan_covers_its_rows_and_gives_the_full_plans_sums():
+    """Per-level steps plan their blocks over the level's rows only (plan_blocks(rows=...)): the
+    per-particle passes then visit those rows, and each row's gradient sums are the full plan's."""
+    from sphale.neighbours.cell_list import plan_blocks
+    from sphale.reconstruction.gradients import gradient_columns, interact_gradients_pairs, update_gradients
+
+    rng = np.random.default_rng(3)
+    n = 3000
+    level = np.repeat(np.array([0, 1], np.int8), [1000, 2000])
+    x = rng.uniform(0, 1, (2, n))
+    for l in (0, 1):  # cell-sorted within each level, as a build leaves them
+        s = np.flatnonzero(level == l)
+        x[:, s] = x[:, s[np.lexsort((x[0, s], np.floor(x[1, s] / 0.05)))]]
+    h = np.where(level == 0, 0.03, 0.015)
+    w, rho, v = np.full(n, 1e-3), rng.uniform(990, 1010, n), rng.normal(size=(2, n))
+    ranges = level_ranges(level, np.ones(n, bool), n)
+    nl = build_level_neighbours(x, h, level, n, n, ranges, KAPPA, [0.0, 0.0], half=True)
+
+    def grads(sub, bl):
+        buf = np.zeros((bl.n_rows, gradient_columns(2)))
+        interact_gradients_pairs(n, 1, KAPPA, x, h, w, rho, v, sub.ptr, sub.idx, bl.start, bl.off, buf)
+        out = [np.full((2, n), np.nan), np.full((2, 2, n), np.nan), np.full((2, n), np.nan), np.full(n, np.nan),
+               np.full(n, np.nan), np.full(n, np.nan)]
+        update_gradients(n, 1, h, w, 0.0, bl.start, bl.off, bl.first, buf, *out)
+        return out
+
+    for l, a, d, b in ranges:
+        sub = rows_subset(nl, a, d)
+        bl = plan_blocks(sub, rows=(a, b))
+        assert bl.start[0] == a and bl.start[-1] == b and np.all(np.diff(bl.start) >= 0)
+        assert bl.n_rows < n  # no buffer rows for the other level
+        mine, full = grads(sub, bl), grads(sub, plan_blocks(sub))
+        for p, q in zip(mine, full):
+            assert np.all(np.isnan(p[..., :a])) and np.all(np.isnan(p[..., b:]))  # other rows untouched
+            np.testing.assert_allclose(p[..., a:b], q[..., a:b], rtol=1e-12, atol=1e-12)
+
+
 def test_one_level_list_is_the_plain_list():
     rng = np.random.default_rng(0)
     x = rng.uniform(0, 1, (2, 400))

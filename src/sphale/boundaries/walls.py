@@ -100,8 +100,8 @@ def held_off_walls(k, guards):
     return k == FLUID or k == DORMANT or (guards and k == GUARD)
 
 
-@pnjit(size_arg="n_real")
-def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, length, d_min, d_max, guards=False):
+@pnjit(size_arg=("lo", "hi"))
+def limit_wall_approach(lo, hi, kind, x, v0, level, point, normal, tangent, length, d_min, d_max, guards=False):
     r"""ALE transport velocity near walls: no approach closer than ``d_min``.
 
     A fluid particle at distance d < d_max of a wall keeps only the fraction
@@ -128,7 +128,7 @@ def limit_wall_approach(n_real, kind, x, v0, level, point, normal, tangent, leng
     """
     dim = x.shape[0]
     m = point.shape[0]
-    for i in prange(n_real):
+    for i in prange(lo, hi):  # every real particle, or one level's in a per-level HAPR step
         if not held_off_walls(kind[i], guards):
             continue  # dormant mothers too: they become material again outside their zone
         scale = 1.0 / (1 << level[i])

@@ -471,9 +471,9 @@ class PairBlocks:
 
 
 @njit
-def _row_reach(ptr, idx, n_query, reach):
-    """reach[i]: the largest query index in row i (i itself when none is larger)."""
-    for i in range(n_query):
+def _row_reach(ptr, idx, lo, hi, n_query, reach):
+    """reach[i]: the largest query index in row i (i itself when none is larger), lo <= i < hi."""
+    for i in range(lo, hi):
         r = i
         for k in range(ptr[i + 1] - 1, ptr[i] - 1, -1):  # rows sorted: last query entry is the largest
             j = idx[k]
@@ -484,11 +484,12 @@ def _row_reach(ptr, idx, n_query, reach):
         reach[i] = r
 
 
-def _blocks_for(ptr, reach, n, n_blocks):
-    total = int(ptr[-1])
-    targets = (np.arange(1, n_blocks) * (total / n_blocks)).astype(np.int64)
-    cuts = np.searchsorted(ptr[1:n + 1], targets, side="left") + 1
-    start = np.concatenate([[0], np.clip(cuts, 0, n), [n]]).astype(np.int64)
+def _blocks_for(ptr, reach, lo, hi, n_blocks):
+    """Blocks of rows [lo, hi) with about equal entry counts each."""
+    total = int(ptr[hi] - ptr[lo])
+    targets = ptr[lo] + (np.arange(1, n_blocks) * (total / n_blocks)).astype(np.int64)
+    cuts = np.searchsorted(ptr[lo + 1:hi + 1], targets, side="left") + 1 + lo
+    start = np.concatenate([[lo], np.clip(cuts, lo, hi), [hi]]).astype(np.int64)
     start = np.maximum.accumulate(start)
     ends = np.empty(n_blocks, dtype=np.int64)
     for c in range(n_blocks):
@@ -502,23 +503,27 @@ def _blocks_for(ptr, reach, n, n_blocks):
     return PairBlocks(start, off, first)
 
 
-def plan_blocks(nl: NeighbourList, max_blocks: int = 64, max_extra: float = 0.25) -> PairBlocks:
+def plan_blocks(nl: NeighbourList, max_blocks: int = 64, max_extra: float = 0.25,
+                rows: tuple[int, int] | None = None) -> PairBlocks:
     """Split the rows of a half list into a power-of-two number of blocks of equal entry counts.
 
     The number of blocks is the largest power of two <= ``max_blocks`` whose windows add at
     most ``max_extra * n_query`` (at least 4096) buffer rows, and at most one block per 256
     rows; it depends on the list only (never on the thread count), so results are bitwise
-    the same on any number of threads.
+    the same on any number of threads. ``rows`` = (lo, hi): the blocks cover those rows only
+    (HAPR's per-level step, :func:`rows_subset`): the per-particle passes that loop over the
+    blocks then visit one level's rows, not every particle's.
     """
-    n = nl.n_query
-    reach = np.empty(n, dtype=np.int64)
-    _row_reach(nl.ptr, nl.idx, n, reach)
+    lo, hi = (0, nl.n_query) if rows is None else (int(rows[0]), int(rows[1]))
+    n = hi - lo
+    reach = np.arange(nl.n_query, dtype=np.int64)
+    _row_reach(nl.ptr, nl.idx, lo, hi, nl.n_query, reach)
     n_blocks = 1
     while 2 * n_blocks <= max_blocks and 2 * n_blocks * 256 <= n:
         n_blocks *= 2
     budget = max(max_extra * n, 4096)
     while True:
-        blocks = _blocks_for(nl.ptr, reach, n, n_blocks)
+        blocks = _blocks_for(nl.ptr, reach, lo, hi, n_blocks)
         if n_blocks == 1 or blocks.n_rows - n <= budget:
             return blocks
         n_blocks //= 2

@@ -15,15 +15,16 @@ from ..particles.arrays import FLUID, GUARD
 
 
 
-@pnjit(size_arg="n_real")
-def update_motion_correction(n_real, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max, dv0, guards=False):
+@pnjit(size_arg=("lo", "hi"))
+def update_motion_correction(lo, hi, kind, v0, b, shepard, h, alpha_c0, full_support, dv_max, dv0, guards=False):
     """Add the correction to v0 (fresh from the motion model: v, or 0 when Eulerian); dv0 = it.
 
     Fluid particles, and with ``guards`` the HAPR guards too (the correction of the guards'
     Lagrangian motion: their v0, the interpolated velocity, corrected over their own level's
-    particles, so that a guard band stays a tiling of its level)."""
+    particles, so that a guard band stays a tiling of its level). Rows [lo, hi): every real
+    particle, or one level's in a per-level HAPR step."""
     dim = v0.shape[0]
-    for i in prange(n_real):
+    for i in prange(lo, hi):
         for a in range(dim):
             dv0[a, i] = 0.0
         if kind[i] != FLUID and not (guards and kind[i] == GUARD):

@@ -537,16 +537,21 @@ class Hapr:
         norm = np.sqrt((grad * grad).sum(axis=0))
         return np.where(norm > 1e-6, grad / np.maximum(norm, 1e-300), 0.0)
 
-    def correct_guard_motion(self, pa, dv0) -> None:
+    def correct_guard_motion(self, pa, dv0, rows=None) -> None:
         """The correction of the guards' Lagrangian motion: the motion correction dv0 = alpha c0 h b
         (over their own level, added by the solver like the fluid's) keeps its components along
         the band only. A guard band is one support radius wide and its far edge is a free
         boundary of its level, where b points back into the band: with the normal component the
         bands spread outwards (Taylor-Green with a static zone, n = 50: material mass drift -13 %
         over t = 1, against -1.8 % with the guards uncorrected); the free-surface rule of the
-        motion correction, applied to the band."""
-        if self.guards.size:
-            _tangential_only(self.guards.size, self.guards, self.guard_normal, pa.v0, dv0)
+        motion correction, applied to the band. ``rows`` = (lo, hi): the guards among those rows
+        only (a per-level step: the others' dv0 is another step's)."""
+        guards, normal = self.guards, self.guard_normal
+        if rows is not None and guards.size:
+            sel = np.flatnonzero((guards >= rows[0]) & (guards < rows[1]))
+            guards, normal = guards[sel], np.ascontiguousarray(normal[:, sel])
+        if guards.size:
+            _tangential_only(guards.size, guards, normal, pa.v0, dv0)
 
     def _and_halo(self, pa, local, where):
         """Indices ``local`` (of this rank's particles) and, in a distributed run, those of the

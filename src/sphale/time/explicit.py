@@ -58,14 +58,15 @@ def _axpy(i, y0, ks, coefs, n_k, dt, out):
         out[c, i] = y0[c, i] + dt * acc
 
 
-@pnjit(size_arg="n")
-def combine(n, y0_x, y0_w, y0_m, y0_mv, k_x, k_w, k_m, k_mv, coefs, n_k, dt, x, w, m, mv,
+@pnjit(size_arg=("lo", "hi"))
+def combine(lo, hi, y0_x, y0_w, y0_m, y0_mv, k_x, k_w, k_m, k_mv, coefs, n_k, dt, x, w, m, mv,
              kind, rho, v, v0, p, motion_id, rho0, c0, gamma, p0):
-    """Psi_i = Psi0_i + dt sum_{l < n_k} coefs[l] K_l,i for i < n, then the primitives of i.
+    """Psi_i = Psi0_i + dt sum_{l < n_k} coefs[l] K_l,i for lo <= i < hi, then the primitives of i.
 
-    One fused pass (a parallel region costs ~0.1 ms to launch on a loaded machine).
+    One fused pass (a parallel region costs ~0.1 ms to launch on a loaded machine). The
+    rows [lo, hi): every real particle, or one level's in a per-level HAPR step.
     """
-    for i in prange(n):
+    for i in prange(lo, hi):
         _axpy(i, y0_x, k_x, coefs, n_k, dt, x)
         _axpy(i, y0_w, k_w, coefs, n_k, dt, w)
         _axpy(i, y0_m, k_m, coefs, n_k, dt, m)
