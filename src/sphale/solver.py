@@ -208,6 +208,7 @@ class Solver:
         self.level_plans = {}  # level -> (its rows of the list, their block plan)
         self.level_ctx = None  # inside a per-level step: (level, donors of the level below)
         self.level_rows = None  # inside a per-level step: its level's rows [lo, hi)
+        self._donor_buf = None  # per-level steps: the coarser level's fields interpolated in time
         self.interp_misses = 0
         self.guards_stale = True  # the interpolated fields no longer match the state
         self.nl = None
@@ -988,9 +989,15 @@ class Solver:
         the stage time, linear between its state at the start of its step (kept) and now."""
         l_c, lo, hi, kept, start, frac, c_s = coarse
         theta = start + frac * c_s
-        x, w, rho, v = pa.x.copy(), pa.w.copy(), pa.rho.copy(), pa.v.copy()
-        for now, old in zip((x, w, rho, v), kept):
-            now[..., lo:hi] = (1.0 - theta) * old + theta * now[..., lo:hi]
+        nt = pa.n_total  # the donors are real particles and ghosts: the entries beyond are unused
+        buf = self._donor_buf
+        if buf is None or buf[1].size < nt:  # kept across calls: no capacity-sized copies per stage
+            buf = self._donor_buf = tuple(np.empty_like(a) for a in (pa.x, pa.w, pa.rho, pa.v))
+        x, w, rho, v = buf
+        for now, src, old in zip(buf, (pa.x, pa.w, pa.rho, pa.v), kept):
+            now[..., :nt] = src[..., :nt]
+            np.multiply(old, 1.0 - theta, out=now[..., lo:hi])
+            now[..., lo:hi] += theta * src[..., lo:hi]
         # a distributed run: the halo's copies of them as their owners interpolated them
         self.exchange_halo(pa, "donors", arrays={"x": x, "w": w, "rho": rho, "v": v})
         return (l_c, x, w, rho, v)
