@@ -34,6 +34,17 @@ def test_bad_vanes_are_refused_with_their_key(over, key):
     assert e.value.key == key, (e.value.key, str(e.value))
 
 
+@pytest.mark.parametrize("v", [0.0, U / 3])
+def test_the_default_window_is_in_the_vanes_frame(v):
+    """The flow is steady in the vane's frame (jet at U - V): to 35 B/(U - V), averaged from
+    15 B/(U - V) (a vane receding at U/3 was still loading up through the fixed vane's window)."""
+    cfg = sph.load_case("jet-vane", {"vane.speed": v})
+    assert cfg.time.t_end == pytest.approx(35.0 * B / (U - v), rel=1e-12)
+    assert cfg.jet.average_from == pytest.approx(15.0 * B / (U - v), rel=1e-12)
+    own = sph.load_case("jet-vane", {"vane.speed": v, "time.t_end": 0.2, "jet.average_from": 0.1})
+    assert (own.time.t_end, own.jet.average_from) == (0.2, 0.1)  # a user's own window stays
+
+
 def test_a_vane_section_in_another_case_is_refused():
     with pytest.raises(sph.ConfigError, match="read by the template"):
         sph.load_case("jet-plate", {"vane.angle": 90.0})
@@ -83,10 +94,10 @@ def test_quick_vane_mass_balance_and_no_leak(quick):
 
 
 # ---------------------------------------------------------------------- the validated figures (slow)
-#: measured at the defaults (B/15, R = 4 B, [15, 35] B/U; docs/validation.md, jet on a curved vane):
-#: angle (deg), vane speed over U -> (force along, force across) over the momentum theorem
+#: measured at the defaults (B/15, R = 4 B, [15, 35] B/(U - V); docs/validation.md, jet on a curved
+#: vane): angle (deg), vane speed over U -> (force along, force across) over the momentum theorem
 MEASURED = {(90.0, 0.0): (0.9929, 0.9517), (150.0, 0.0): (0.9611, 0.9459), (165.0, 0.0): T165_B15,
-            (165.0, 1.0 / 3.0): (0.9239, 1.0600)}
+            (165.0, 1.0 / 3.0): (0.9471, 0.9746)}
 _RUNS = {}
 
 

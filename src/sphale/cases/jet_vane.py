@@ -91,10 +91,15 @@ def resolve(cfg):
         upd["fluid.c0"] = 10.0 * u
     if cfg.discretisation.dx is None:
         upd["discretisation.dx"] = b / 15.0
+    # the flow is steady in the vane's frame, where the jet comes at U - V: its start-up lasts
+    # a time in B / (U - V). With the fixed vane's [15, 35] B/U a vane receding at U/3 was still
+    # loading up through the window (B/10: the force along 0.87, 0.91, 0.93, 0.94 of the theory
+    # over its four quarters, mean 0.91; the fixed vane's 0.95)
+    t_rel = b / (u - vn.speed)
     if cfg.time.t_end is None:
-        upd["time.t_end"] = 35.0 * b / u
+        upd["time.t_end"] = 35.0 * t_rel
     if j.average_from is None:
-        upd["jet.average_from"] = 15.0 * b / u
+        upd["jet.average_from"] = 15.0 * t_rel
     if j.start is None or j.start != "impulsive":
         if j.start not in (None, "impulsive"):
             raise ConfigError(f"bad value for jet.start = {j.start!r}: the jet-vane starts impulsively (a free "
