@@ -67,9 +67,10 @@ def test_refined_jet_runs_with_roles_and_reports_them():
     assert set(np.unique(f["role"][fluid]).tolist()) <= {SPH, HYBRID}
 
 
-#: half a B/U (333 global steps, 83 per-level ones): the levels fill and the guards find donors
-#: from the first steps on (1 B/U took 33-35 s a run in a fresh clone)
-T_NESTED = 0.0015
+#: a third of a B/U (223 global steps, 56 per-level ones) over a plate of 2.3 B each side (1 B/U
+#: over the default plate took 33-35 s a run in a fresh clone): the levels fill and the guards
+#: find donors from the first steps on
+T_NESTED = 0.001
 
 
 @pytest.mark.parametrize("stepping", ["global", "per_level"])
@@ -79,7 +80,7 @@ def test_two_nested_levels_run_on_the_jet(stepping):
     the level-2 fluid: from level 1 alone 13 % of the updates missed), nobody through the
     plate; per-level steps take a quarter of the global count. (Over so short a window the
     material mass moves by a coarse row at each rebuild as rows change role: no balance here.)"""
-    over = {**JET, "time.t_end": T_NESTED, "refinement.levels": 2, "refinement.time_stepping": stepping,
+    over = {**JET, "time.t_end": T_NESTED, "jet.plate_half_length": 0.07, "refinement.levels": 2, "refinement.time_stepping": stepping,
             "refinement.zones": [{"shape": "half_space", "point": [0.0, 0.06], "normal": [0.0, -1.0], "level": 1},
                                  {"shape": "half_space", "point": [0.0, 0.03], "normal": [0.0, -1.0], "level": 2}]}
     res = sph.run(sph.load_case("jet-plate", over))
@@ -101,8 +102,11 @@ def test_refined_jet_resumed_is_identical(tmp_path, integrator):
         # the correction-free configuration of the test's first version: with the motion correction
         # (the dual-time default now) HAPR-DTS halves many steps here and the test took 300 s
         over.update({"time.cfl": 1.0, "dual_time.physical": "bdf2", "scheme.corrections": []})
+    if integrator == "rk3":
+        # 167 steps: 476 refinements and 80 de-refinements by the checkpoint, 496 and 200 at the end
+        over["time.t_end"] = 0.0015
     if integrator.endswith("per-level"):
-        over.update({"refinement.time_stepping": "per_level", "time.t_end": 0.006})
+        over.update({"refinement.time_stepping": "per_level", "time.t_end": 0.003})
     full = sph.run(sph.load_case("jet-plate", over), out_dir=tmp_path / "full")
     half = full.summary["steps"] // 2
     sph.run(sph.load_case("jet-plate", {**over, "time.max_steps": half}), out_dir=tmp_path / "part")
@@ -212,7 +216,7 @@ def test_a_refined_run_that_loses_mass_says_so(monkeypatch):
     assert len(w) == 1 and w[0].startswith("mass_balance = 0.34")
     assert solver_mod.Solver.run_warnings({"mass_balance": 1e-4, "interpolations": 10}) == []
     monkeypatch.setattr(solver_mod, "REFINED_MASS_TOL", 1e-9)
-    s = sph.run(sph.load_case("jet-plate", {**JET_BOX, "time.t_end": 0.003})).summary
+    s = sph.run(sph.load_case("jet-plate", {**JET_BOX, "time.t_end": 0.0015})).summary
     assert abs(s["mass_balance"]) > 1e-9
     assert s["status"] == "completed_with_warnings"
     assert any(x.startswith("mass_balance") for x in s["warnings"])

@@ -87,12 +87,12 @@ def test_taylor_green_distributed_matches_one_rank(tg_runs, ranks):
     assert s["ranks"] == ranks and s["status"] == "max_steps" and s["n_particles"] == 400
 
 
-JET = ["--quiet", "--set", "discretisation.dx=0.003", "time.t_end=0.02", "jet.average_from=0.01", "output.vtk=false"]
+JET = ["--quiet", "--set", "discretisation.dx=0.003", "time.t_end=0.012", "jet.average_from=0.006", "output.vtk=false"]
 
 
 @pytest.fixture(scope="module")
 def jet_runs(tmp_path_factory):
-    """The jet at B/10 (walls, inlet, outlets, plate probes): 200 steps, and to 0.02 s."""
+    """The jet at B/10 (walls, inlet, outlets, plate probes): 200 steps, and to 0.012 s (667 steps)."""
     base = tmp_path_factory.mktemp("mpi_jet")
     for n in (1, 2, 3):
         _run(n, base / f"s{n}", "jet-plate", "--out", str(base / f"s{n}"), *JET, "time.max_steps=200")
@@ -169,11 +169,11 @@ def test_newton_krylov_distributed(tmp_path):
 def test_resume_on_another_rank_count(jet_runs, tmp_path):
     base, full = jet_runs
     out = tmp_path / "jr"
-    _run(2, out, "jet-plate", "--out", str(out), *JET, "time.max_steps=600")
+    _run(2, out, "jet-plate", "--out", str(out), *JET, "time.max_steps=350")
     s = _run(3, out, str(out), "--quiet", command="resume")
     assert s["status"] == "completed" and s["ranks"] == 3 and s["steps"] == full[1]["steps"]
     assert abs(s["e_cp"] - full[1]["e_cp"]) <= 0.02 * full[1]["e_cp"]
-    s1 = _run(1, out, str(out), "--quiet", "--set", "time.t_end=0.021", command="resume")  # and back on one
+    s1 = _run(1, out, str(out), "--quiet", "--set", "time.t_end=0.0125", command="resume")  # and back on one
     assert s1["status"] == "completed" and "ranks" not in s1
 
 
@@ -192,13 +192,14 @@ JET_BOX_MOTION = [*JET_BOX, 'scheme.corrections=["motion"]']
 
 @pytest.fixture(scope="module")
 def refined_runs(tmp_path_factory):
-    """200 steps of each refined case on 1, 2 and 3 ranks."""
+    """120 steps of each refined case on 1, 2 and 3 ranks (on one rank: jet 500 refinements and
+    160 de-refinements, Taylor-Green 390 and 30)."""
     base = tmp_path_factory.mktemp("mpi_hapr")
     out = {}
     for name, case, args in (("tg", "taylor-green", TG_BOX), ("jet", "jet-plate", JET_BOX_MOTION)):
         for n in (1, 2, 3):
             d = base / f"{name}{n}"
-            out[name, n] = _run(n, d, case, "--out", str(d), *args, "time.max_steps=200")
+            out[name, n] = _run(n, d, case, "--out", str(d), *args, "time.max_steps=120")
     return base, out
 
 
@@ -223,13 +224,13 @@ def test_refined_distributed_matches_one_rank(refined_runs, name, ranks):
 
 @needs_mpi
 def test_refined_resume_on_another_rank_count(refined_runs, tmp_path):
-    """A refined jet written by 2 ranks at step 100, resumed on 3 and on 1: the 200-step run."""
+    """A refined jet written by 2 ranks at step 60, resumed on 3 and on 1: the 120-step run."""
     base, _ = refined_runs
     out = tmp_path / "r"
-    _run(2, out, "jet-plate", "--out", str(out), *JET_BOX_MOTION, "time.max_steps=100")
+    _run(2, out, "jet-plate", "--out", str(out), *JET_BOX_MOTION, "time.max_steps=60")
     shutil.copytree(out, tmp_path / "r1")
-    _run(3, out, str(out), "--quiet", "--set", "time.max_steps=200", command="resume")
-    _run(1, tmp_path / "r1", str(tmp_path / "r1"), "--quiet", "--set", "time.max_steps=200", command="resume")
+    _run(3, out, str(out), "--quiet", "--set", "time.max_steps=120", command="resume")
+    _run(1, tmp_path / "r1", str(tmp_path / "r1"), "--quiet", "--set", "time.max_steps=120", command="resume")
     for d in (out, tmp_path / "r1"):
         per, tot, _, _ = _compare(base / "jet1", d)
         assert max(per.values()) <= 1e-9, per
@@ -351,7 +352,9 @@ def test_snapshots_one_piece_per_rank(tmp_path):
 def test_dam_break_rebalances_and_matches_one_rank(tmp_path):
     """The collapsing column moves the load: the boxes are recomputed from the pair counts
     (``rebalances``), particles migrate, and the flow stays the one-process flow."""
-    args = ["--quiet", "--set", "time.t_end=0.2", "output.vtk=false"]
+    # a/20 (800 particles): rebalanced once by t = 0.2 s, as at the default a/40 (four times the
+    # cost)
+    args = ["--quiet", "--set", "time.t_end=0.2", "discretisation.dx=0.05", "output.vtk=false"]
     one = _run(1, tmp_path / "b1", "dam-break", "--out", str(tmp_path / "b1"), *args)
     two = _run(2, tmp_path / "b2", "dam-break", "--out", str(tmp_path / "b2"), *args)
     assert two["rebalances"] >= 1 and two["rebuilds"] == one["rebuilds"]
