@@ -100,6 +100,13 @@ def _load() -> float:
         return float("nan")
 
 
+def _serial_below(threads: int) -> int:
+    """The loop length below which a per-particle pass ran on one thread (sphale._numba)."""
+    from ._numba import serial_below
+
+    return serial_below(threads)
+
+
 def _layer() -> str:
     import numba
 
@@ -228,7 +235,7 @@ def _worker_tg(spec: dict) -> list[dict]:
             "wall_seconds_all": walls, "load_average": [load0, load1], "threading_layer": _layer(),
             "riemann": solver.cfg.scheme.riemann, "corrections": list(solver.cfg.scheme.corrections),
             "n_blocks": solver.blocks.n_blocks, "machine_speedup": probe[t],
-            "cpu_model": cpu_model(), "llvm_cpu": _llvm_cpu(),
+            "cpu_model": cpu_model(), "llvm_cpu": _llvm_cpu(), "serial_below": _serial_below(t),
         })
     return out
 
@@ -277,7 +284,7 @@ def _worker_small(spec: dict) -> list[dict]:
         "peak_rss_mb": _rss_mb(), "cpu_seconds": _median(cpus), "wall_seconds_all": walls,
         "n_ghosts_last": state.particles.n_ghost, "load_average": [load0, _load()], "threading_layer": _layer(),
         "n_blocks": solver.blocks.n_blocks, "machine_speedup": probe[t], "cpu_model": cpu_model(),
-        "llvm_cpu": _llvm_cpu(),
+        "llvm_cpu": _llvm_cpu(), "serial_below": _serial_below(t),
     } for t, (walls, cpus) in times.items()]
 
 

@@ -36,6 +36,8 @@ def test_bench_smoke_writes_records_and_plot(tmp_path):
         if r["case"].startswith(("taylor-green", "dam-break")):
             assert r["threads"] in (1, 2)
             assert r["cpu_model"] and r["llvm_cpu"]  # the CPU the figures belong to
+            # the measured length below which per-particle passes ran on one thread
+            assert r["serial_below"] == 0 if r["threads"] == 1 else r["serial_below"] >= 1000
             for k in ("particle_steps_per_s", "peak_rss_mb") + (("pair_interactions_per_s",)
                                                                 if r["case"].startswith("taylor-green") else ()):
                 assert math.isfinite(r[k]) and r[k] > 0, (k, r)
