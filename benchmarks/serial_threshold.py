@@ -16,10 +16,8 @@ import time
 import numba
 import numpy as np
 
-import sphale.api as sph
 from sphale import _numba
-from sphale.cases import get_case_module
-from sphale.solver import Solver
+from step_profile import ready_solver  # benchmarks/, the script's folder
 
 FIXED = 10_000
 
@@ -41,11 +39,7 @@ def main(argv=None) -> int:
     if numba.config.NUMBA_NUM_THREADS < 2:
         raise SystemExit("needs 2 Numba threads (NUMBA_NUM_THREADS)")
     over = {k: _value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
-    cfg = sph.load_case(args.case, over)
-    solver = Solver(cfg, get_case_module(cfg.case.template))
-    state = solver.initial_state()
-    solver.rebuild(state)
-    solver.update_primitives(state.particles)
+    solver, state = ready_solver(args.case, over)
     numba.set_num_threads(2)
     measured = _numba.serial_below(2)
     dt = solver.stable_dt(state)

@@ -45,6 +45,16 @@ def _parse_value(v: str):
     return v
 
 
+def ready_solver(case, over):
+    """(solver, state) of a case with its overrides, built and with its primitives: ready to step."""
+    cfg = sph.load_case(case, over)
+    solver = Solver(cfg, get_case_module(cfg.case.template))
+    state = solver.initial_state()
+    solver.rebuild(state)
+    solver.update_primitives(state.particles)
+    return solver, state
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case")
@@ -54,11 +64,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
     over = {k: _parse_value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
-    cfg = sph.load_case(args.case, over)
-    solver = Solver(cfg, get_case_module(cfg.case.template))
-    state = solver.initial_state()
-    solver.rebuild(state)
-    solver.update_primitives(state.particles)
+    solver, state = ready_solver(args.case, over)
 
     acc = collections.defaultdict(float)
     calls = collections.Counter()
