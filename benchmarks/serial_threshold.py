@@ -10,23 +10,16 @@ per-particle passes run on one thread changes. Steps at the initial state's dt, 
 (as ``step_profile.py``).
 """
 import argparse
-import json
 import time
 
 import numba
 import numpy as np
 
 from sphale import _numba
+from sphale.config.load import parse_overrides
 from step_profile import ready_solver  # benchmarks/, the script's folder
 
 FIXED = 10_000
-
-
-def _value(v: str):
-    try:
-        return json.loads(v)
-    except json.JSONDecodeError:
-        return v
 
 
 def main(argv=None) -> int:
@@ -38,7 +31,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if numba.config.NUMBA_NUM_THREADS < 2:
         raise SystemExit("needs 2 Numba threads (NUMBA_NUM_THREADS)")
-    over = {k: _value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    over = parse_overrides(args.set)  # as `sphale run --set` reads them
     solver, state = ready_solver(args.case, over)
     numba.set_num_threads(2)
     measured = _numba.serial_below(2)

@@ -29,20 +29,12 @@ import sphale.solver as solver_module
 import sphale.time.dual as dual_module
 from sphale.bench import cpu_model
 from sphale.cases import get_case_module
+from sphale.config.load import parse_overrides
 from sphale.solver import Solver
 
 #: NumPy / Python helpers of the solver timed as passes too (not compiled, but named)
 PYTHON_PASSES = ("make_ghosts", "build_neighbours", "cell_order", "plan_blocks", "apply_outlets", "apply_inlets",
                  "enforce_walls")
-
-
-def _parse_value(v: str):
-    for conv in (int, float):
-        try:
-            return conv(v)
-        except ValueError:
-            pass
-    return v
 
 
 def ready_solver(case, over):
@@ -63,7 +55,7 @@ def main(argv=None) -> int:
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
-    over = {k: _parse_value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    over = parse_overrides(args.set)  # as `sphale run --set` reads them
     solver, state = ready_solver(args.case, over)
 
     acc = collections.defaultdict(float)

@@ -63,13 +63,13 @@ def serial_below(threads=None) -> int:
     (default: the current count).
 
     Measured once per process and thread count: the median cost of an empty parallel region
-    on those threads less that on one (waking the sleeping threads; 21-34 us on the 2-core AMD
-    EPYC, ~70 us on the 2-core Intel VM), over :data:`SAVED_PER_ELEMENT`, within
+    on those threads less that on one (waking the sleeping threads; 10-34 us on the 2-core AMD
+    EPYC Zen 3, ~70 us on the 2-core Intel VM), over :data:`SAVED_PER_ELEMENT`, within
     :data:`SERIAL_RANGE`. ``SPHALE_SERIAL_BELOW`` fixes it instead. One thread: no threshold
     (0). Which loops run serial never changes a result (every loop is bitwise the same on
     any thread count).
     """
-    get, put = _thread_mask()
+    get, _ = _thread_mask()
     t = int(get()) if threads is None else int(threads)
     if t <= 1:
         return 0
@@ -115,8 +115,9 @@ class SizedLoop:
     gradient finish 61 / 129 us, stage combination 66 / 136 us: a parallel region costs
     about 70 us of thread wake-up on this machine, and a small RK3 step has about 28 of them.
     The loops of :func:`serial_below` elements and more keep every thread (at N = 1e5 they
-    scale); that length is measured on the machine, once per process. Called from Python only (the dispatcher is ``.dispatcher``; results are bitwise
-    the same on any thread count, as for every loop here).
+    scale); that length is measured on the machine, once per process. Called from Python only
+    (the dispatcher is ``.dispatcher``; results are bitwise the same on any thread count, as
+    for every loop here).
     """
 
     def __init__(self, dispatcher, size_arg):

@@ -80,7 +80,8 @@ def test_two_nested_levels_run_on_the_jet(stepping):
     the level-2 fluid: from level 1 alone 13 % of the updates missed), nobody through the
     plate; per-level steps take a quarter of the global count. (Over so short a window the
     material mass moves by a coarse row at each rebuild as rows change role: no balance here.)"""
-    over = {**JET, "time.t_end": T_NESTED, "jet.plate_half_length": 0.07, "refinement.levels": 2, "refinement.time_stepping": stepping,
+    over = {**JET, "time.t_end": T_NESTED, "jet.plate_half_length": 0.07, "refinement.levels": 2,
+            "refinement.time_stepping": stepping,
             "refinement.zones": [{"shape": "half_space", "point": [0.0, 0.06], "normal": [0.0, -1.0], "level": 1},
                                  {"shape": "half_space", "point": [0.0, 0.03], "normal": [0.0, -1.0], "level": 2}]}
     res = sph.run(sph.load_case("jet-plate", over))

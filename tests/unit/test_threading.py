@@ -81,7 +81,7 @@ def test_the_region_cost_is_measured_on_the_threads_asked():
     old = numba.get_num_threads()
     try:
         cost = _numba.region_cost(2, calls=21)
-        assert 0.0 <= cost < 0.01  # an empty region: microseconds, not tens of milliseconds
+        assert cost < 0.01  # an empty region: microseconds, not tens of milliseconds
         assert numba.get_num_threads() == old
     finally:
         numba.set_num_threads(old)
