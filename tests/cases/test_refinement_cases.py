@@ -154,44 +154,48 @@ def test_per_level_hydrostatic_tank_matches_the_global_step():
     assert abs(per["mass_drift"]) < 1e-5
 
 
-@pytest.mark.parametrize("guard_motion, drift", [(True, 1.5e-2), (False, 2e-3)])
-def test_taylor_green_with_a_static_zone_conserves_closely(guard_motion, drift):
+@pytest.mark.parametrize("guard_motion", [True, False])
+def test_taylor_green_with_a_static_zone_conserves_closely(guard_motion):
     """Particles cross the interface both ways: the material mass drift is reported and small.
-    The case has the motion correction, so its guards' motion is corrected too (the default):
-    their transport velocity then differs from the flow's, and the one-sided mass fluxes between
-    the material particles and the guards cost material mass at this coarse n = 20 (measured
-    -9.5e-3 over these 67 steps, against +6.8e-4 with ``refinement.guard_motion = false``; n = 50
-    to t = 1: -2.0 %, docs/validation.md)."""
+    The case has the motion correction, so its guards' motion is corrected too (the default).
+    With the template's second-order interpolation the drift over these 67 steps is -4.4e-5
+    (guards corrected) and -9.5e-5 (``refinement.guard_motion = false``); with MLS-1 the one-sided
+    mass fluxes between the material particles and the corrected guards cost -9.5e-3 (uncorrected
+    +6.8e-4; n = 50 to t = 1: -2.0 %, docs/validation.md)."""
     over = {"taylor_green.n": 20, "time.t_end": 0.1, "refinement.guard_motion": guard_motion,
             "refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
     s = sph.run(sph.load_case("taylor-green", over)).summary
     assert s["status"] == "completed" and s["refinements"] > 0
     assert np.isfinite(s["kinetic_energy_ratio"]) and 0.5 < s["kinetic_energy_ratio"] <= 1.0 + 1e-9
-    assert abs(s["mass_drift"]) < drift and abs(s["momentum_drift"]) < 2e-3
+    assert abs(s["mass_drift"]) < 1e-3 and abs(s["momentum_drift"]) < 2e-3
 
 
 def test_second_order_interpolation_keeps_the_vortices_energy():
-    """Taylor-Green across a static zone, n = 20 to t = 0.3: with MLS-2 the guards' and hybrids'
-    fields no longer smooth the vortices where they cross the bands; kinetic energy and velocity
-    error those of the uniform coarse run (measured 0.919 / 0.042 against uniform 0.929 / 0.038;
-    MLS-1, the default: 0.776 / 0.138)."""
+    """Taylor-Green across a static zone, n = 20 to t = 0.3, from the case's defaults (the zone
+    only: its template sets MLS-2): the guards' and hybrids' fields no longer smooth the vortices
+    where they cross the bands; kinetic energy and velocity error those of the uniform coarse run
+    (measured 0.916 / 0.043 against uniform 0.929 / 0.038), where MLS-1 (the jets' default, set
+    here by hand) loses energy (0.778 / 0.138)."""
     zone = {"refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
     base = {"taylor_green.n": 20, "time.t_end": 0.3}
-    s = sph.run(sph.load_case("taylor-green", {**base, **zone, "refinement.interpolation": "mls2"})).summary
+    s = sph.run(sph.load_case("taylor-green", {**base, **zone})).summary
+    one = sph.run(sph.load_case("taylor-green", {**base, **zone, "refinement.interpolation": "mls"})).summary
     u = sph.run(sph.load_case("taylor-green", base)).summary
     assert s["refinements"] > 0 and s["derefinements"] > 0
     assert s["kinetic_energy_ratio"] >= u["kinetic_energy_ratio"] - 0.02
     assert s["velocity_l1_error"] <= 1.25 * u["velocity_l1_error"]
     assert abs(s["mass_drift"]) < 1.5e-2
+    assert one["kinetic_energy_ratio"] < s["kinetic_energy_ratio"] - 0.1
 
 
 @pytest.mark.slow
-def test_second_order_interpolation_meets_the_taylor_green_target():
-    """Issue 12's Taylor-Green target, n = 50 to t = 1 with the box zone: KE(t = 1)/KE0 at least
-    that of the uniform coarse run (measured with MLS-2 0.971 against 0.968; MLS-1 0.849)."""
+def test_the_taylor_green_defaults_meet_the_target():
+    """Issue 12's Taylor-Green target, n = 50 to t = 1 with the box zone and nothing else set:
+    KE(t = 1)/KE0 at least that of the uniform coarse run (measured with the template's MLS-2
+    0.971 against 0.968; MLS-1 0.849)."""
     zone = {"refinement.zones": [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]}
     base = {"taylor_green.n": 50, "time.t_end": 1.0}
-    s = sph.run(sph.load_case("taylor-green", {**base, **zone, "refinement.interpolation": "mls2"})).summary
+    s = sph.run(sph.load_case("taylor-green", {**base, **zone})).summary
     u = sph.run(sph.load_case("taylor-green", base)).summary
     assert s["kinetic_energy_ratio"] >= u["kinetic_energy_ratio"]
     assert s["velocity_l1_error"] <= 1.25 * u["velocity_l1_error"]

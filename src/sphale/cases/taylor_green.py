@@ -16,9 +16,13 @@ DESCRIPTION = "2D periodic inviscid Taylor-Green vortex: numerical dissipation, 
 N_DEFAULT = 50
 
 
+#: the refinement's interpolation when a zone is added and none is set (validated on this case)
+INTERPOLATION = "mls2"
+
+
 def resolve(cfg):
     """Derived values: n and dx = L/n (from n or dx: :func:`.lattice.lattice_count`), c0 = 10 U,
-    t_end = 1 s (when unset)."""
+    t_end = 1 s, and with a ``[refinement]`` section the second-order interpolation (when unset)."""
     tg = cfg.taylor_green
     n = lattice_count(cfg, tg.side, tg.n, "taylor_green.n", N_DEFAULT)
     upd = {"discretisation.dx": tg.side / n, "taylor_green.n": n}
@@ -26,6 +30,11 @@ def resolve(cfg):
         upd["fluid.c0"] = 10.0 * tg.speed
     if cfg.time.t_end is None:
         upd["time.t_end"] = 1.0
+    if cfg.refinement is not None and cfg.refinement.interpolation is None:
+        # vortices cross a zone's interfaces everywhere and the first-order fit smooths them: n = 50
+        # to t = 1 across a box zone, KE(t=1)/KE0 0.972 with MLS-2 against 0.849 with MLS-1 (uniform
+        # n = 50: 0.968); the jets keep MLS-1, which MLS-2 makes lose head (docs/validation.md)
+        upd["refinement.interpolation"] = INTERPOLATION
     return cfg.with_updates(upd)
 
 

@@ -202,6 +202,8 @@ def finish(cfg: Config) -> Config:
         motion = dts and not refined and float(cfg.time.cfl) <= AUTO_NEWTON_CFL
         cfg = cfg.with_updates({"scheme.corrections": ["motion"] if motion else []})
     if cfg.refinement is not None:
+        if cfg.refinement.interpolation is None:  # a template that validated another sets it in resolve()
+            cfg = cfg.with_updates({"refinement.interpolation": "mls"})
         check_refinement(cfg)
     return cfg
 

@@ -393,10 +393,12 @@ class RefinementSection(Section):
     hybrid_width: float = F(1.0, "", "width of the band just outside a zone where daughters are "
                             "hybrids (their own SPH update blended with the interpolated fields), in "
                             "support radii of the fine level (0: plain APR, guards only)", ge=0)
-    interpolation: Literal["mls", "mls2", "shepard"] = F(
-        "mls", "", "guard fields from the other level: first-order moving least squares (Shepard "
-                   "where its moment matrix is ill-conditioned), second-order (quadratic) moving least "
-                   "squares (first-order where its Lebesgue constant exceeds 3), or Shepard")
+    interpolation: Optional[Literal["mls", "mls2", "shepard"]] = F(
+        None, "", "guard fields from the other level: first-order moving least squares (Shepard "
+                  "where its moment matrix is ill-conditioned), second-order (quadratic) moving least "
+                  "squares (first-order where its Lebesgue constant exceeds 3), or Shepard (unset, as "
+                  "validated: 'mls2' for taylor-green, whose vortices it keeps, 'mls' for every other "
+                  "template)")
     shift_dormant: bool = F(True, "", "shift the dormant mothers down their level's particle-concentration "
                             "gradient once a step (scheme.alpha c0 dt h b, as the motion correction), so "
                             "that they leave a zone as a tiling of the fluid")
