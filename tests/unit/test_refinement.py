@@ -223,6 +223,20 @@ def _refined_state(zone, extra=None):
     return cfg, solver, solver.initial_state()
 
 
+def _disordered_rates(zone, extra, seed):
+    """:func:`_refined_state` with every particle moved by up to a tenth of its spacing (a
+    disordered tiling), rebuilt, and its first stage's rates (the motion correction in work.dv0)."""
+    cfg, solver, state = _refined_state(zone, extra)
+    pa = state.particles
+    n = pa.n_real
+    rng = np.random.default_rng(seed)
+    pa.x[:, :n] += 0.1 * 0.05 * (0.5 ** pa.level[:n]) * rng.uniform(-1.0, 1.0, (2, n))
+    solver.rebuild(state)
+    solver.guards_stale = True
+    solver.rates(pa, 0)
+    return cfg, solver, state
+
+
 def test_daughters_on_the_fixed_pattern_with_their_links():
     cfg, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]})
     pa = state.particles
@@ -315,15 +329,9 @@ def test_guards_carry_the_motion_correction_of_their_own_level(guard_motion):
     from sphale.kernels import kernel_fac, kernel_w
     from sphale.solver import FULL_SUPPORT
 
-    cfg, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]},
-                                        {"scheme.corrections": ["motion"], "refinement.guard_motion": guard_motion})
+    cfg, solver, state = _disordered_rates({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]},
+                                           {"scheme.corrections": ["motion"], "refinement.guard_motion": guard_motion}, 7)
     pa = state.particles
-    n = pa.n_real
-    rng = np.random.default_rng(7)
-    pa.x[:, :n] += 0.1 * 0.05 * (0.5 ** pa.level[:n]) * rng.uniform(-1.0, 1.0, (2, n))  # a disordered tiling
-    solver.rebuild(state)
-    solver.guards_stale = True
-    solver.rates(pa, 0)
     n = pa.n_real
     kind, lv = pa.kind[:n], pa.level[:n]
     checked = 0
@@ -414,3 +422,46 @@ def test_guards_keep_their_mass_and_hybrids_their_volume():
     assert w[1] == w_before[1] and m[1] == pytest.approx(w_before[1] * 1001.0, rel=1e-15)
     assert np.allclose(v[:, 1], [1.0, -0.25]) and np.allclose(v0[:, 1], v[:, 1])
     assert misses.tolist() == [0, 0, 1] and w[2] == w_before[2] and m[2] == m_before[2]
+
+
+@pytest.mark.parametrize("motion", ["tangential", "free"])
+def test_interface_particles_take_the_motion_correction_along_the_band(motion):
+    """``refinement.interface_motion = "tangential"`` (jet-plate's default): the material and
+    hybrid particles within a support of an interface keep only the part of their motion
+    correction along it (here a half-space zone y <= 0.5: no y component); "free" leaves it
+    whole; particles farther from the interface keep theirs whole either way."""
+    cfg, solver, state = _disordered_rates({"shape": "half_space", "point": [0.0, 1.0], "normal": [0.0, -1.0]},
+                                           {"scheme.corrections": ["motion"], "refinement.interface_motion": motion}, 3)
+    assert cfg.refinement.interface_motion == motion
+    pa = state.particles
+    n = pa.n_real
+    dv0 = solver.work.dv0[:, :n]
+    y, lv, fluid = pa.x_ref[1, :n], pa.level[:n], pa.kind[:n] == FLUID
+    reach = solver.hapr.reach
+    # the band: fine particles from a fine reach inside to the hybrid band's edge, coarse ones a
+    # coarse reach outside (with margins, away from the free surface and the walls of the square)
+    inner = (y > 0.3) & (y < 1.7) & (pa.x_ref[0, :n] > 0.3) & (pa.x_ref[0, :n] < 1.7)
+    band = fluid & inner & (((lv == 1) & (y > 1.0 - reach[1] + 1e-9) & (y < 1.0 + reach[1] - 1e-9))
+                            | ((lv == 0) & (y > 1.0 + 1e-9) & (y < 1.0 + reach[0] - 1e-9)))
+    far = fluid & inner & (((lv == 1) & (y < 1.0 - 1.5 * reach[1])) | ((lv == 0) & (y > 1.0 + 1.5 * reach[0])))
+    assert band.sum() > 20 and far.sum() > 20
+    assert np.abs(dv0[1, far]).max() > 1e-3 * np.abs(dv0[:, far]).max() > 0.0  # a visible correction
+    if motion == "tangential":
+        np.testing.assert_allclose(dv0[1, band], 0.0, atol=1e-12 * np.abs(dv0).max())
+        assert np.abs(dv0[0, band]).max() > 0.0
+    else:
+        assert np.abs(dv0[1, band]).max() > 1e-3 * np.abs(dv0[:, band]).max()
+
+
+def test_templates_resolve_their_validated_refinement_choices():
+    """Unset, ``refinement.interpolation`` and ``refinement.interface_motion`` take what each
+    template was validated with (docs/validation.md): jet-plate MLS-1 and the band-only correction at
+    its interfaces, taylor-green MLS-2 and the whole correction; a value set is kept."""
+    box = [{"shape": "box", "min": [0.25, 0.25], "max": [0.75, 0.75]}]
+    jet = sph.load_case("jet-plate", {"jet.refine_below": 0.021}).refinement
+    tg = sph.load_case("taylor-green", {"refinement.zones": box}).refinement
+    assert (jet.interpolation, jet.interface_motion) == ("mls", "tangential")
+    assert (tg.interpolation, tg.interface_motion) == ("mls2", "free")
+    set_ = sph.load_case("jet-plate", {"jet.refine_below": 0.021, "refinement.interface_motion": "free",
+                                       "refinement.interpolation": "shepard"}).refinement
+    assert (set_.interpolation, set_.interface_motion) == ("shepard", "free")

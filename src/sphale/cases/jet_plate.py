@@ -165,7 +165,13 @@ def resolve(cfg):
             upd["refinement.zones"] = zones + [zone]
             if cfg.refinement is None:
                 upd["refinement.levels"] = 1
-    return cfg.with_updates(upd) if upd else cfg
+    cfg = cfg.with_updates(upd) if upd else cfg
+    if cfg.refinement is not None and cfg.refinement.interface_motion is None:
+        # with the motion correction, the material and hybrid particles next to an interface take
+        # it along the band only: the RB jet (H_a = 0.7 B, B/15 -> B/30) mass balance -2.9e-4 and e_cp
+        # 0.0077 against -1.6e-3 and 0.0126 with it whole (docs/validation.md, "Material mass")
+        cfg = cfg.with_updates({"refinement.interface_motion": "tangential"})
+    return cfg
 
 
 def _refine_zone(cfg):

@@ -202,8 +202,11 @@ def finish(cfg: Config) -> Config:
         motion = dts and not refined and float(cfg.time.cfl) <= AUTO_NEWTON_CFL
         cfg = cfg.with_updates({"scheme.corrections": ["motion"] if motion else []})
     if cfg.refinement is not None:
-        if cfg.refinement.interpolation is None:  # a template that validated another sets it in resolve()
+        # a template that validated other choices sets them in its resolve()
+        if cfg.refinement.interpolation is None:
             cfg = cfg.with_updates({"refinement.interpolation": "mls"})
+        if cfg.refinement.interface_motion is None:
+            cfg = cfg.with_updates({"refinement.interface_motion": "free"})
         check_refinement(cfg)
     return cfg
 

@@ -406,6 +406,11 @@ class RefinementSection(Section):
                            "Lagrangian motion too: v0 = v_interp + alpha c0 h b_t, b over their level's "
                            "particles, b_t its part along the band, so that a guard band stays a tiling of "
                            "its level")
+    interface_motion: Optional[Literal["free", "tangential"]] = F(
+        None, "", "with the guards' motion corrected (refinement.guard_motion), the correction of the "
+                  "material and hybrid particles within a support of an interface: whole (free) or along "
+                  "the band only (tangential; unset, as validated: 'tangential' for jet-plate, 'free' for "
+                  "every other template)")
     time_stepping: Literal["global", "per_level"] = F(
         "global", "", "one time step for every level, from the finest (global), or each level at "
                       "its own CFL step, a finer level sub-cycled twice per coarser step with its "

@@ -205,7 +205,10 @@ class Hapr:
         self.interpolations = 0  # target evaluations (the misses' denominator)
         self.hybrids = np.zeros(0, np.int64)
         self.guard_motion = False  # the guards' motion corrected (set by the solver: needs the motion correction)
-        self.guards = np.zeros(0, np.int64)  # then the guards and their bands' normals (prepare)
+        self.interface_tangential = ref.interface_motion == "tangential"
+        # then the guards (and, interface_motion "tangential", the material and hybrid particles within a
+        # support of an interface) and their bands' normals (prepare)
+        self.guards = np.zeros(0, np.int64)
         self.guard_normal = np.zeros((dim, 0))
         self.skin_max = skin
         self.walls = []  # the walls whose side the fluid keeps (set by the solver): daughters stay off them
@@ -520,6 +523,26 @@ class Hapr:
                 g = Group(targets, chi, ptr, idx, hc, dor, l, ld)
                 g.v = np.empty((self.dim, targets.size))
                 self.groups.append(g)
+        if self.guard_motion and self.interface_tangential:
+            # the material and hybrid particles within a support of an interface: their correction
+            # along the band only too (a correction across it moves them through the fluid towards the
+            # other level's band, and the one-sided mass fluxes with it change the material mass)
+            fluid = kind == FLUID
+            for l in range(self.top + 1):
+                on_l = (lv == l) & fluid
+                bands = []
+                if l >= 1:  # fine side: inside Z_l within its reach, and the hybrids outside it
+                    sel = np.flatnonzero(on_l)
+                    d = self.distance(l, pa.x_ref[:, sel])
+                    bands.append((l, sel[(d > -self.reach[l]) & (d <= self.hw * self.reach[l])]))
+                if l < self.top:  # coarse side: outside Z_{l+1} within its reach
+                    sel = np.flatnonzero(on_l)
+                    d = self.distance(l + 1, pa.x_ref[:, sel])
+                    bands.append((l + 1, sel[(d >= 0.0) & (d < self.reach[l])]))
+                for lb, sel in bands:
+                    if sel.size:
+                        guards.append(sel)
+                        normals.append(self._band_normals(lb, pa.x_ref[:, sel], self.dx[l]))
         self.guards = np.concatenate(guards).astype(np.int64) if guards else np.zeros(0, np.int64)
         self.guard_normal = np.concatenate(normals, axis=1) if normals else np.zeros((self.dim, 0))
 
@@ -544,7 +567,11 @@ class Hapr:
         boundary of its level, where b points back into the band: with the normal component the
         bands spread outwards (Taylor-Green with a static zone, n = 50: material mass drift -13 %
         over t = 1, against -1.8 % with the guards uncorrected); the free-surface rule of the
-        motion correction, applied to the band. ``rows`` = (lo, hi): the guards among those rows
+        motion correction, applied to the band. With ``refinement.interface_motion = "tangential"``
+        the material and hybrid particles within a support of an interface too: across it the
+        correction moves them through the fluid towards the other level's band, whose particles
+        answer their mass fluxes one-sidedly (the RB jet's fine material gained 1.6e-3 of the inflow
+        so, B/15 -> B/30). ``rows`` = (lo, hi): the guards among those rows
         only (a per-level step: the others' dv0 is another step's)."""
         guards, normal = self.guards, self.guard_normal
         if rows is not None and guards.size:
