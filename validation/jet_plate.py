@@ -71,9 +71,16 @@ RUNSET = {
     # thirteenth session: the thesis' RH at its resolution, B/30 -> B/60, with the motion correction
     "hapr_rh30_motion": ("HAPR RH B/30 -> B/60 + motion correction", {"jet.refine_below": 1.7 * B,
                                                                      "scheme.corrections": ["motion"]}),
-    # fifteenth session: the RB entry of HAPR-RK3 at the thesis' resolution
+    # fifteenth session: the RB entry of HAPR-RK3 at the thesis' resolution (since the eighteenth session
+    # jet-plate's refinement.interface_motion resolves to "tangential"; the earlier rows ran "free")
     "hapr_rb30_motion": ("HAPR RB B/30 -> B/60 + motion correction", {"jet.refine_below": 0.7 * B,
                                                                      "scheme.corrections": ["motion"]}),
+    "hapr_rb30_motion_free": ("HAPR RB B/30 -> B/60 + motion correction, whole at the interface",
+                              {"jet.refine_below": 0.7 * B, "scheme.corrections": ["motion"],
+                               "refinement.interface_motion": "free"}),
+    "hapr_rh30_motion_free": ("HAPR RH B/30 -> B/60 + motion correction, whole at the interface",
+                              {"jet.refine_below": 1.7 * B, "scheme.corrections": ["motion"],
+                               "refinement.interface_motion": "free"}),
     "b60_rk3": ("uniform B/60, today's defaults (the thesis' fine reference)", {"discretisation.dx": B / 60}),
     # fourteenth session: the four-way table's dual-time entries, after the BDF2 fix of the particles
     # born since the last step
