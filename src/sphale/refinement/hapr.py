@@ -529,16 +529,14 @@ class Hapr:
             # other level's band, and the one-sided mass fluxes with it change the material mass)
             fluid = kind == FLUID
             for l in range(self.top + 1):
-                on_l = (lv == l) & fluid
+                on_l = np.flatnonzero((lv == l) & fluid)
                 bands = []
                 if l >= 1:  # fine side: inside Z_l within its reach, and the hybrids outside it
-                    sel = np.flatnonzero(on_l)
-                    d = self.distance(l, pa.x_ref[:, sel])
-                    bands.append((l, sel[(d > -self.reach[l]) & (d <= self.hw * self.reach[l])]))
+                    d = self.distance(l, pa.x_ref[:, on_l])
+                    bands.append((l, on_l[(d > -self.reach[l]) & (d <= self.hw * self.reach[l])]))
                 if l < self.top:  # coarse side: outside Z_{l+1} within its reach
-                    sel = np.flatnonzero(on_l)
-                    d = self.distance(l + 1, pa.x_ref[:, sel])
-                    bands.append((l + 1, sel[(d >= 0.0) & (d < self.reach[l])]))
+                    d = self.distance(l + 1, pa.x_ref[:, on_l])
+                    bands.append((l + 1, on_l[(d >= 0.0) & (d < self.reach[l])]))
                 for lb, sel in bands:
                     if sel.size:
                         guards.append(sel)
