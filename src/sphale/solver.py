@@ -207,6 +207,7 @@ class Solver:
                           and cfg.refinement.time_stepping == "per_level")
         self.level_plans = {}  # level -> (its rows of the list, their block plan)
         self.level_ctx = None  # inside a per-level step: (level, donors of the level below)
+        self._fresh = set()  # inside a per-level step: the levels whose targets need no stage-0 refresh
         self.level_rows = None  # inside a per-level step: its level's rows [lo, hi)
         self._donor_buf = None  # per-level steps: the coarser level's fields interpolated in time
         self.interp_misses = 0
@@ -928,6 +929,11 @@ class Solver:
         self._begin_step(state)
         self.update_primitives(pa)
         self.select_pairs(pa)
+        # the levels whose guards and hybrids hold the fields their next stage 0 would interpolate:
+        # all of them at the start (the last step ended refreshing them, a build refreshes the
+        # guards): their stage 0 skips the refresh, as a global step's does (a second blend of a
+        # hybrid with the same interpolated fields would pull it further towards them)
+        self._fresh = set(range(self.hapr.top + 1)) if not self.guards_stale else set()
         try:
             self._advance_level(state, 0, dt, None)
         finally:
@@ -958,6 +964,7 @@ class Solver:
         if l < self.hapr.top:
             if self.needs_rebuild(pa):  # same order: the kept rows stay valid
                 self.refresh_if_moved(pa)
+                self._fresh.clear()  # its refresh read level l now, not at the finer level's start
             for half in range(2):
                 below = (l, lo, hi, kept, 0.5 * half, 0.5) if kept is not None else None
                 self._advance_level(state, l + 1, 0.5 * dt, below)
@@ -977,10 +984,13 @@ class Solver:
         for s in range(tab.stages):
             if s > 0:
                 self._combine(pa, tab.a[s], s, dt)
-            self.guards_stale = True
+            self.guards_stale = s > 0 or l not in self._fresh
             self.level_ctx = (l, None if coarse is None else coarse + (float(tab.c[s]),))
             self.rates(pa, s)
         self._combine(pa, tab.b, tab.stages, dt)
+        # level l moved: its hybrids and the coarser level's guards (fed by l) want a refresh; the
+        # finer level's first sub-step reads l at the start of this step, which it already holds
+        self._fresh.difference_update((l - 1, l))
         if self.bnd.inlets:
             state.counters["mass_in"] += dt * float(tab.b @ wk.m_in[:, lo:hi].sum(axis=1))
 
@@ -989,13 +999,16 @@ class Solver:
         the stage time, linear between its state at the start of its step (kept) and now."""
         l_c, lo, hi, kept, start, frac, c_s = coarse
         theta = start + frac * c_s
-        nt = pa.n_total  # the donors are real particles and ghosts: the entries beyond are unused
         buf = self._donor_buf
-        if buf is None or buf[1].size < nt:  # kept across calls: no capacity-sized copies per stage
-            buf = self._donor_buf = tuple(np.empty_like(a) for a in (pa.x, pa.w, pa.rho, pa.v))
+        if buf is None or buf[1].size < pa.capacity:  # kept across calls: no capacity-sized copies per stage
+            buf = self._donor_buf = tuple(np.zeros_like(a) for a in (pa.x, pa.w, pa.rho, pa.v))
         x, w, rho, v = buf
+        # what the interpolation reads: the donors (level l_c's rows, and a distributed run's halo,
+        # which the exchange below fills) and the positions of the targets (the finer level's rows);
+        # the other entries are never read
+        fl, fh = self._level_span(l_c + 1)
+        x[:, fl:fh] = pa.x[:, fl:fh]
         for now, src, old in zip(buf, (pa.x, pa.w, pa.rho, pa.v), kept):
-            now[..., :nt] = src[..., :nt]
             np.multiply(old, 1.0 - theta, out=now[..., lo:hi])
             now[..., lo:hi] += theta * src[..., lo:hi]
         # a distributed run: the halo's copies of them as their owners interpolated them

@@ -154,6 +154,51 @@ def test_per_level_hydrostatic_tank_matches_the_global_step():
     assert abs(per["mass_drift"]) < 1e-5
 
 
+def test_a_per_level_step_interpolates_each_level_once_per_new_state(monkeypatch):
+    """Per-level steps: a level's guards and hybrids are interpolated once for each new state of it
+    or of its donors: at every Runge-Kutta stage but the coarse level's first and the first of the
+    finer level's first sub-step (the last step ended on those states: a second blend of a hybrid
+    with the same interpolation pulls it further towards it), unless a build in between
+    read the coarse level at its new state; then every level once at the end of the step."""
+    import sphale.refinement.hapr as hapr_mod
+    from sphale.simulation import Simulation
+
+    cfg = sph.load_case("jet-plate", {**JET, "jet.refine_below": 0.051, "refinement.time_stepping": "per_level"})
+    sim = Simulation(cfg)
+    solver = sim.solver_cls(cfg, sim.case_module)
+    state = solver.initial_state()
+    assert solver.tableau.stages == 3 and list(solver.tableau.c) == [0.0, 1.0, 0.5]
+    calls = []
+    refresh = hapr_mod.Hapr.refresh
+
+    def spy(self, pa, blend=True, dormant=True, level=None, donors=None):
+        ctx = solver.level_ctx
+        theta = None
+        if ctx is not None and ctx[1] is not None:
+            _, _, _, _, start, frac, c_s = ctx[1]
+            theta = start + frac * c_s
+        calls.append((blend, level, theta))
+        return refresh(self, pa, blend, dormant, level, donors)
+
+    monkeypatch.setattr(hapr_mod.Hapr, "refresh", spy)
+    later = [(1, 0.5), (1, 0.25), (1, 0.5), (1, 1.0), (1, 0.75), (None, None)]
+    seen = {False: 0, True: 0}
+    solver._begin_step = lambda st, f=type(solver)._begin_step: (f(solver, st), calls.clear())
+    due = type(solver).needs_rebuild
+    for k in range(10):
+        # the last steps with a build after the coarse level's step (rare on its own: the coarse
+        # level's skin is twice the fine one's)
+        solver.needs_rebuild = (lambda pa: solver.level_rows is not None or due(solver, pa)) if k >= 6 else \
+            (lambda pa: due(solver, pa))
+        solver.step(state, solver.stable_dt(state))
+        built = any(not blend for blend, *_ in calls)  # a build between the coarse step and the fine
+        got = [(level, None if theta is None else round(theta, 12)) for blend, level, theta in calls if blend]
+        head = [(0, None), (0, None)] + ([(1, 0.0)] if built else [])
+        assert got == head + later, got
+        seen[built] += 1
+    assert seen[False] > 0 and seen[True] > 0  # both paths taken
+
+
 @pytest.mark.parametrize("guard_motion", [True, False])
 def test_taylor_green_with_a_static_zone_conserves_closely(guard_motion):
     """Particles cross the interface both ways: the material mass drift is reported and small.
