@@ -5,6 +5,11 @@ timers, no change to the numerics) and prints each one's share of the step:
 
     python benchmarks/hapr_profile.py [--threads 1] [--dx 0.002] [--steps 300] [--refine-below 0.051]
                                       [--per-level] [--inlet-height 0.36] [--interpolation mls2] [--motion]
+                                      [--uniform]
+
+Each line gives the calls too; the last line the step's wall time per simulated millisecond, which
+``--uniform`` (the same jet, uniform at the fine spacing dx/2, no zone: run it for twice the steps)
+gives for the run the refinement replaces.
 """
 import argparse
 import time
@@ -18,6 +23,7 @@ import sphale.solver as solver_mod
 from sphale.simulation import Simulation
 
 TIMES: dict = {}
+CALLS: dict = {}
 
 
 def timed(owner, name, label):
@@ -29,6 +35,7 @@ def timed(owner, name, label):
             return fn(*a, **k)
         finally:
             TIMES[label] = TIMES.get(label, 0.0) + time.perf_counter() - t0
+            CALLS[label] = CALLS.get(label, 0) + 1
 
     setattr(owner, name, wrapper)
 
@@ -45,6 +52,7 @@ def main():
                     help="refinement.interpolation (default: the case's)")
     ap.add_argument("--motion", action="store_true",
                     help="scheme.corrections = [\"motion\"] (the RH validation runs; the guards' correction timed)")
+    ap.add_argument("--uniform", action="store_true", help="the same jet uniform at dx/2, no zone (the reference)")
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
     timed(hapr.Hapr, "refresh", "interpolation (refresh)")
@@ -58,11 +66,13 @@ def main():
     timed(solver_mod.Solver, "step", "step (total)")
     over = {"discretisation.dx": args.dx, "jet.refine_below": args.refine_below, "output.vtk": False,
             "time.t_end": 1.0}
-    if args.per_level:
+    if args.uniform:
+        over = {"discretisation.dx": args.dx / 2, "output.vtk": False, "time.t_end": 1.0}
+    if args.per_level and not args.uniform:
         over["refinement.time_stepping"] = "per_level"
     if args.inlet_height:
         over["jet.inlet_height"] = args.inlet_height
-    if args.interpolation:
+    if args.interpolation and not args.uniform:
         over["refinement.interpolation"] = args.interpolation
     if args.motion:
         over["scheme.corrections"] = ["motion"]
@@ -73,12 +83,16 @@ def main():
     for _ in range(20):  # compiled, first touches
         solver.step(state, solver.stable_dt(state))
     TIMES.clear()
+    CALLS.clear()
+    t0 = state.t
     for _ in range(args.steps):
         solver.step(state, solver.stable_dt(state))
     total = TIMES["step (total)"]
     for k, v in sorted(TIMES.items(), key=lambda kv: -kv[1]):
-        print(f"{k:32s} {v:8.3f} s  {100 * v / total:5.1f} %")
-    print(solver.hapr.census(state.particles))
+        print(f"{k:32s} {v:8.3f} s  {100 * v / total:5.1f} %  {CALLS[k]:6d} calls")
+    if solver.hapr is not None:
+        print(solver.hapr.census(state.particles))
+    print(f"step wall time per simulated ms: {total / ((state.t - t0) * 1e3):.4f} s")
 
 
 if __name__ == "__main__":
