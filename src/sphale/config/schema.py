@@ -116,7 +116,8 @@ class DualTimeSection(Section):
                                           "for the pseudo-time iterations, max(50, 20 K_CFL) for Newton-Krylov)",
                                 ge=1)
     min_iter: int = F(2, "", "dual time: minimum pseudo-time iterations per step", ge=0)
-    tol: float = F(1e-2, "", "dual time: relative residual tolerance", gt=0)
+    tol: Optional[float] = F(None, "", "dual time: relative residual tolerance (unset: 0.01 for the pseudo-time "
+                                       "iterations, 0.05 for Newton-Krylov alone, as validated)", gt=0)
     k_pseudo: float = F(1.0, "", "dual time: pseudo-time CFL factor", gt=0)
     fixed_iterations: Optional[int] = F(None, "", "dual time: exactly this many iterations "
                                         "(unset: iterate to tol)", ge=1)
@@ -134,6 +135,11 @@ class DualTimeSection(Section):
                     "with Newton-Krylov finishing a step they do not converge, Newton-Krylov alone above (as validated)")
     krylov: int = F(10, "", "dual time, newton_krylov: GMRES iterations (residual evaluations) per Newton step", ge=1)
     eta: float = F(0.1, "", "dual time, newton_krylov: GMRES relative tolerance of each Newton step", gt=0, lt=1)
+    preconditioner: Literal["none", "acoustic"] = F(
+        "none", "", "dual time, newton_krylov: GMRES's right preconditioner: none, or 'acoustic' (the implicit "
+                    "step's acoustic part solved, a pressure Schur system by Chebyshev iterations: time/acoustic.py)")
+    chebyshev: int = F(4, "", "dual time, newton_krylov, acoustic preconditioner: Chebyshev iterations of its "
+                              "pressure system per application", ge=1)
     motion: Literal["frozen", "iterated"] = F(
         "frozen", "", "dual time: the motion correction of the first iterate kept over the step "
                       "(frozen), or recomputed at every pseudo-iteration (iterated, as in the thesis)")

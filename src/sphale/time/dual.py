@@ -40,6 +40,10 @@ from ..physics.variables import primitives_of
 
 #: largest stable pseudo-step, in units of h / (c0 + |v|), of the explicit pseudo-time update
 DTAU_MAX = 0.5
+#: default dual_time.tol of the pseudo-time iterations (and of Newton finishing their steps), and
+#: of Newton-Krylov alone
+PSEUDO_TOL = 1e-2
+NK_TOL = 5e-2
 #: default dual_time.max_iter of the pseudo-time iterations
 PSEUDO_MAX_ITER = 50
 #: dual_time.solver = "auto": Newton-Krylov alone above this K_CFL (docs/validation.md)
@@ -186,7 +190,6 @@ class DualTime:
         d = cfg.dual_time
         self.max_iter = int(d.max_iter) if d.max_iter is not None else PSEUDO_MAX_ITER
         self.min_iter = int(d.min_iter)
-        self.tol = float(d.tol)
         self.atol = float(d.atol)
         self.k_pseudo = float(d.k_pseudo)
         self.fixed = d.fixed_iterations
@@ -201,6 +204,9 @@ class DualTime:
         auto = d.solver == "auto" and getattr(cfg, "refinement", None) is None and self.fixed is None
         self.newton = d.solver == "newton_krylov" or (auto and cfl > AUTO_NEWTON_CFL)
         self.fallback = auto and not self.newton
+        # Newton alone (K_CFL > 2) solves each step to 5 % of its first residual: 0.01 took 1.7 x
+        # the residual evaluations for the same jet (docs/validation.md, "Large K_CFL")
+        self.tol = float(d.tol) if d.tol is not None else (NK_TOL if self.newton else PSEUDO_TOL)
         # Newton's budget of residual evaluations: its GMRES iterations grow with dt c0/h
         self.max_iter_nk = int(d.max_iter) if d.max_iter is not None else max(PSEUDO_MAX_ITER,
                                                                                int(NK_EVALS_PER_CFL * cfl))
@@ -210,6 +216,8 @@ class DualTime:
         self.halve_unconverged = self.newton or self.fallback
         self.krylov = int(d.krylov)
         self.eta = float(d.eta)
+        self.precondition = d.preconditioner == "acoustic"
+        self.chebyshev = int(d.chebyshev)
         self._used_bdf2 = False
         self._hist_dm = 0.0
 
@@ -481,6 +489,15 @@ class DualTime:
                 r = sweep(0)
         budget_total = self.max_iter_nk
         slow = 0
+        prec = None
+        if self.precondition:
+            from .acoustic import AcousticPreconditioner
+
+            # frozen at this state for the step; tau = dt / coef
+            pc = AcousticPreconditioner(solver, pa, n, dt / (1.5 if bdf2 else 1.0), self.chebyshev)
+
+            def prec(y):
+                return solver.whole_vector(pc.apply(solver.local_part(y)))
         while r > self.tol * r0 and count[0] < budget_total:
             zn, gn, r_prev = z, g, r
             gnorm = float(np.linalg.norm(gn))
@@ -493,8 +510,14 @@ class DualTime:
                 return (g_of(zn + eps * u) - gn) / eps
 
             budget = max(min(self.krylov, budget_total - count[0] - 1), 1)
-            a = LinearOperator((z.size, z.size), matvec=matvec, dtype=float)
-            du, _ = gmres(a, -gn, rtol=self.eta, atol=0.0, restart=budget, maxiter=1)
+            if prec is None:
+                a = LinearOperator((z.size, z.size), matvec=matvec, dtype=float)
+                du, _ = gmres(a, -gn, rtol=self.eta, atol=0.0, restart=budget, maxiter=1)
+            else:
+                # right preconditioning: J M y = -G, du = M y (GMRES's tolerance on J du + G itself)
+                a = LinearOperator((z.size, z.size), matvec=lambda y: matvec(prec(y)), dtype=float)
+                y, _ = gmres(a, -gn, rtol=self.eta, atol=0.0, restart=budget, maxiter=1)
+                du = prec(y)
             lam = 1.0
             while True:
                 z = zn + lam * du
