@@ -135,11 +135,6 @@ class DualTimeSection(Section):
                     "with Newton-Krylov finishing a step they do not converge, Newton-Krylov alone above (as validated)")
     krylov: int = F(10, "", "dual time, newton_krylov: GMRES iterations (residual evaluations) per Newton step", ge=1)
     eta: float = F(0.1, "", "dual time, newton_krylov: GMRES relative tolerance of each Newton step", gt=0, lt=1)
-    preconditioner: Literal["none", "acoustic"] = F(
-        "none", "", "dual time, newton_krylov: GMRES's right preconditioner: none, or 'acoustic' (the implicit "
-                    "step's acoustic part solved, a pressure Schur system by Chebyshev iterations: time/acoustic.py)")
-    chebyshev: int = F(4, "", "dual time, newton_krylov, acoustic preconditioner: Chebyshev iterations of its "
-                              "pressure system per application", ge=1)
     motion: Literal["frozen", "iterated"] = F(
         "frozen", "", "dual time: the motion correction of the first iterate kept over the step "
                       "(frozen), or recomputed at every pseudo-iteration (iterated, as in the thesis)")

@@ -216,8 +216,6 @@ class DualTime:
         self.halve_unconverged = self.newton or self.fallback
         self.krylov = int(d.krylov)
         self.eta = float(d.eta)
-        self.precondition = d.preconditioner == "acoustic"
-        self.chebyshev = int(d.chebyshev)
         self._used_bdf2 = False
         self._hist_dm = 0.0
 
@@ -489,15 +487,6 @@ class DualTime:
                 r = sweep(0)
         budget_total = self.max_iter_nk
         slow = 0
-        prec = None
-        if self.precondition:
-            from .acoustic import AcousticPreconditioner
-
-            # frozen at this state for the step; tau = dt / coef
-            pc = AcousticPreconditioner(solver, pa, n, dt / (1.5 if bdf2 else 1.0), self.chebyshev)
-
-            def prec(y):
-                return solver.whole_vector(pc.apply(solver.local_part(y)))
         while r > self.tol * r0 and count[0] < budget_total:
             zn, gn, r_prev = z, g, r
             gnorm = float(np.linalg.norm(gn))
@@ -510,14 +499,8 @@ class DualTime:
                 return (g_of(zn + eps * u) - gn) / eps
 
             budget = max(min(self.krylov, budget_total - count[0] - 1), 1)
-            if prec is None:
-                a = LinearOperator((z.size, z.size), matvec=matvec, dtype=float)
-                du, _ = gmres(a, -gn, rtol=self.eta, atol=0.0, restart=budget, maxiter=1)
-            else:
-                # right preconditioning: J M y = -G, du = M y (GMRES's tolerance on J du + G itself)
-                a = LinearOperator((z.size, z.size), matvec=lambda y: matvec(prec(y)), dtype=float)
-                y, _ = gmres(a, -gn, rtol=self.eta, atol=0.0, restart=budget, maxiter=1)
-                du = prec(y)
+            a = LinearOperator((z.size, z.size), matvec=matvec, dtype=float)
+            du, _ = gmres(a, -gn, rtol=self.eta, atol=0.0, restart=budget, maxiter=1)
             lam = 1.0
             while True:
                 z = zn + lam * du
