@@ -247,6 +247,10 @@ def test_auto_takes_newton_above_cfl_2_and_its_budget_grows_with_cfl():
     cfg = sph.load_case("taylor-green", {**TG, "time.cfl": 10.0})
     assert DualTime(cfg).newton and DualTime(cfg).max_iter_nk == 200
     assert not DualTime(sph.load_case("taylor-green", TG)).newton  # K_CFL 1: pseudo-time
+    # the tolerance each was validated with (docs/validation.md): Newton alone 0.05, the
+    # pseudo-time iterations (and a Newton solve finishing their step) 0.01; a set one is kept
+    assert DualTime(cfg).tol == 0.05 and DualTime(sph.load_case("taylor-green", TG)).tol == 0.01
+    assert DualTime(sph.load_case("taylor-green", {**TG, "time.cfl": 10.0, "dual_time.tol": 0.02})).tol == 0.02
     with pytest.raises(sph.ConfigError, match="dual_time.fixed_iterations"):
         sph.load_case("taylor-green", {**TG, "dual_time.solver": "newton_krylov", "dual_time.fixed_iterations": 5})
 
