@@ -64,16 +64,17 @@ def main():
     timed(solver_mod, "build_level_neighbours", "per-level neighbour lists")
     timed(solver_mod, "level_cell_order", "per-level cell sort")
     timed(solver_mod.Solver, "step", "step (total)")
-    over = {"discretisation.dx": args.dx, "jet.refine_below": args.refine_below, "output.vtk": False,
-            "time.t_end": 1.0}
+    over = {"output.vtk": False, "time.t_end": 1.0}
     if args.uniform:
-        over = {"discretisation.dx": args.dx / 2, "output.vtk": False, "time.t_end": 1.0}
-    if args.per_level and not args.uniform:
-        over["refinement.time_stepping"] = "per_level"
+        over["discretisation.dx"] = args.dx / 2
+    else:
+        over.update({"discretisation.dx": args.dx, "jet.refine_below": args.refine_below})
+        if args.per_level:
+            over["refinement.time_stepping"] = "per_level"
+        if args.interpolation:
+            over["refinement.interpolation"] = args.interpolation
     if args.inlet_height:
         over["jet.inlet_height"] = args.inlet_height
-    if args.interpolation and not args.uniform:
-        over["refinement.interpolation"] = args.interpolation
     if args.motion:
         over["scheme.corrections"] = ["motion"]
     cfg = sph.load_case("jet-plate", over)

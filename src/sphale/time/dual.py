@@ -204,8 +204,8 @@ class DualTime:
         auto = d.solver == "auto" and getattr(cfg, "refinement", None) is None and self.fixed is None
         self.newton = d.solver == "newton_krylov" or (auto and cfl > AUTO_NEWTON_CFL)
         self.fallback = auto and not self.newton
-        # Newton alone (K_CFL > 2) solves each step to 5 % of its first residual: 0.01 took 1.7 x
-        # the residual evaluations for the same jet (docs/validation.md, "Large K_CFL")
+        # Newton alone (K_CFL > 2) solves each step to 5 % of its first residual: 0.01 took 1.34 x
+        # the residual evaluations (B/30 jet, K_CFL 5: docs/validation.md, "Large K_CFL")
         self.tol = float(d.tol) if d.tol is not None else (NK_TOL if self.newton else PSEUDO_TOL)
         # Newton's budget of residual evaluations: its GMRES iterations grow with dt c0/h
         self.max_iter_nk = int(d.max_iter) if d.max_iter is not None else max(PSEUDO_MAX_ITER,
