@@ -88,10 +88,12 @@ class RunData:
         The particle snapshots of snapshots.pvd, in time order.
     walls : Path or None
         snapshots/walls.vtu (line cells in 2D, quads in 3D).
-    history, probes, gauges : dict of column name -> NumPy array, or None
-        history.csv (``t``, ``kinetic_energy``, ``max_speed``, ``n_particles``, ``mass``),
-        probes.csv (``t``, ``NAME_p``, ``NAME_vx``, ``NAME_vy``[, ``NAME_vz``]) and gauges.csv
-        (``t``, ``NAME_level``); None where the file is absent.
+    history, probes, gauges, crossings : dict of column name -> NumPy array, or None
+        history.csv (``t``, ``kinetic_energy``, ``max_speed``, ``n_particles``, ``mass``,
+        ``wall_crossings``), probes.csv (``t``, ``NAME_p``, ``NAME_vx``, ``NAME_vy``[, ``NAME_vz``]),
+        gauges.csv (``t``, ``NAME_level``) and wall_crossings.csv (``t``, ``wall``, ``kind``,
+        ``depth``, ``x``, ``y``[, ``z``]: the particles the walls' safety net put back); None where
+        the file is absent.
 
     Layout: :meth:`snapshot` returns sphale's ``(dim, n)`` arrays for vectors (``x[0]`` are the
     x coordinates), as ``Result.fields`` does; the VTU files, and meshio's ``point_data``, hold
@@ -104,7 +106,7 @@ class RunData:
         from .cases.loading import config_from_toml
         from .io.tables import read_table
         from .io.vtk import read_pvd
-        from .measure import GAUGES_FILE, HISTORY_FILE, PROBES_FILE
+        from .measure import CROSSINGS_FILE, GAUGES_FILE, HISTORY_FILE, PROBES_FILE
         from .simulation import CONFIG_FILE, PVD_FILE, SUMMARY_FILE, WALLS_FILE
 
         self.dir = Path(out_dir)
@@ -120,6 +122,7 @@ class RunData:
         self.history = read_table(self.dir / HISTORY_FILE)
         self.probes = read_table(self.dir / PROBES_FILE)
         self.gauges = read_table(self.dir / GAUGES_FILE)
+        self.crossings = read_table(self.dir / CROSSINGS_FILE)
 
     def snapshot(self, which: int | str | Path = -1) -> dict:
         """One snapshot's fields as NumPy arrays: ``x`` and ``v`` ``(dim, n)``, ``p``, ``rho``,

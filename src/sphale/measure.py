@@ -4,7 +4,16 @@ r"""What a run measures for any case: history.csv, probes.csv ([[probes]]) and g
 **history.csv** (every case): ``t``, ``kinetic_energy`` :math:`\sum_i \tfrac12 m_i |v_i|^2`,
 ``max_speed`` :math:`\max_i |v_i|`, ``n_particles`` and ``mass`` :math:`\sum_i m_i`, over the
 material particles (those of summary.json's ``n_particles``: HAPR's guards, hybrids and dormant
-mothers left out, the inlet buffers in).
+mothers left out, the inlet buffers in), and ``wall_crossings``: the fluid particles the walls'
+safety net has put back from behind a wall since the start (summary.json's ``wall_crossings``;
+0 all along in a healthy run).
+
+**wall_crossings.csv** (a case with walls): one row per particle the safety net put back, ``t``,
+``wall`` (the wall's number: plane and segment walls first, in the order of the case, then the
+curved ones), ``kind`` (0 fluid, 1 HAPR guard, 2 dormant mother), ``depth`` (how far behind the
+wall it was, m), ``x``, ``y`` (``z``): where it was. At most ``MAX_CROSSING_ROWS`` rows a run
+(and 256 a wall a step); summary.json's ``wall_crossings_by_wall`` counts the rows per wall
+(by name where the wall has one).
 
 **probes.csv**: ``t``, then ``NAME_p``, ``NAME_vx``, ``NAME_vy`` (``NAME_vz`` in 3D) per probe,
 the kernel-Shepard interpolation of the material fluid particles (all refinement levels),
@@ -54,8 +63,12 @@ HISTORY_FILE = "history.csv"
 PROBES_FILE = "probes.csv"
 GAUGES_FILE = "gauges.csv"
 FORCES_FILE = "forces.csv"
-FILES = (HISTORY_FILE, PROBES_FILE, GAUGES_FILE, FORCES_FILE)
-HISTORY_COLUMNS = ["t", "kinetic_energy", "max_speed", "n_particles", "mass"]
+CROSSINGS_FILE = "wall_crossings.csv"
+FILES = (HISTORY_FILE, PROBES_FILE, GAUGES_FILE, FORCES_FILE, CROSSINGS_FILE)
+HISTORY_COLUMNS = ["t", "kinetic_energy", "max_speed", "n_particles", "mass", "wall_crossings"]
+
+#: rows wall_crossings.csv takes at most in one run (a leaking run's sample of where)
+MAX_CROSSING_ROWS = 100_000
 
 #: Shepard sum above which a gauge point counts as inside the fluid (1/2 on a flat surface)
 WET = 0.5
@@ -146,6 +159,13 @@ class Measurements:
         self._reduce = solver.allreduce if getattr(solver, "comm", None) is not None else None
         if self.wall_groups:
             self.columns[FORCES_FILE] = ["t"] + force_columns(self.wall_groups, dim)
+        walls = (list(bnd.walls) + list(getattr(bnd, "curved", ()))) if bnd is not None else []
+        if walls:
+            self.columns[CROSSINGS_FILE] = ["t", "wall", "kind", "depth"] + ["x", "y", "z"][:dim]
+            solver.crossing_events = []  # the solver records put-backs from now on
+        # wall number -> its label in summary.json (its name, else "wall K")
+        self.wall_labels = [getattr(wl, "name", None) or f"wall {k}" for k, wl in enumerate(walls)]
+        self.crossings_by_wall = [0] * len(walls)
         self.pending = {f: [] for f in self.columns}
         # stored in checkpoints (state()/load())
         self.written = {f: 0 for f in self.columns}
@@ -164,6 +184,7 @@ class Measurements:
 
     def sample(self, state) -> None:
         """One row of each file from the state at ``state.t`` (the state is only read)."""
+        self.collect()
         pa = state.particles
         n = pa.n_real
         t = float(state.t)
@@ -172,7 +193,8 @@ class Measurements:
         if self._reduce is not None:
             ke, count, mass = self._reduce(np.array([ke, count, mass]))
             vmax = self._reduce(vmax, "max")
-        self.pending[HISTORY_FILE].append(format_row([t, ke, vmax, int(count), mass]))
+        crossings = int(state.counters.get("wall_crossings", 0))  # (summed over the ranks each step)
+        self.pending[HISTORY_FILE].append(format_row([t, ke, vmax, int(count), mass, crossings]))
         if self.points.shape[1]:
             p, v, frac = self._sample_fluid(pa)
             np_ = len(self.probe_names)
@@ -199,6 +221,29 @@ class Measurements:
         self.last_t = t
         if self.every is not None:
             self.k = int(math.floor(t / self.every + _EPS)) + 1
+
+    def collect(self, collective: bool = True) -> None:
+        """The safety net's put-backs since the last call (``solver.crossing_events``) as rows of
+        wall_crossings.csv, in time order; a distributed run gathers every rank's on the writing
+        rank (``collective``: every rank calls; else this rank's only, as at a blow-up)."""
+        events = getattr(self._solver, "crossing_events", None)
+        if events is None or CROSSINGS_FILE not in self.columns:
+            return
+        rows = np.concatenate(events) if events else np.zeros((0, 4 + self.dim))
+        events.clear()
+        comm = getattr(self._solver, "comm", None)
+        if comm is not None and collective:
+            parts = comm.gather(rows)
+            if parts is None:
+                return
+            rows = np.concatenate(parts)
+        if not rows.shape[0]:
+            return
+        rows = rows[np.argsort(rows[:, 0], kind="stable")]
+        for k in rows[:, 1].astype(np.int64):
+            self.crossings_by_wall[k] += 1
+        room = MAX_CROSSING_ROWS - self.written[CROSSINGS_FILE] - len(self.pending[CROSSINGS_FILE])
+        self.pending[CROSSINGS_FILE] += [format_row([r[0], int(r[1]), int(r[2])] + list(r[3:])) for r in rows[:max(room, 0)]]
 
     def _sample_fluid(self, pa):
         """Shepard p, v and sum S at the points from the material fluid particles (all levels),
@@ -256,7 +301,7 @@ class Measurements:
     def state(self) -> dict:
         return {"k": self.k, "every": self.every, "last_t": self.last_t, "written": dict(self.written),
                 "samples": self.samples, "probe_dry": list(self.probe_dry), "gauge_dry": list(self.gauge_dry),
-                "gauge_full": list(self.gauge_full)}
+                "gauge_full": list(self.gauge_full), "crossings_by_wall": list(self.crossings_by_wall)}
 
     def load(self, d: dict | None, t: float) -> None:
         """The state a checkpoint stored (none in checkpoints older than the measurements: the
@@ -268,7 +313,7 @@ class Measurements:
         self.last_t = d.get("last_t")
         self.samples = int(d.get("samples", 0))
         self.written.update({f: int(v) for f, v in d.get("written", {}).items() if f in self.written})
-        for name in ("probe_dry", "gauge_dry", "gauge_full"):
+        for name in ("probe_dry", "gauge_dry", "gauge_full", "crossings_by_wall"):
             old = d.get(name, [])
             if len(old) == len(getattr(self, name)):
                 setattr(self, name, [int(v) for v in old])
@@ -278,6 +323,15 @@ class Measurements:
             self.k = int(math.floor(t / self.every + _EPS)) + 1
 
     # -- report ---------------------------------------------------------------------------
+    def summary(self) -> dict:
+        """summary.json's fields from the samples: ``wall_crossings_by_wall`` (put-backs of any
+        kind per wall label, walls with none left out; only when there were some)."""
+        by = {}
+        for label, count in zip(self.wall_labels, self.crossings_by_wall):
+            if count:
+                by[label] = by.get(label, 0) + count
+        return {"wall_crossings_by_wall": by} if by else {}
+
     def warnings(self) -> list[str]:
         """What the samples say a user must know (summary.json ``warnings``)."""
         out = []

@@ -172,6 +172,7 @@ class Simulation:
         self.meas = None  # Measurements (history, probes, gauges) of a run with an output folder
         self.statics: list[str] = []  # files shown at every time of the pvd (the walls)
         self.moving_walls: list = []  # moving curved wall groups, drawn at every snapshot
+        self.moving_numbers: list = []  # their wall numbers (wall_crossings.csv, the meshes' ``wall``)
 
     # -- construction from a checkpoint -------------------------------------
     @classmethod
@@ -282,7 +283,8 @@ class Simulation:
         if self.moving_walls:  # the moving walls at this snapshot's time
             from .io.vtk import curved_walls_mesh, moving_walls_file, write_mesh
 
-            write_mesh(self._p(moving_walls_file(rel)), curved_walls_mesh(self.moving_walls, float(state.t)))
+            write_mesh(self._p(moving_walls_file(rel)), curved_walls_mesh(self.moving_walls, float(state.t),
+                                                                          numbers=self.moving_numbers))
         self.snapshots.append((float(state.t), rel))
         self.snap_index += 1
         write_pvd(self._p(PVD_FILE), self.snapshots, self.statics, moving=bool(self.moving_walls))
@@ -294,6 +296,10 @@ class Simulation:
         curved = list(getattr(bnd, "curved", ()))
         self.moving_walls = [cw for cw in curved if cw.moving]
         fixed = [cw for cw in curved if not cw.moving]
+        # the wall numbers of wall_crossings.csv: plane walls first, then the curved groups
+        n_plane = len(bnd.walls) if bnd is not None else 0
+        self.moving_numbers = [n_plane + k for k, cw in enumerate(curved) if cw.moving]
+        fixed_numbers = [n_plane + k for k, cw in enumerate(curved) if not cw.moving]
         if self.out_dir is None or not self.cfg.output.vtk or bnd is None or not (bnd.walls or fixed):
             return
         from .io.vtk import wall_clip_box, write_walls
@@ -306,11 +312,12 @@ class Simulation:
         path = self._p(WALLS_FILE)
         path.parent.mkdir(parents=True, exist_ok=True)  # a resumed folder may have lost snapshots/
         lo_hi = wall_clip_box(bnd.walls, state.particles.real("x"), bnd.domain)
-        if path.is_file() or write_walls(path, bnd.walls, *lo_hi, curved=fixed):
+        if path.is_file() or write_walls(path, bnd.walls, *lo_hi, curved=fixed, numbers=fixed_numbers):
             self.statics = [WALLS_FILE]
 
-    def _flush_measurements(self) -> None:
+    def _flush_measurements(self, collective: bool = True) -> None:
         if self.meas is not None and self.out_dir is not None:
+            self.meas.collect(collective)  # the put-backs since the last sample: a checkpoint must not lose them
             if self.writer:
                 self.meas.flush(self.out_dir)
             else:  # the writing rank has the same rows
@@ -377,8 +384,10 @@ class Simulation:
             out.update(solver.summary(state))
         except Exception as e:  # a broken state must not hide the run's own report
             out["summary_error"] = f"{type(e).__name__}: {e}"
-        if self.meas is not None and self.meas.warnings():
-            out["warnings"] = list(out.get("warnings", [])) + self.meas.warnings()
+        if self.meas is not None:
+            out.update(self.meas.summary())
+            if self.meas.warnings():
+                out["warnings"] = list(out.get("warnings", [])) + self.meas.warnings()
         out.update({
             "t": float(state.t),
             "steps": int(state.step),
@@ -623,7 +632,7 @@ class Simulation:
             msg = f"blow-up at step {state.step}, t = {state.t:.6g} s: {msg}"
         ck_path = None
         lines = [msg]
-        self._flush_measurements()  # the rows up to the blow-up (a resume cuts them back)
+        self._flush_measurements(collective=False)  # the rows up to the blow-up (a resume cuts them back)
         if self.out_dir is not None:
             if self.cfg.output.vtk:
                 try:  # the bad state, for inspection; not part of the series

@@ -175,6 +175,9 @@ class Solver:
         self.curved = list(getattr(self.bnd, "curved", ()))
         self.curved_guard = bool([cw for cw in self.curved if cw.enforce]) and self.motion_id == 0
         self.moving_walls = any(cw.moving for cw in self.curved)
+        # the safety net's put-backs since the measurements last took them (wall_crossings.csv;
+        # None: not recorded, a run without an output folder)
+        self.crossing_events: list[np.ndarray] | None = None
         self.wall_t = 0.0  # the time of the walls' pose (the current step's start)
         self.wall_t_build = 0.0  # the walls' time at the last neighbour build (the ghost x_ref)
         self.ghost_info = {}  # make_ghosts' per-ghost wall index and curved-ghost maps
@@ -390,10 +393,11 @@ class Solver:
         changed = False
         if self.bnd.inlets:
             changed |= self.spawn_inlets(state)
+        ev = self.crossing_events
         if self.bnd.walls:
-            changed |= enforce_walls(pa, self.bnd.walls, c) > 0
-        for cw in self.curved:
-            changed |= cw.put_back(pa, state.t, c) > 0
+            changed |= enforce_walls(pa, self.bnd.walls, c, ev, state.t) > 0
+        for j, cw in enumerate(self.curved):
+            changed |= cw.put_back(pa, state.t, c, ev, len(self.bnd.walls) + j) > 0
         changed = self.any_rank(changed)
         if (self.bnd.outlets or self.bnd.half_spaces or self.bnd.domain is not None) and (changed or rebuild_due):
             changed |= self.any_rank(apply_outlets(pa, self.bnd, c))
@@ -890,7 +894,7 @@ class Solver:
             warn.append(f"{out['interpolation_misses']} guard updates found no donor (kept their fields)")
         if out.get("wall_crossings", 0) or out.get("guard_wall_crossings", 0):
             warn.append(f"{out.get('wall_crossings', 0)} fluid particles and {out.get('guard_wall_crossings', 0)} "
-                        "guards were put back from behind a wall")
+                        "guards were put back from behind a wall (where and when: wall_crossings.csv)")
         bad = out.get("dts_steps_not_converged", 0)
         if bad > DTS_UNCONVERGED_SHARE * max(out.get("steps", 0), 1):
             warn.append(f"{bad} of {out.get('steps', 0)} dual-time steps ended without reaching "

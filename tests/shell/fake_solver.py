@@ -8,6 +8,9 @@ that subprocesses see them too:
 ``SPHALE_FAKE_BLOWUP_AT``  step number whose state gets a NaN density
 ``SPHALE_FAKE_FAIL_AT``    step number whose StepStatus is not ok
 ``SPHALE_FAKE_SLEEP``      seconds slept in each step (signal tests)
+``SPHALE_FAKE_CROSSINGS``  every this many steps, one particle "put back" from behind the
+                           fake's one wall (the plane y = 0, no name): counted and recorded
+                           as the real solver's safety net does
 """
 from __future__ import annotations
 
@@ -88,6 +91,15 @@ class Solver:
         self.blowup_at = int(os.environ.get("SPHALE_FAKE_BLOWUP_AT", "-1"))
         self.fail_at = int(os.environ.get("SPHALE_FAKE_FAIL_AT", "-1"))
         self.sleep = float(os.environ.get("SPHALE_FAKE_SLEEP", "0"))
+        self.crossings_every = int(os.environ.get("SPHALE_FAKE_CROSSINGS", "0"))
+        if self.crossings_every:
+            from types import SimpleNamespace
+
+            from sphale.boundaries.walls import MirrorWall
+
+            self.bnd = SimpleNamespace(walls=[MirrorWall(np.zeros(cfg.case.dim), np.eye(cfg.case.dim)[1])], curved=[],
+                                       domain=None)
+        self.crossing_events = None  # set by the measurements, as on the real solver
         self.prepared = 0
         self._scratch = None  # rebuilt by prepare(), like a neighbour list
 
@@ -136,6 +148,14 @@ class Solver:
         state.case_state["count"] += 1
         state.t += dt
         state.step += 1
+        if self.crossings_every and state.step % self.crossings_every == 0:
+            state.counters["wall_crossings"] = state.counters.get("wall_crossings", 0.0) + 1.0
+            if self.crossing_events is not None:
+                from sphale.boundaries.inlet_outlet import crossing_rows
+
+                i = state.step % n
+                self.crossing_events.append(crossing_rows(state.t, 0, np.zeros(1, np.int64), [0.01 * dt],
+                                                          pa.x[:, i:i + 1]))
         if state.step == self.blowup_at:
             pa.rho[n // 2] = np.nan
         if state.step == self.fail_at:

@@ -78,7 +78,7 @@ def test_csv_files_after_a_blowup_and_resume_are_those_of_the_run_that_never_sto
     n = ref.summary["steps"]
     rows = (full / "probes.csv").read_text().splitlines()
     assert rows[0] == "t,c_p,c_vx,c_vy" and (full / "gauges.csv").read_text().startswith("t,g_level\n")
-    assert (full / "history.csv").read_text().startswith("t,kinetic_energy,max_speed,n_particles,mass\n")
+    assert (full / "history.csv").read_text().startswith("t,kinetic_energy,max_speed,n_particles,mass,wall_crossings\n")
     if every is None:
         assert len(rows) == n + 2  # header, t = 0, every step
     else:
@@ -91,6 +91,47 @@ def test_csv_files_after_a_blowup_and_resume_are_those_of_the_run_that_never_sto
     sph.resume(cut, solver_cls=FAKE)
     for name in FILES:
         assert (full / name).read_bytes() == (cut / name).read_bytes(), name
+
+
+def test_wall_crossings_file_and_column_through_a_blowup_and_resume(tmp_path, fake_env):
+    """Each put-back is a row of wall_crossings.csv, history.csv's wall_crossings column counts
+    them, summary.json says which wall; a blow-up and a resume give the files of the run that
+    never stopped (the rows between the last sample and a checkpoint are not lost)."""
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    fake_env.setenv("SPHALE_FAKE_CROSSINGS", "3")
+    sets = ["output.checkpoint_every_steps=4", "output.probe_every=0.05"]  # samples rarer than the steps
+    ref = fake_run(full, sets)
+    n_steps = ref.summary["steps"]
+    rows = (full / "wall_crossings.csv").read_text().splitlines()
+    assert rows[0] == "t,wall,kind,depth,x,y" and len(rows) - 1 == n_steps // 3 > 3
+    t = np.array([float(r.split(",")[0]) for r in rows[1:]])
+    assert np.all(np.diff(t) > 0) and t[-1] <= 0.1
+    hist = sph.load_run(full).history
+    assert hist["wall_crossings"][0] == 0 and hist["wall_crossings"][-1] == n_steps // 3
+    assert np.all(np.diff(hist["wall_crossings"]) >= 0)
+    assert ref.summary["wall_crossings_by_wall"] == {"wall 0": n_steps // 3}
+    fake_env.setenv("SPHALE_FAKE_BLOWUP_AT", "11")
+    with pytest.raises(sph.BlowUp):
+        fake_run(cut, sets)
+    fake_env.delenv("SPHALE_FAKE_BLOWUP_AT")
+    res = sph.resume(cut, solver_cls=FAKE)
+    for name in ("wall_crossings.csv", "history.csv"):
+        assert (full / name).read_bytes() == (cut / name).read_bytes(), name
+    assert res.summary["wall_crossings_by_wall"] == ref.summary["wall_crossings_by_wall"]
+
+
+def test_a_history_file_of_an_earlier_version_keeps_its_rows_on_resume(tmp_path):
+    """truncate_rows: a header that is the first of the new columns keeps its rows (NaN in the
+    columns added since); another header starts the file afresh."""
+    from sphale.io.tables import read_table, truncate_rows
+
+    path = tmp_path / "history.csv"
+    path.write_text("t,mass\n0.0,1.0\n0.1,1.0\n0.2,1.0\n")
+    assert truncate_rows(path, ["t", "mass", "wall_crossings"], 2) == 2
+    assert path.read_text() == "t,mass,wall_crossings\n0.0,1.0,nan\n0.1,1.0,nan\n"
+    assert np.isnan(read_table(path)["wall_crossings"]).all()
+    path.write_text("t,energy\n0.0,1.0\n")
+    assert truncate_rows(path, ["t", "mass"], 1) == 0 and path.read_text() == "t,mass\n"
 
 
 def test_walls_file_in_the_snapshot_series(tmp_path):
@@ -123,6 +164,13 @@ def test_walls_mesh_cells():
     corner = MirrorWall(np.array([0.5, 0.0, 0.0]), np.array([1.0, 1.0, 1.0]) / np.sqrt(3))
     mesh = walls_mesh([corner], [0, 0, 0], [1, 1, 1])
     assert [c.type for c in mesh.cells] == ["triangle"] and len(mesh.cells[0].data) == 1
+    # curved groups: cell data ``wall`` the numbers given (wall_crossings.csv's), else after index0
+    from sphale.boundaries.curved import arc_wall
+    from sphale.io.vtk import curved_walls_mesh
+
+    arcs = [arc_wall([0.0, 0.0], 0.5, 0.0, 90.0), arc_wall([2.0, 0.0], 0.5, 0.0, 90.0)]
+    assert set(curved_walls_mesh(arcs, numbers=[3, 5]).cell_data["wall"][0]) == {3, 5}
+    assert set(curved_walls_mesh(arcs, index0=4).cell_data["wall"][0]) == {4, 5}
 
 
 @pytest.fixture(scope="module")

@@ -196,3 +196,40 @@ def test_wall_safety_net_equals_the_numpy_loop_over_walls():
     assert counters.get("guard_wall_crossings", 0) == expected[1]
     for name in ("x", "v", "mv"):
         assert np.array_equal(pa.real(name), ref.real(name)), name
+
+
+def test_the_safety_net_records_where_it_put_particles_back():
+    """The events of enforce_walls and of a curved wall's put-back: one row per particle put back
+    (time, wall number in the list given, kind, depth behind the wall, position before), the
+    numbers skipping a wall that is not enforced."""
+    from sphale.boundaries.curved import arc_wall
+    from sphale.boundaries.inlet_outlet import enforce_walls
+    from sphale.boundaries.walls import box_walls
+    from sphale.particles.arrays import GUARD, ParticleArrays
+
+    import dataclasses
+
+    walls = box_walls([0.0, 0.0], [1.0, 1.0])  # x = 0, x = 1, y = 0, y = 1
+    walls[0] = dataclasses.replace(walls[0], enforce=False)
+    x = np.array([[-0.004, 0.5, 1.003, 0.7], [0.5, -0.002, 0.5, 0.5]])  # behind x = 0, y = 0, x = 1; inside
+    pa = ParticleArrays.empty(2, 4)
+    pa.add(x.copy(), np.zeros((2, 4)), 1e-4, 1000.0, 0.0, 0.02)
+    pa.kind[2] = GUARD
+    counters, events = {}, []
+    assert enforce_walls(pa, walls, counters, events, t=0.25) == 2  # x = 0 is not enforced
+    rows = np.concatenate(events)
+    assert rows.shape == (2, 6)
+    by_wall = {int(r[1]): r for r in rows}
+    assert sorted(by_wall) == [1, 2]  # x = 1 (a guard), y = 0 (fluid): numbers in ``walls``
+    assert np.allclose(by_wall[2], [0.25, 2, 0, 0.002, 0.5, -0.002])
+    assert np.allclose(by_wall[1], [0.25, 1, 1, 0.003, 1.003, 0.5])
+    assert counters == {"wall_crossings": 1, "guard_wall_crossings": 1}
+    # a concave arc (fluid inside a circle of radius 0.5 about the origin): a particle just outside
+    arc = arc_wall([0.0, 0.0], 0.5, -90.0, 90.0, fluid="inside")
+    pb = ParticleArrays.empty(2, 2)
+    pb.add(np.array([[0.503, 0.2], [0.0, 0.1]]), np.array([[1.0, 0.0], [0.0, 0.0]]), 1e-4, 1000.0, 0.0, 0.02)
+    events = []
+    assert arc.put_back(pb, 0.5, {}, events, index=7) == 1
+    (row,) = np.concatenate(events)
+    assert np.allclose(row, [0.5, 7, 0, 0.003, 0.503, 0.0])
+    assert np.allclose(pb.x[:, 0], [0.497, 0.0]) and pb.v[0, 0] < 0.0  # mirrored, the normal speed reversed

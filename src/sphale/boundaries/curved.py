@@ -33,7 +33,7 @@ import numpy as np
 from .._numba import njit, pnjit, prange
 from ..particles.arrays import DORMANT, FLUID, GUARD
 from .walls import held_off_walls
-from .inlet_outlet import ramp  # the inlets' smooth start, 3 s^2 - 2 s^3
+from .inlet_outlet import EVENTS_PER_CALL, crossing_rows, ramp  # ramp: the inlets' smooth start, 3 s^2 - 2 s^3
 
 #: primitive types
 SEGMENT = 0
@@ -476,15 +476,17 @@ class CurvedWall:
         c = self.motion.center if self.motion is not None else np.zeros(2)
         return float(np.sqrt(((self.points() - c[:, None]) ** 2).sum(axis=0)).max())
 
-    def put_back(self, pa, t, counters) -> int:
-        return put_back_rows(self, pa, t, counters)
+    def put_back(self, pa, t, counters, events=None, index=0) -> int:
+        return put_back_rows(self, pa, t, counters, events, index)
 
 
-def put_back_rows(wall, pa, t, counters) -> int:
+def put_back_rows(wall, pa, t, counters, events=None, index=0) -> int:
     r"""Safety net (``inlet_outlet.enforce_walls`` for a curved group or a surface): a fluid
     particle found just behind the wall (d < 0, within h/2, not beyond an open end) is mirrored back
     across the tangent line (plane) at its nearest point, its normal velocity relative to the wall
-    reversed if it points into the wall. Counted as ``enforce_walls`` counts."""
+    reversed if it points into the wall. Counted as ``enforce_walls`` counts; ``events`` (a
+    list, optional) gets the rows of :func:`~.inlet_outlet.crossing_rows`, ``index`` their wall
+    number."""
     n = pa.n_real
     if not wall.enforce or n == 0:
         return 0
@@ -496,6 +498,10 @@ def put_back_rows(wall, pa, t, counters) -> int:
     if not behind.any():
         return 0
     idx = np.flatnonzero(behind)
+    if events is not None:
+        k = pa.kind[idx][:EVENTS_PER_CALL]
+        slot = np.where(k == FLUID, 0, np.where(k == GUARD, 1, 2))
+        events.append(crossing_rows(t, index, slot, -d[idx][:EVENTS_PER_CALL], pa.x[:, idx[:EVENTS_PER_CALL]]))
     nrm = r[rows["n"]][:, idx]
     pa.x[:, idx] -= 2.0 * d[idx] * nrm
     vn = ((pa.v[:, idx] - r[rows["u"]][:, idx]) * nrm).sum(axis=0)

@@ -221,7 +221,7 @@ def apply_outlets(pa, bnd, counters) -> bool:
     return True
 
 
-def enforce_walls(pa, walls, counters) -> int:
+def enforce_walls(pa, walls, counters, events=None, t=0.0) -> int:
     """Safety net: a fluid particle found behind a wall is mirrored back (normal velocity reversed).
 
     Counted in ``counters["wall_crossings"]`` (fluid particles: a healthy run keeps it at 0);
@@ -233,20 +233,51 @@ def enforce_walls(pa, walls, counters) -> int:
     Only the part of the plane a wall covers, and only just behind it (half the largest h:
     not the far side of a thin plate). One compiled pass (:func:`_mirror_back`; the NumPy
     form it replaces cost 130 us a step on the 4-wall dam break of 2,211 particles).
+
+    ``events`` (a list, optional): each put-back is appended as a row of
+    :func:`crossing_rows` (time, wall index in ``walls``, kind, depth behind the wall,
+    position before it was put back), at most ``EVENTS_PER_CALL`` rows a call.
     """
     n = pa.n_real
     point, normal, tangent, length = _enforced_arrays(walls)
     if point.shape[0] == 0 or n == 0:
         return 0
-    counts = np.zeros(3, dtype=np.int64)
+    counts = np.zeros(4, dtype=np.int64)
+    ev = _event_buffer(pa.x.shape[0])
     _mirror_back(n, pa.kind, pa.x, pa.v, pa.m, pa.mv, 0.5 * float(pa.h[:n].max()), point, normal, tangent, length,
-                 counts)
-    total, guards, dormant = (int(c) for c in counts)
+                 counts, ev)
+    total, guards, dormant, stored = (int(c) for c in counts)
     for key, count in (("wall_crossings", total), ("guard_wall_crossings", guards),
                        ("dormant_wall_crossings", dormant)):
         if count:
             counters[key] = counters.get(key, 0.0) + count
+    if events is not None and stored:
+        rows = ev[:stored].copy()
+        enforced = [k for k, wl in enumerate(walls) if wl.enforce]
+        rows[:, 0] = np.asarray(enforced, np.float64)[rows[:, 0].astype(np.int64)]  # index in ``walls``
+        events.append(np.concatenate([np.full((stored, 1), float(t)), rows], axis=1))
     return total + guards + dormant
+
+
+#: put-backs one safety-net call records at most (a healthy run has none; a leaking one
+#: needs a sample of where, not every row)
+EVENTS_PER_CALL = 256
+
+#: kind codes of the ``kind`` column of wall_crossings.csv
+CROSSING_KINDS = {0: "fluid", 1: "guard", 2: "dormant"}
+
+
+def _event_buffer(dim):
+    return np.empty((EVENTS_PER_CALL, 3 + dim))
+
+
+def crossing_rows(t, wall, kind, depth, x):
+    """Event rows ``t, wall, kind, depth, x, y[, z]`` (one per put-back particle): ``wall`` the
+    group's index, ``kind`` 0 fluid / 1 guard / 2 dormant (:data:`CROSSING_KINDS`), ``depth`` how
+    far behind the wall the particle was (> 0), x its position then."""
+    m = kind.size
+    return np.concatenate([np.full((m, 1), float(t)), np.full((m, 1), float(wall)), kind[:, None].astype(np.float64),
+                           np.asarray(depth, np.float64)[:, None], np.asarray(x, np.float64).T], axis=1)
 
 
 _ARRAYS: dict = {}  # id of the wall objects -> (the walls, their arrays); a run's walls never change
@@ -266,11 +297,13 @@ def _enforced_arrays(walls):
 
 
 @njit
-def _mirror_back(n, kind, x, v, m, mv, depth, point, normal, tangent, length, counts):
+def _mirror_back(n, kind, x, v, m, mv, depth, point, normal, tangent, length, counts, ev):
     r"""Fluid, guard and dormant particles at a signed distance -depth < d < 0 of a wall, inside
     its extent: :math:`x \leftarrow x - 2 d n`, :math:`v \leftarrow v - 2 \min(v\cdot n, 0) n`,
     mv = m v; walls in order, each on the particle as the previous one left it. ``counts``:
-    mirrors of fluid, guard, dormant particles (serial: a few particles, most steps none)."""
+    mirrors of fluid, guard, dormant particles, then the rows stored in ``ev`` (wall k, kind
+    slot, depth -d, x before the mirror; as many as it holds). Serial: a few particles, most
+    steps none."""
     dim = x.shape[0]
     for i in range(n):
         k_i = kind[i]
@@ -289,6 +322,14 @@ def _mirror_back(n, kind, x, v, m, mv, depth, point, normal, tangent, length, co
                     t += tangent[k, a] * (x[a, i] - point[k, a])
                 if t < 0.0 or t > length[k]:
                     continue
+            e = counts[3]
+            if e < ev.shape[0]:
+                ev[e, 0] = k
+                ev[e, 1] = slot
+                ev[e, 2] = -d
+                for a in range(dim):
+                    ev[e, 3 + a] = x[a, i]
+                counts[3] = e + 1
             vn = 0.0
             for a in range(dim):
                 x[a, i] -= 2.0 * d * normal[k, a]

@@ -436,10 +436,10 @@ class SurfaceWall:
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
         return pos.reshape(-1, 3), tri, nrm
 
-    def put_back(self, pa, t, counters) -> int:
+    def put_back(self, pa, t, counters, events=None, index=0) -> int:
         from .curved import put_back_rows  # one safety net for the 2D chains and the surfaces
 
-        return put_back_rows(self, pa, t, counters)
+        return put_back_rows(self, pa, t, counters, events, index)
 
 
 def sphere_wall(center, radius, fluid="inside", name=None, motion=None) -> SurfaceWall:

@@ -38,20 +38,26 @@ def append_rows(path: str | Path, lines: list[str]) -> None:
 
 def truncate_rows(path: str | Path, columns: list[str], n_rows: int) -> int:
     """Keep the header and the first ``n_rows`` rows (those a checkpoint has seen): the rows a run
-    wrote after its last checkpoint are written again by the resumed run. A missing file or one
-    with another header starts afresh. Returns the rows kept."""
+    wrote after its last checkpoint are written again by the resumed run. A file whose header is
+    the first of ``columns`` (written by an earlier version, before columns were added at the end)
+    keeps its rows, NaN in the new columns; a missing file or one with another header starts
+    afresh. Returns the rows kept."""
     path = Path(path)
     header = ",".join(columns)
     try:
         lines = path.read_text().splitlines(keepends=True)
     except FileNotFoundError:
         lines = []
-    if not lines or lines[0].rstrip("\n") != header:
+    old = lines[0].rstrip("\n").split(",") if lines else []
+    if not old or old != columns[:len(old)]:
         start_table(path, columns)
         return 0
     body = [ln for ln in lines[1: 1 + n_rows] if ln.endswith("\n")]  # a torn last line is dropped
+    if len(old) < len(columns):  # a file of an earlier version, without the newer last columns: nan there
+        pad = ",nan" * (len(columns) - len(old))
+        body = [ln[:-1] + pad + "\n" for ln in body]
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(lines[0] + "".join(body))
+    tmp.write_text(header + "\n" + "".join(body))
     os.replace(tmp, path)
     return len(body)
 

@@ -256,22 +256,24 @@ def walls_mesh(walls, lo, hi):
                                   "wall": [np.array(index[t], dtype=np.int64) for t in types]})
 
 
-def curved_walls_mesh(curved, t=0.0, index0=0):
+def curved_walls_mesh(curved, t=0.0, index0=0, numbers=None):
     """A meshio Mesh of curved 2D wall groups (``CurvedWall``: arcs sampled, polylines) at time t:
     line cells, and of 3D surfaces (``SurfaceWall``): triangles; cell data ``normal`` (into the
-    fluid) and ``wall`` (``index0`` + the group's position). None if there is none."""
+    fluid) and ``wall`` (``numbers[k]`` for the k-th group, by default ``index0`` + k). None if
+    there is none."""
     import meshio
 
     points, conn, normals, index = [], [], [], []
     tri, tri_n, tri_i = [], [], []
     base = 0
+    numbers = [index0 + k for k in range(len(curved))] if numbers is None else list(numbers)
     for k, cw in enumerate(curved):
         if hasattr(cw, "faces"):  # a 3D surface (boundaries/surfaces.py): its triangles
             pts, faces, nrm = cw.faces(t)
             points.append(np.asarray(pts, float))
             tri.append(faces + base)
             tri_n.append(nrm)
-            tri_i.append(np.full(faces.shape[0], index0 + k))
+            tri_i.append(np.full(faces.shape[0], numbers[k]))
             base += pts.shape[0]
             continue
         for world, nrm in cw.drawing(t):
@@ -282,7 +284,7 @@ def curved_walls_mesh(curved, t=0.0, index0=0):
             for i in range(m - 1):
                 conn.append([base + i, base + i + 1])
                 normals.append([nrm[0, i], nrm[1, i], 0.0])
-                index.append(index0 + k)
+                index.append(numbers[k])
             base += m
     if not conn and not tri:
         return None
@@ -327,8 +329,9 @@ def write_mesh(path: str | Path, mesh) -> bool:
     return True
 
 
-def write_walls(path: str | Path, walls, lo, hi, curved=(), t=0.0) -> bool:
-    """Write :func:`walls_mesh` (and the curved groups ``curved`` at time t, :func:`curved_walls_mesh`)
-    to ``path`` (temp file, then renamed); False if no wall shows."""
+def write_walls(path: str | Path, walls, lo, hi, curved=(), t=0.0, numbers=None) -> bool:
+    """Write :func:`walls_mesh` (and the curved groups ``curved`` at time t, :func:`curved_walls_mesh`,
+    numbered ``numbers``, by default after the plane walls) to ``path`` (temp file, then renamed);
+    False if no wall shows."""
     return write_mesh(path, _merge(walls_mesh(walls, lo, hi) if walls else None,
-                                   curved_walls_mesh(curved, t, len(walls))))
+                                   curved_walls_mesh(curved, t, len(walls), numbers)))
