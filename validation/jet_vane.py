@@ -4,6 +4,7 @@ Runs the configurations of docs/validation.md ("Jet on a curved vane"), one at a
 runs/validation/jet_vane/<name>/ and prints the table:
 
     python validation/jet_vane.py                 # every run (about 30 min on one thread)
+    python validation/jet_vane.py --threads 2     # on 2 threads
     python validation/jet_vane.py --only t165_b10 t90_b15
     python validation/jet_vane.py --report        # the table from the runs already there
 
@@ -34,7 +35,7 @@ KEYS = ("n_particles", "steps", "force_along_ratio", "force_across_ratio", "forc
         "wall_crossings", "wall_seconds")
 
 
-def run(name):
+def run(name, threads=1):
     import sphale.api as sph
 
     out = RUNS / name
@@ -42,7 +43,7 @@ def run(name):
             "completed"):
         return
     cfg = sph.load_case("jet-vane", {**RUNSET[name], "output.vtk": False})
-    sph.run(cfg, out_dir=out, threads=1)
+    sph.run(cfg, out_dir=out, threads=threads)
 
 
 def report():
@@ -61,8 +62,9 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", nargs="*")
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args()
     if not a.report:
         for name in a.only or RUNSET:
-            run(name)
+            run(name, a.threads)
     report()

@@ -10,7 +10,7 @@ from sphale.particles.arrays import FLUID
 
 B, U = 0.03, 10.0
 #: theta = 165 at B/15 (measured; docs/validation.md)
-T165_B15 = (0.9572, 0.9759)
+T165_B15 = (0.9702, 1.0018)
 
 
 @pytest.mark.parametrize("over,key", [
@@ -43,6 +43,15 @@ def test_the_default_window_is_in_the_vanes_frame(v):
     assert cfg.jet.average_from == pytest.approx(15.0 * B / (U - v), rel=1e-12)
     own = sph.load_case("jet-vane", {"vane.speed": v, "time.t_end": 0.2, "jet.average_from": 0.1})
     assert (own.time.t_end, own.jet.average_from) == (0.2, 0.1)  # a user's own window stays
+
+
+def test_the_default_lead_in_reaches_above_the_arcs_pressure_rise():
+    """Lead-in 2 B (the arc's pressure rise reaches about 2 B up the jet: a lead-in of B let it push
+    the free jet's edge across the lead-in's line), the nozzle 2 B above it; a user's own stay."""
+    cfg = sph.load_case("jet-vane")
+    assert cfg.vane.lead_in == pytest.approx(2.0 * B) and cfg.vane.nozzle_height == pytest.approx(4.0 * B)
+    own = sph.load_case("jet-vane", {"vane.lead_in": B})
+    assert own.vane.lead_in == B and own.vane.nozzle_height == pytest.approx(3.0 * B)
 
 
 def test_a_vane_section_in_another_case_is_refused():

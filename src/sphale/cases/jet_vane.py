@@ -53,6 +53,12 @@ EXTRA_SECTIONS = ("jet",)
 LOAD_EVERY = 4
 #: the outgoing jet is removed this far beyond the vane's tip (in B)
 EXIT_LENGTH = 2.0
+#: the default lead-in (in B): the arc's pressure rise reaches about 2 B up the jet (theta = 165,
+#: B/10: 840 Pa at 2 B above the entry, 3.8 kPa at B, 14 kPa at the entry, q = 50 kPa); with a
+#: lead-in of B it met the free jet, whose edge it pushed outward across the lead-in's line
+#: (the put-backs at its top end) and the force along was 1 point lower (0.949 against 0.959;
+#: 3 B: 0.960)
+LEAD_IN = 2.0
 
 
 def resolve(cfg):
@@ -77,7 +83,7 @@ def resolve(cfg):
     elif vn.radius <= b:
         raise ConfigError(f"bad value for vane.radius = {vn.radius!r}: must exceed jet.width = {b!r} (the jet "
                           "lies inside the arc)", "vane.radius")
-    lead = b if vn.lead_in is None else float(vn.lead_in)
+    lead = LEAD_IN * b if vn.lead_in is None else float(vn.lead_in)
     if vn.lead_in is None:
         upd["vane.lead_in"] = lead
     if vn.lead_out is None:
@@ -121,7 +127,7 @@ def _geometry(cfg):
 
 
 def _lead_in(cfg):
-    return float(cfg.vane.lead_in if cfg.vane.lead_in is not None else cfg.jet.width)
+    return float(cfg.vane.lead_in if cfg.vane.lead_in is not None else LEAD_IN * cfg.jet.width)
 
 
 def _lead_out(cfg):

@@ -491,7 +491,8 @@ class VaneSection(Section):
     nozzle_height: Optional[float] = F(None, "m", "jet inlet above the vane's entry point at t = 0 (unset: "
                                        "lead_in + 2 jet.width)", gt=0)
     lead_in: Optional[float] = F(None, "m", "straight part of the vane along the jet above the arc, tangent to "
-                                 "it (unset: 1 jet.width; 0: the bare arc, whose leading edge the jet's "
+                                 "it (unset: 2 jet.width, about how far up the jet the arc's pressure rise "
+                                 "reaches; 0: the bare arc, whose leading edge the jet's "
                                  "upstream pressure spills over)", ge=0)
     lead_out: Optional[float] = F(None, "m", "straight part of the vane beyond the arc's tip, tangent to it (unset: "
                                   "2 jet.width; 0: the bare arc, which the jet leaves turned by less than angle: "
