@@ -96,16 +96,19 @@ def main(argv=None) -> int:
         wall = (time.perf_counter() - w0) / args.steps
         cpu = (time.process_time() - c0) / args.steps
         pa = state.particles
-        print(f"\nthreads {th}: N = {pa.n_real} (+{pa.n_ghost} ghosts), step {1e3 * wall:.3f} ms wall, "
-              f"{1e3 * cpu:.3f} ms CPU")
+        pairs = solver.nl.n_pairs  # stored entries of the half list (skin included): a pass's ns per pair
+        print(f"\nthreads {th}: N = {pa.n_real} (+{pa.n_ghost} ghosts), {pairs} stored pairs, step "
+              f"{1e3 * wall:.3f} ms wall, {1e3 * cpu:.3f} ms CPU")
         passes = {}
         for name, v in sorted(acc.items(), key=lambda kv: -kv[1]):
             passes[name] = {"ms_per_step": 1e3 * v / args.steps, "calls_per_step": calls[name] / args.steps}
             print(f"  {name:34s} {1e3 * v / args.steps:8.3f} ms/step {calls[name] / args.steps:6.2f} calls/step "
-                  f"{1e6 * v / max(calls[name], 1):8.1f} us/call")
+                  f"{1e6 * v / max(calls[name], 1):8.1f} us/call {1e9 * v / max(calls[name], 1) / max(pairs, 1):7.2f} "
+                  "ns/pair")
         between = wall - sum(acc.values()) / args.steps
         print(f"  {'(python, between)':34s} {1e3 * between:8.3f} ms/step")
-        rows.append({"threads": th, "n_particles": pa.n_real, "n_ghosts": pa.n_ghost, "step_ms": 1e3 * wall,
+        rows.append({"threads": th, "n_particles": pa.n_real, "n_ghosts": pa.n_ghost, "pairs": pairs,
+                     "step_ms": 1e3 * wall,
                      "cpu_ms": 1e3 * cpu, "passes": passes, "python_between_ms": 1e3 * between})
     if args.json:
         with open(args.json, "w") as f:

@@ -105,8 +105,8 @@ def test_quick_vane_mass_balance_and_no_leak(quick):
 # ---------------------------------------------------------------------- the validated figures (slow)
 #: measured at the defaults (B/15, R = 4 B, [15, 35] B/(U - V); docs/validation.md, jet on a curved
 #: vane): angle (deg), vane speed over U -> (force along, force across) over the momentum theorem
-MEASURED = {(90.0, 0.0): (0.9929, 0.9517), (150.0, 0.0): (0.9611, 0.9459), (165.0, 0.0): T165_B15,
-            (165.0, 1.0 / 3.0): (0.9471, 0.9746)}
+MEASURED = {(90.0, 0.0): (0.9950, 0.9728), (150.0, 0.0): (0.9735, 0.9709), (165.0, 0.0): T165_B15,
+            (165.0, 1.0 / 3.0): (0.9646, 0.9934)}
 _RUNS = {}
 
 
@@ -150,7 +150,7 @@ def test_fixed_vane_mass_balance_and_no_leak(angle):
 @pytest.mark.slow
 def test_vane_165_force_converges_in_dx():
     """theta = 165 at B/10, B/15, B/20 (about 13 min): the force along the jet approaches the momentum
-    theorem as dx falls (measured 0.9492, 0.9572, 0.9651)."""
+    theorem as dx falls (measured 0.9587, 0.9702, 0.9758; 0.9812 at B/30)."""
     err = [abs(_run_dx(B / k)["force_along_ratio"] - 1.0) for k in (10, 15, 20)]
     assert err[0] > err[1] > err[2]
 
