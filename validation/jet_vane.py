@@ -28,6 +28,7 @@ RUNSET = {
     "t165_b30": {"vane.angle": 165.0, "discretisation.dx": B / 30},
     "t90_b15": {"vane.angle": 90.0, "discretisation.dx": B / 15},
     "t150_b15": {"vane.angle": 150.0, "discretisation.dx": B / 15},
+    "t150_b30": {"vane.angle": 150.0, "discretisation.dx": B / 30},
     "t165_v3_b15": {"vane.angle": 165.0, "vane.speed": U / 3, "discretisation.dx": B / 15},
     "t165_b10_bare": {"vane.angle": 165.0, "discretisation.dx": B / 10, "vane.lead_out": 0.0},
 }
