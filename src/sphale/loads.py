@@ -24,6 +24,7 @@ import weakref
 import numpy as np
 
 from ._numba import njit
+from .boundaries import numbered_walls
 from .fluxes.sph_ale import interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction, \
     update_sph_ale_rates, flux_columns
 from .kernels import KAPPA
@@ -44,7 +45,7 @@ def wall_groups(bnd, dim=None):
     """Named groups: (name, wall indices as make_ghosts numbers them, torque point), in the order the
     names first appear (plane and segment walls first, then the curved ones)."""
     out = {}
-    walls = list(bnd.walls) + list(getattr(bnd, "curved", ()))
+    walls = numbered_walls(bnd)
     for k, wl in enumerate(walls):
         name = getattr(wl, "name", None)
         if name is None:

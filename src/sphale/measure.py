@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from ._numba import njit
+from .boundaries import numbered_walls
 from .boundaries.sampling import sample_points, shepard_over_ranks
 from .io.tables import append_rows, format_row, start_table, truncate_rows
 from .kernels import KERNEL_NAMES
@@ -159,7 +160,7 @@ class Measurements:
         self._reduce = solver.allreduce if getattr(solver, "comm", None) is not None else None
         if self.wall_groups:
             self.columns[FORCES_FILE] = ["t"] + force_columns(self.wall_groups, dim)
-        walls = (list(bnd.walls) + list(getattr(bnd, "curved", ()))) if bnd is not None else []
+        walls = numbered_walls(bnd) if bnd is not None else []
         if walls:
             self.columns[CROSSINGS_FILE] = ["t", "wall", "kind", "depth"] + ["x", "y", "z"][:dim]
             solver.crossing_events = []  # the solver records put-backs from now on

@@ -21,4 +21,10 @@ class Boundaries:
     domain: tuple | None = None  # (lo, hi): particles outside are removed
 
 
-__all__ = ["Boundaries", "MirrorWall", "PeriodicBox"]
+def numbered_walls(bnd) -> list:
+    """The walls of ``bnd`` in the order of their numbers (forces.csv's groups, wall_crossings.csv's
+    ``wall``, the meshes' ``wall`` cell data): plane and segment walls, then the curved groups."""
+    return list(bnd.walls) + list(getattr(bnd, "curved", ()))
+
+
+__all__ = ["Boundaries", "MirrorWall", "PeriodicBox", "numbered_walls"]

@@ -243,7 +243,7 @@ def enforce_walls(pa, walls, counters, events=None, t=0.0) -> int:
     if point.shape[0] == 0 or n == 0:
         return 0
     counts = np.zeros(4, dtype=np.int64)
-    ev = _event_buffer(pa.x.shape[0])
+    ev = np.empty((EVENTS_PER_CALL, 3 + pa.x.shape[0]))  # wall, kind, depth, x
     _mirror_back(n, pa.kind, pa.x, pa.v, pa.m, pa.mv, 0.5 * float(pa.h[:n].max()), point, normal, tangent, length,
                  counts, ev)
     total, guards, dormant, stored = (int(c) for c in counts)
@@ -263,17 +263,9 @@ def enforce_walls(pa, walls, counters, events=None, t=0.0) -> int:
 #: needs a sample of where, not every row)
 EVENTS_PER_CALL = 256
 
-#: kind codes of the ``kind`` column of wall_crossings.csv
-CROSSING_KINDS = {0: "fluid", 1: "guard", 2: "dormant"}
-
-
-def _event_buffer(dim):
-    return np.empty((EVENTS_PER_CALL, 3 + dim))
-
-
 def crossing_rows(t, wall, kind, depth, x):
     """Event rows ``t, wall, kind, depth, x, y[, z]`` (one per put-back particle): ``wall`` the
-    group's index, ``kind`` 0 fluid / 1 guard / 2 dormant (:data:`CROSSING_KINDS`), ``depth`` how
+    group's index, ``kind`` 0 fluid / 1 guard / 2 dormant, ``depth`` how
     far behind the wall the particle was (> 0), x its position then."""
     m = kind.size
     return np.concatenate([np.full((m, 1), float(t)), np.full((m, 1), float(wall)), kind[:, None].astype(np.float64),

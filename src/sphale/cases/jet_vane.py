@@ -83,7 +83,7 @@ def resolve(cfg):
     elif vn.radius <= b:
         raise ConfigError(f"bad value for vane.radius = {vn.radius!r}: must exceed jet.width = {b!r} (the jet "
                           "lies inside the arc)", "vane.radius")
-    lead = LEAD_IN * b if vn.lead_in is None else float(vn.lead_in)
+    lead = _lead_in(cfg)
     if vn.lead_in is None:
         upd["vane.lead_in"] = lead
     if vn.lead_out is None:
