@@ -3,6 +3,7 @@
 
     python validation/jet_3d.py                 # the 2D and 3D plane jets at B/8, the round jet at D/8, D/10, D/12
     python validation/jet_3d.py --only round_d8
+    python validation/jet_3d.py --only round_d16 round_d20 --threads 2   # the finer round jets
     python validation/jet_3d.py --report        # the table from the runs already there
 
 Each run goes to runs/validation/jet3d_<name>/ (a complete run is not repeated: delete its folder
@@ -39,13 +40,19 @@ RUNSET = {
     "round_d12": ("3D round jet, dx = D/12, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
                   {**ROUND, "discretisation.dx": B / 12, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
                    "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
+    "round_d16": ("3D round jet, dx = D/16, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
+                  {**ROUND, "discretisation.dx": B / 16, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
+                   "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
+    "round_d20": ("3D round jet, dx = D/20, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
+                  {**ROUND, "discretisation.dx": B / 20, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
+                   "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
 }
 
 KEYS = ("e_cp", "cp0", "cp_fluct", "force_ratio", "plate_force_n", "normal_force_N", "normal_force_theory_N",
         "mass_balance", "disorder", "wall_crossings", "n_particles", "steps", "wall_seconds", "status")
 
 
-def run(name):
+def run(name, threads=1):
     import sphale.api as sph
 
     out = RUNS / f"jet3d_{name}"
@@ -54,7 +61,7 @@ def run(name):
     desc, over = RUNSET[name]
     print(f"{name}: {desc}", file=sys.stderr, flush=True)
     t = time.time()
-    sph.run(sph.load_case("jet-plate", over), out_dir=out)
+    sph.run(sph.load_case("jet-plate", over), out_dir=out, threads=threads)
     print(f"{name}: {time.time() - t:.0f} s", file=sys.stderr, flush=True)
 
 
@@ -77,10 +84,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", choices=list(RUNSET))
     ap.add_argument("--report", action="store_true")
+    ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
     if not args.report:
         for name in args.only or RUNSET:
-            run(name)
+            run(name, args.threads)
     report()
     return 0
 

@@ -3,7 +3,7 @@ r"""Loads on named wall groups: the force and torque the fluid exerts on each (f
 A wall acts on the fluid through its ghost pairs only. The force of group G on the fluid is the
 momentum rate that the (fluid i, ghost j of G) pairs give the fluid, the solver's own flux loop
 run over those entries of its neighbour list with the gradients and ghosts of the current state
-(as ``jet_plate.plate_load`` does for the plate):
+(``jet_plate.plate_load`` is the plate's):
 
 .. math:: F_{G\to f} = \sum_i \sum_{j\in G} \omega_i\omega_j\, p^*_{ij}\, \nabla W_{ij} ,\qquad
           F_{f\to G} = -F_{G\to f}, \qquad
@@ -86,7 +86,8 @@ def _group_entries(ptr, idx, kind, n_real, member, out_ptr, out_idx):
     return c
 
 
-#: per solver: its neighbour list, the groups' sub-lists and blocks, a private Work
+#: per solver: a private Work, and per set of groups its neighbour list, sub-lists and blocks (a
+#: case may sample a subset of the groups that forces.csv samples)
 _SCRATCH = weakref.WeakKeyDictionary()
 
 
@@ -97,7 +98,9 @@ def wall_loads(state, solver, groups) -> np.ndarray:
     n, ng = pa.n_real, pa.n_ghost
     out = np.zeros((len(groups), len(force_components(solver.dim))))
     nl = solver.pairs
-    sc = _SCRATCH.get(solver)
+    per_solver = _SCRATCH.setdefault(solver, {"work": None})
+    key = tuple((name, tuple(np.asarray(idx_g).tolist())) for name, idx_g, _ in groups)
+    sc = per_solver.get(key)
     if sc is None or sc["nl"] is not nl:
         wall_of = solver.ghost_info.get("wall", np.full(ng, -1, np.int64))
         subs = []
@@ -108,14 +111,13 @@ def wall_loads(state, solver, groups) -> np.ndarray:
             m = _group_entries(nl.ptr, nl.idx, pa.kind, n, member, ptr, idx)
             sub = NeighbourList(ptr, idx[:m].copy(), n, nl.n_total, nl.skin, True)
             subs.append((sub, plan_blocks(sub)))
-        sc = {"nl": nl, "subs": subs, "work": (sc or {}).get("work")}
-        _SCRATCH[solver] = sc
+        sc = per_solver[key] = {"nl": nl, "subs": subs}
     distributed = getattr(solver, "comm", None) is not None  # every rank takes part in the exchanges
     if not any(sub.n_pairs for sub, _ in sc["subs"]) and not distributed:
         return out
-    if sc["work"] is None or sc["work"].shepard.size < pa.capacity:
-        sc["work"] = type(solver.work).allocate(solver.dim, pa.capacity, 1)
-    wk = sc["work"]
+    if per_solver["work"] is None or per_solver["work"].shepard.size < pa.capacity:
+        per_solver["work"] = type(solver.work).allocate(solver.dim, pa.capacity, 1)
+    wk = per_solver["work"]
     if getattr(solver, "curved", None):
         # the curved mirrors at this state's positions and the bodies' pose at state.t (a step keeps
         # those of its start; the next step recomputes them from the same state, whatever they hold)

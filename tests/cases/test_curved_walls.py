@@ -80,6 +80,34 @@ def test_wall_loads_are_the_momentum_the_fluid_receives():
     assert hist["t"].size == tab["t"].size
 
 
+def test_a_subset_of_the_groups_gets_its_own_loads():
+    """A case samples a subset of the groups that forces.csv samples (jet-vane's vane, pelton-2d's
+    runner): each set of groups keeps its own sub-lists, whatever the order of the calls (the sets
+    once shared one cache: the second call read the first one's sub-lists)."""
+    from sphale.cases import get_case_module
+    from sphale.loads import wall_groups, wall_loads
+    from sphale.solver import Solver
+
+    halves = [{**_walls({})[0], "name": "left", "end_angle": 270.0},
+              {**_walls({})[0], "name": "right", "start_angle": 270.0}]
+    cfg = sph.load_case("curved-tank", {"discretisation.dx": 0.05, "output.vtk": False, "walls": halves})
+    solver = Solver(cfg, get_case_module(cfg.case.template))
+    state = solver.initial_state()
+    for _ in range(3):
+        assert solver.step(state, solver.stable_dt(state)).ok
+    both = wall_groups(solver.bnd)
+    assert [g[0] for g in both] == ["left", "right"]
+    left, right = ([g] for g in both)
+    a = wall_loads(state, solver, left)
+    ab = wall_loads(state, solver, both)
+    b = wall_loads(state, solver, right)
+    assert a[0, 1] < 0 and b[0, 1] < 0  # each half carries water
+    np.testing.assert_array_equal(ab, np.concatenate([a, b]))
+    np.testing.assert_array_equal(wall_loads(state, solver, left), a)
+    # the two halves' torques about the origin cancel (the tank is symmetric about x = 0)
+    assert abs(ab[0, 2] + ab[1, 2]) < 1e-9 * abs(ab[0, 2])
+
+
 def test_load_sampling_leaves_the_run_unchanged():
     """The loads are computed on private copies: a named wall (forces.csv) and an unnamed one give the
     same particles, bit for bit."""

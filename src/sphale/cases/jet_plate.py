@@ -32,25 +32,20 @@ from __future__ import annotations
 
 import csv
 import math
-import weakref
 from pathlib import Path
 
 import numpy as np
 
-from ..boundaries import Boundaries, PeriodicBox
+from ..boundaries import Boundaries, PeriodicBox, numbered_walls
 from ..boundaries.walls import MirrorWall, segment_wall
 from ..boundaries.inlet_outlet import InletBox
 from ..boundaries.sampling import shepard_at, shepard_over_ranks
 from ..config.schema import ConfigError
-from .._numba import njit
-from ..fluxes.sph_ale import (interact_sph_ale_batched, interact_sph_ale_pairs, restrict_correction,
-                              update_sph_ale_rates, flux_columns)
 from ..kernels import KAPPA
-from ..neighbours import NeighbourList, plan_blocks
-from ..particles.arrays import FLUID, GHOST_WALL, INLET
+from ..particles.arrays import INLET
 from ..refinement.hapr import material_mask
 from .averaging import mass_balance, window_start
-from ..solver import FULL_SUPPORT
+from ..loads import wall_loads
 from . import jet_theory
 from .lattice import lattice, particles_from_pressure
 
@@ -453,86 +448,18 @@ def sample_cp(state, solver):
 
 
 # ---------------------------------------------------------------------- plate load
-@njit
-def _wall_entries(ptr, idx, kind, n_real, out_ptr, out_idx):
-    """The (fluid i, wall ghost j) entries of a half list (a real-ghost pair is in the real's row)."""
-    c = 0
-    for i in range(n_real):
-        out_ptr[i] = c
-        if kind[i] != FLUID:
-            continue
-        for k in range(ptr[i], ptr[i + 1]):
-            j = idx[k]
-            if j >= n_real and kind[j] == GHOST_WALL:
-                out_idx[c] = j
-                c += 1
-    out_ptr[n_real] = c
-    return c
-
-
-#: per solver: its neighbour list, the wall sub-list and its blocks, a private Work
-_SCRATCH = weakref.WeakKeyDictionary()
-
-
 def plate_load(state, solver):
     """Force of the plate on the fluid (vector, N per unit span) at the current state.
 
-    The momentum rate that the fluid-wall pairs give the fluid: the solver's own flux loop
-    (the one :meth:`~sphale.solver.Solver.rates` chooses) over the (fluid, wall ghost)
-    entries of its neighbour list, with the ghosts and the MUSCL gradients of this state.
-    By Newton's third law its opposite is the force on the plate. A wall pair carries no
-    mass flux, so its momentum flux is p* grad W alone and the transport velocity (the
-    stages' wall guard) does not enter. The fluid, its ghosts and the solver's work arrays
-    are left as they were (the gradients go to a private Work, the ghosts are restored):
-    sampling does not change the run (tests/cases/test_wall_cases.py).
+    The momentum rate that the fluid-wall pairs give the fluid: the opposite of the fluid's load
+    on the case's walls (the plate: :func:`sphale.loads.wall_loads`, the solver's own flux loop
+    over the (fluid, wall ghost) entries of its neighbour list, with the ghosts and the MUSCL
+    gradients of this state). A wall pair carries no mass flux, so its momentum flux is
+    p* grad W alone and the transport velocity (the stages' wall guard) does not enter.
+    Sampling does not change the run (tests/cases/test_wall_cases.py).
     """
-    pa = state.particles
-    n, ng = pa.n_real, pa.n_ghost
-    nl = solver.pairs
-    sc = _SCRATCH.get(solver)
-    if sc is None or sc["nl"] is not nl:
-        ptr = np.empty(n + 1, dtype=nl.ptr.dtype)
-        idx = np.empty(int(nl.ptr[n]), dtype=nl.idx.dtype)
-        m = _wall_entries(nl.ptr, nl.idx, pa.kind, n, ptr, idx)
-        sub = NeighbourList(ptr, idx[:m].copy(), n, nl.n_total, nl.skin, True)
-        sc = {"nl": nl, "sub": sub, "blocks": plan_blocks(sub), "work": (sc or {}).get("work")}
-        _SCRATCH[solver] = sc
-    if sc["work"] is None or sc["work"].shepard.size < pa.capacity:
-        sc["work"] = type(solver.work).allocate(solver.dim, pa.capacity, 1)
-    sub, bl, wk = sc["sub"], sc["blocks"], sc["work"]
-    if sub.n_pairs == 0 and getattr(solver, "comm", None) is None:
-        return np.zeros(solver.dim)
-    # the ghosts of this state (they hold the last stage's until the next step syncs them)
-    g = slice(n, n + ng)
-    ghost_fields = (pa.x, pa.v, pa.v0, pa.w, pa.rho, pa.p, pa.h)
-    saved = [a[..., g].copy() for a in ghost_fields]
-    own = solver.work
-    solver.work = wk
-    try:
-        solver.sync_ghosts(pa)
-        solver.exchange_halo(pa, "state")  # a distributed run: the halo at this state
-        solver.gradients(pa)
-        if solver.grad_corr:
-            restrict_correction(n, wk.shepard, wk.shepard_nb, FULL_SUPPORT)
-        solver.exchange_halo(pa, "gradients")
-        buf = wk.buffer(bl.n_rows, flux_columns(solver.dim))
-        if solver.batched:
-            interact_sph_ale_batched(n, solver.kid, solver.low_dissipation, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v,
-                                      pa.v0, pa.kind, wk.grad_rho, wk.grad_v, sub.ptr, sub.idx, bl.start, bl.off,
-                                      solver.rho0, solver.c0, solver.p0, solver.eta, buf)
-        else:
-            interact_sph_ale_pairs(n, solver.kid, solver.rs_id, solver.lim_id, solver.grad_corr, KAPPA, pa.x,
-                                    pa.h, pa.w, pa.rho, pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, wk.b,
-                                    wk.shepard_nb, sub.ptr, sub.idx, bl.start, bl.off, solver.rho0, solver.c0,
-                                    solver.gamma, solver.p0, solver.eta, buf)
-        k = wk.k
-        update_sph_ale_rates(n, pa.kind, pa.w, pa.rho, pa.v0, np.zeros(solver.dim), bl.start, bl.off, bl.first,
-                              buf, k["w"][0, 0], k["m"][0, 0], k["mv"][0], wk.m_in[0], k["x"][0])
-    finally:
-        solver.work = own
-        for a, old in zip(ghost_fields, saved):
-            a[..., g] = old
-    return solver.allreduce(k["mv"][0][:, :n].sum(axis=1))
+    groups = [("plate", np.arange(len(numbered_walls(solver.bnd))), np.zeros(solver.dim))]
+    return -wall_loads(state, solver, groups)[0, :solver.dim]
 
 
 def on_step(state, solver):
