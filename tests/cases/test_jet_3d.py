@@ -17,10 +17,11 @@ from sphale.particles.arrays import INLET, ParticleArrays
 B, U = 0.03, 10.0
 
 
-@pytest.mark.parametrize("d_over_dx", [4, 6, 8, 10])
+@pytest.mark.parametrize("d_over_dx", [4, 6, 8, 10, 12, 16])
 def test_round_inlet_tiles_the_disc(d_over_dx):
     """A row of the disc inlet holds N particles of lateral spacing s with N s^2 = pi R^2
-    exactly; they lie within the disc (stretched by s/dx) and are symmetric about the axis."""
+    exactly; they lie within the disc (stretched by s/dx), are symmetric about the axis and none
+    lies on it (a point there would stay there and stack up at the stagnation point)."""
     dx = B / d_over_dx
     r = 0.5 * B
     inlet = InletBox(np.array([-r, 0.1, -r]), np.array([r, 0.1 + 6 * dx, r]), np.array([0.0, -U, 0.0]),
@@ -30,9 +31,12 @@ def test_round_inlet_tiles_the_disc(d_over_dx):
     s = inlet.lateral_spacing(dx)
     assert n * s * s == pytest.approx(math.pi * r * r, rel=1e-12)
     assert n * inlet.particle_volume(dx) == pytest.approx(math.pi * r * r * dx, rel=1e-12)
-    assert abs(s / dx - 1.0) < 0.05  # the Gauss count is within 5 % of the area from D = 4 dx
+    # the cell-centred lattice's count is within 13 % of the area for R >= 2 dx (6 % at D = 6 dx),
+    # within 3.7 % from R = 6 dx on (scanned over R/dx in [2, 60])
+    assert abs(s / dx - 1.0) < (0.13 if d_over_dx < 12 else 0.037)
     rad = np.hypot(row[0], row[2])
     assert rad.max() <= r * s / dx * (1 + 1e-12)
+    assert rad.min() == pytest.approx(s / math.sqrt(2.0), rel=1e-12)  # the four points around the axis
     assert np.allclose(row[1], 0.0) and abs(row[0].sum()) < 1e-12 and abs(row[2].sum()) < 1e-12
     # distinct lattice points, spacing s
     assert np.unique(np.round(row / s, 9), axis=1).shape[1] == n

@@ -8,12 +8,15 @@ The position of the upstream row is kept in the state counters, so the inlet is
 a deterministic function of the checkpoint.
 
 In 3D an inlet may have a circular cross-section (``radius``: a round jet): the rows are
-the points of a square lattice centred on the axis within the disc, its lateral spacing
-stretched from dx to :math:`s = R\sqrt{\pi/N}` (N the lattice points of spacing dx within
-the disc) so that the row's particles tile exactly the disc's area, :math:`N s^2 = \pi R^2`:
-the inflow of mass is then :math:`\rho_0 \pi R^2 U` and of momentum :math:`\rho_0 \pi R^2 U^2`
-exactly, where the plain clipped lattice is off by the lattice count (Gauss's circle
-problem: +3.5 % at D = 8 dx on the cell-centred lattice, -2.5 % on the node-centred one).
+the points of a cell-centred square lattice within the disc (no point on the axis), its
+lateral spacing stretched from dx to :math:`s = R\sqrt{\pi/N}` (N the lattice points of
+spacing dx within the disc) so that the row's particles tile exactly the disc's area,
+:math:`N s^2 = \pi R^2`: the inflow of mass is then :math:`\rho_0 \pi R^2 U` and of momentum
+:math:`\rho_0 \pi R^2 U^2` exactly, where the plain clipped lattice is off by the lattice count
+(Gauss's circle problem: +3.5 % at D = 8 dx on the cell-centred lattice). A point on the axis
+would stay on it (the lattice is symmetric about the axis, and so is the flow): on a plate the
+points arriving there stacked up at the stagnation point (26 within 0.3 dx of the axis and 4 dx
+of the plate at D/16, as the node-centred lattice did before), so the lattice has none.
 
 Outlet: fluid particles inside an outlet box, or outside the domain box, are
 removed; their mass is added to ``counters["mass_out"]``.
@@ -71,11 +74,11 @@ class InletBox:
 
     def lateral_spacing(self, dx) -> float:
         r"""Spacing of a row's lattice across the axis: dx for a box; for a disc of radius R,
-        :math:`s = R\sqrt{\pi/N}` with N the node-centred lattice points of spacing dx within
+        :math:`s = R\sqrt{\pi/N}` with N the cell-centred lattice points of spacing dx within
         it (module docstring), so that :math:`N s^2 = \pi R^2`."""
         if self.radius is None:
             return float(dx)
-        return float(self.radius) * math.sqrt(math.pi / _disc_count(float(self.radius) / dx))
+        return float(self.radius) * math.sqrt(math.pi / _disc_points(float(self.radius) / dx)[0].size)
 
     def particle_volume(self, dx) -> float:
         """Volume of a buffer particle: dx^dim for a box, s^2 dx for a disc (one row of N
@@ -87,22 +90,18 @@ class InletBox:
         """Lattice points of one row (dim, n) with the axis coordinate set to 0.
 
         Box: the cell centres of its lateral faces at spacing dx. Disc (``radius``, 3D): the
-        points c + s (i, j) of the node-centred lattice with i^2 + j^2 <= (R/dx)^2, c on the axis
-        and s the :meth:`lateral_spacing`.
+        points c + s (a, b) of the cell-centred lattice, a and b in Z + 1/2 with
+        a^2 + b^2 <= (R/dx)^2, c on the axis and s the :meth:`lateral_spacing`.
         """
         dim = self.lo.size
         if self.radius is not None:
             lat = [k for k in range(dim) if k != self.axis]
-            rr = float(self.radius) / dx
-            m = int(math.floor(rr)) + 1
-            i = np.arange(-m, m + 1, dtype=float)
-            gi, gj = np.meshgrid(i, i, indexing="ij")
-            keep = gi**2 + gj**2 <= rr * rr * (1.0 + 1e-12)
+            a, b = _disc_points(float(self.radius) / dx)
             s = self.lateral_spacing(dx)
             c = self.centre
-            out = np.zeros((dim, int(keep.sum())))
-            out[lat[0]] = c[lat[0]] + s * gi[keep]
-            out[lat[1]] = c[lat[1]] + s * gj[keep]
+            out = np.zeros((dim, a.size))
+            out[lat[0]] = c[lat[0]] + s * a
+            out[lat[1]] = c[lat[1]] + s * b
             return out
         axes = []
         for k in range(dim):
@@ -173,16 +172,18 @@ def apply_inlets(pa, inlets, counters, dx, h, rho, p, dt_moved, t=np.inf) -> boo
     return changed
 
 
-def _disc_count(rr) -> int:
-    """Points (i, j) of the integer lattice with i^2 + j^2 <= rr^2."""
+def _disc_points(rr):
+    """The points (a, b), a and b in Z + 1/2, with a^2 + b^2 <= rr^2 (two arrays, a-major)."""
     m = int(math.floor(rr)) + 1
-    i = np.arange(-m, m + 1, dtype=float)
-    return int((i[:, None] ** 2 + i[None, :] ** 2 <= rr * rr * (1.0 + 1e-12)).sum())
+    i = np.arange(-m, m, dtype=float) + 0.5
+    ga, gb = np.meshgrid(i, i, indexing="ij")
+    keep = ga**2 + gb**2 <= rr * rr * (1.0 + 1e-12)
+    return ga[keep], gb[keep]
 
 
 def _inside_lateral(pa, inlet, n):
     """Particles within the inlet's cross-section: a box's lateral extent; for a disc, within
-    1.25 R of the axis (its outermost points lie at R s/dx, and s/dx lies in [0.87, 1.14] for R >= 2 dx;
+    1.25 R of the axis (its outermost points lie within R s/dx, and s/dx lies in [0.91, 1.13] for R >= 2 dx;
     buffer particles move along the axis only)."""
     sel = np.ones(n, dtype=bool)
     if inlet.radius is not None:
