@@ -5,6 +5,7 @@
     python validation/jet_3d.py --only round_d8
     python validation/jet_3d.py --only round_d16 round_d20 --threads 2   # the finer round jets
     python validation/jet_3d.py --report        # the table from the runs already there
+    python validation/jet_3d.py --plot          # the round jets' Cp(r), docs/figures/jet3d_round_cp.png
 
 Each run goes to runs/validation/jet3d_<name>/ (a complete run is not repeated: delete its folder
 to redo it); the table (metrics, particles, steps, wall time) is printed and written to
@@ -21,6 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "runs" / "validation"
 RESULTS = ROOT / "validation" / "results" / "jet_3d.json"
+FIGURE = ROOT / "docs" / "figures" / "jet3d_round_cp.png"
 B, U = 0.03, 10.0
 
 #: the plane jets start from the free-streamline solution: steady from the start, averaged over
@@ -80,12 +82,46 @@ def report():
     print(json.dumps(rows, indent=1))
 
 
+def plot():
+    """The round jets' ring-averaged time-mean Cp(r), every resolution present, on one figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name in RUNSET:
+        f = RUNS / f"jet3d_{name}" / "plate_cp.csv"
+        if not name.startswith("round") or not f.is_file():
+            continue
+        d = np.genfromtxt(f, delimiter=",", names=True)
+        cp0 = json.loads((f.parent / "summary.json").read_text())["cp0"]
+        ax.plot(d["r_over_D"], d["cp_mean"], marker=".", lw=1.2, label=f"D/{name.split('_d')[1]}: cp0 {cp0:.3f}")
+    ax.axhline(1.0, color="k", ls=":", lw=1.0, label="stagnation: Cp = 1")
+    ax.set_xlabel("r / D")
+    ax.set_ylabel("Cp = p / (ρ U² / 2), time mean, ring average")
+    ax.set_xlim(0.0, 2.0)
+    ax.set_title("jet-plate, round jet on a plate: plate pressure against resolution", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    FIGURE.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(FIGURE, dpi=120)
+    plt.close(fig)
+    print(f"wrote {FIGURE}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", choices=list(RUNSET))
     ap.add_argument("--report", action="store_true")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--plot", action="store_true", help="only the figure of the round jets' Cp(r)")
     args = ap.parse_args(argv)
+    if args.plot:
+        plot()
+        return 0
     if not args.report:
         for name in args.only or RUNSET:
             run(name, args.threads)

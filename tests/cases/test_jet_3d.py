@@ -164,3 +164,18 @@ def test_3d_plane_jet_e_cp_within_1_5_of_2d():
     assert s3["e_cp"] <= 1.5 * s2["e_cp"]
     assert abs(s3["plate_force_n"] - 1.0) < 0.02
     assert abs(s3["mass_balance"]) < 1e-12 and s3["wall_crossings"] == 0
+
+
+@pytest.mark.slow
+def test_round_jet_stagnation_pressure_and_normal_force_d12():
+    """Issue 14: the round jet at dx = D/12 (inlet at 1.5 D, plate 4 D x 4 D, averaged over
+    [10, 18] D/U: validation/jet_3d.py's round_d12, about 10 minutes on two threads): cp0 >= 0.97
+    and the wall pairs' normal force within 2 % of rho U^2 pi D^2 / 4 (measured: cp0 1.042, force
+    0.992; cp0 was 0.879 while the inlet's lattice had a point on the axis)."""
+    over = {"case.dim": 3, "jet.shape": "round", "discretisation.dx": B / 12, "jet.inlet_height": 1.5 * B,
+            "jet.plate_half_length": 2 * B, "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U,
+            "output.vtk": False}
+    s = sph.run(sph.load_case("jet-plate", over), threads=2).summary
+    assert s["cp0"] >= 0.97
+    assert abs(s["plate_force_n"] - 1.0) < 0.02
+    assert abs(s["mass_balance"]) < 1e-12 and s["wall_crossings"] == 0
