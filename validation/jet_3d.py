@@ -68,10 +68,14 @@ def run(name, threads=1):
 
 
 def report():
+    """The table of the runs present; a run whose folder is absent keeps its row from the last table."""
+    old = json.loads(RESULTS.read_text()) if RESULTS.is_file() else {}
     rows = {}
     for name, (desc, over) in RUNSET.items():
         f = RUNS / f"jet3d_{name}" / "summary.json"
         if not f.is_file():
+            if name in old:
+                rows[name] = old[name]
             continue
         s = json.loads(f.read_text())
         rows[name] = {"description": desc, "overrides": over, **{k: s.get(k) for k in KEYS}}
