@@ -36,18 +36,10 @@ RUNSET = {
     "plane3d_b8": ("3D plane jet, dx = B/8, span 6 dx", {**PLANE, "case.dim": 3, "discretisation.dx": B / 8}),
     "round_d8": ("3D round jet, dx = D/8, plate 6 D x 6 D", {**ROUND, "discretisation.dx": B / 8}),
     # finer, on a smaller domain (inlet at 1.5 D, plate 4 D x 4 D) and a later window, for the cost
-    "round_d10": ("3D round jet, dx = D/10, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
-                  {**ROUND, "discretisation.dx": B / 10, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
-                   "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
-    "round_d12": ("3D round jet, dx = D/12, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
-                  {**ROUND, "discretisation.dx": B / 12, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
-                   "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
-    "round_d16": ("3D round jet, dx = D/16, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
-                  {**ROUND, "discretisation.dx": B / 16, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
-                   "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
-    "round_d20": ("3D round jet, dx = D/20, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
-                  {**ROUND, "discretisation.dx": B / 20, "jet.inlet_height": 1.5 * B, "jet.plate_half_length": 2 * B,
-                   "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U}),
+    **{f"round_d{k}": (f"3D round jet, dx = D/{k}, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
+                       {**ROUND, "discretisation.dx": B / k, "jet.inlet_height": 1.5 * B,
+                        "jet.plate_half_length": 2 * B, "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U})
+       for k in (10, 12, 16, 20)},
 }
 
 KEYS = ("e_cp", "cp0", "cp_fluct", "force_ratio", "plate_force_n", "normal_force_N", "normal_force_theory_N",
