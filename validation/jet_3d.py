@@ -34,7 +34,8 @@ ROUND = {"case.dim": 3, "jet.shape": "round", "time.t_end": 20 * B / U, "jet.ave
 RUNSET = {
     "plane2d_b8": ("2D plane jet, dx = B/8", {**PLANE, "discretisation.dx": B / 8}),
     "plane3d_b8": ("3D plane jet, dx = B/8, span 6 dx", {**PLANE, "case.dim": 3, "discretisation.dx": B / 8}),
-    "round_d8": ("3D round jet, dx = D/8, plate 6 D x 6 D", {**ROUND, "discretisation.dx": B / 8}),
+    "round_d8": ("3D round jet, dx = D/8, inlet at 3 D, plate 6 D x 6 D",
+                 {**ROUND, "discretisation.dx": B / 8, "jet.inlet_height": 3 * B, "jet.plate_half_length": 3 * B}),
     # finer, on a smaller domain (inlet at 1.5 D, plate 4 D x 4 D) and a later window, for the cost
     **{f"round_d{k}": (f"3D round jet, dx = D/{k}, inlet at 1.5 D, plate 4 D x 4 D, window [10, 18] D/U",
                        {**ROUND, "discretisation.dx": B / k, "jet.inlet_height": 1.5 * B,

@@ -100,13 +100,17 @@ def test_show_3d_jet_is_a_valid_case_file(tmp_path, shape):
     f.write_text(text)
     cfg = sph.load_case(str(f))
     assert cfg.case.dim == 3 and cfg.jet.shape == shape
-    assert cfg.discretisation.dx == pytest.approx(B / 8)
     if shape == "plane":
+        assert cfg.discretisation.dx == pytest.approx(B / 8)
         assert cfg.jet.span == pytest.approx(6 * B / 8)  # 6 dx: above the 4.6 dx ghost band
         assert cfg.jet.start == "theory"
+        assert cfg.time.t_end == pytest.approx(30 * B / U) and cfg.jet.inlet_height == pytest.approx(3 * B)
     else:
+        # the round jet's validated configuration (validation/jet_3d.py's round_d12)
+        assert cfg.discretisation.dx == B / 12  # bit for bit the validation's dx
         assert cfg.jet.span is None and cfg.jet.start == "soft"
-        assert cfg.jet.plate_half_length == pytest.approx(3 * B)
+        assert cfg.jet.plate_half_length == pytest.approx(2 * B) and cfg.jet.inlet_height == pytest.approx(1.5 * B)
+        assert cfg.time.t_end == pytest.approx(18 * B / U) and cfg.jet.average_from == pytest.approx(10 * B / U)
     # the derived span follows dx (derived again when the file loads)
     assert sph.load_case(str(f), {"discretisation.dx": B / 10}).jet.span == (pytest.approx(6 * B / 10)
                                                                              if shape == "plane" else None)
@@ -168,13 +172,11 @@ def test_3d_plane_jet_e_cp_within_1_5_of_2d():
 
 @pytest.mark.slow
 def test_round_jet_stagnation_pressure_and_normal_force_d12():
-    """Issue 14: the round jet at dx = D/12 (inlet at 1.5 D, plate 4 D x 4 D, averaged over
-    [10, 18] D/U: validation/jet_3d.py's round_d12, about 10 minutes on two threads): cp0 >= 0.97
+    """Issue 14: the round jet from its defaults, dx = D/12 (inlet at 1.5 D, plate 4 D x 4 D, averaged
+    over [10, 18] D/U: validation/jet_3d.py's round_d12, about 10 minutes on two threads): cp0 >= 0.97
     and the wall pairs' normal force within 2 % of rho U^2 pi D^2 / 4 (measured: cp0 1.042, force
     0.992; cp0 was 0.879 while the inlet's lattice had a point on the axis)."""
-    over = {"case.dim": 3, "jet.shape": "round", "discretisation.dx": B / 12, "jet.inlet_height": 1.5 * B,
-            "jet.plate_half_length": 2 * B, "time.t_end": 18 * B / U, "jet.average_from": 10 * B / U,
-            "output.vtk": False}
+    over = {"case.dim": 3, "jet.shape": "round", "output.vtk": False}  # its defaults: D/12, inlet 1.5 D, ...
     s = sph.run(sph.load_case("jet-plate", over), threads=2).summary
     assert s["cp0"] >= 0.97
     assert abs(s["plate_force_n"] - 1.0) < 0.02

@@ -64,8 +64,14 @@ PLATE_LOAD_EVERY = 4
 
 #: 3D: resolution derived when discretisation.dx is unset (B/30 in 2D)
 DX_3D = 1.0 / 8.0
-#: round jet: the default plate half side, in D (the wall jet thins as D^2 / (8 r))
-ROUND_PLATE = 3.0
+#: round jet, unset keys: the validated configuration (docs/validation.md, "Round jet": cp0 1.042,
+#: normal force 0.992 at D/12; at D/8 cp0 is 1.148 and the force 1.046): dx = D/12, the inlet at
+#: 1.5 D, a square plate of half side 2 D (the wall jet thins as D^2 / (8 r)), to 18 D/U (dx = D / 12
+#: as the validation's, not D * (1/12), which differs in the last bit)
+ROUND_D_OVER_DX = 12
+ROUND_INLET = 1.5
+ROUND_PLATE = 2.0
+ROUND_T_END = 18.0
 #: 3D plane jet: the default span in dx (more when the ghost band is wider)
 SPAN_MIN_DX = 6
 
@@ -130,14 +136,15 @@ def resolve(cfg):
     upd = {}
     if cfg.fluid.c0 is None:
         upd["fluid.c0"] = 10.0 * u
+    round_3d = round_jet and dim == 3
     if cfg.discretisation.dx is None:
-        upd["discretisation.dx"] = b * (DX_3D if dim == 3 else 1.0 / 30.0)
+        upd["discretisation.dx"] = b / ROUND_D_OVER_DX if round_3d else b * (DX_3D if dim == 3 else 1.0 / 30.0)
     if cfg.time.t_end is None:
-        upd["time.t_end"] = 30.0 * b / u
+        upd["time.t_end"] = (ROUND_T_END if round_3d else 30.0) * b / u
     if j.inlet_height is None:
-        upd["jet.inlet_height"] = 3.0 * b
+        upd["jet.inlet_height"] = (ROUND_INLET if round_3d else 3.0) * b
     if j.plate_half_length is None:
-        upd["jet.plate_half_length"] = (ROUND_PLATE if round_jet and dim == 3 else 4.0) * b
+        upd["jet.plate_half_length"] = (ROUND_PLATE if round_3d else 4.0) * b
     if j.average_from is None:
         upd["jet.average_from"] = 10.0 * b / u
     upd.update(_check_3d(cfg, float(upd.get("discretisation.dx", cfg.discretisation.dx))))

@@ -426,8 +426,8 @@ class RefinementSection(Section):
 class JetSection(Section):
     width: float = F(0.03, "m", "jet width", gt=0)
     speed: float = F(10.0, "m/s", "jet speed", gt=0)
-    inlet_height: Optional[float] = F(None, "m", "inlet above the plate (unset: 3 width)", gt=0)
-    plate_half_length: Optional[float] = F(None, "m", "plate half length (unset: 4 width; round jet: 3 width, the half side of its square plate)", gt=0)
+    inlet_height: Optional[float] = F(None, "m", "inlet above the plate (unset: 3 width; round jet: 1.5 width)", gt=0)
+    plate_half_length: Optional[float] = F(None, "m", "plate half length (unset: 4 width; round jet: 2 width, the half side of its square plate)", gt=0)
     angle: float = F(0.0, "deg", "jet angle from the plate normal", ge=0, lt=80)
     start: Optional[Literal["theory", "soft", "impulsive"]] = F(
         None, "", "initial flow: 'theory' (the free-streamline solution, steady from the first step), "
