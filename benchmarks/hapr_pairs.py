@@ -26,7 +26,7 @@ from sphale.config.load import parse_overrides  # noqa: E402
 from sphale.fluxes.sph_ale import flux_columns, interact_sph_ale_batched  # noqa: E402
 from sphale.kernels import KAPPA  # noqa: E402
 from sphale.neighbours.cell_list import count_interactions  # noqa: E402
-from sphale.reconstruction.gradients import gradient_columns, interact_gradients_pairs  # noqa: E402
+from sphale.reconstruction.gradients import gradient_columns, interact_gradients_batched  # noqa: E402
 from sphale.refinement.hapr import material_mask  # noqa: E402
 
 CASES = {
@@ -66,8 +66,8 @@ def main():
                                          pa.v, pa.v0, pa.kind, wk.grad_rho, wk.grad_v, pairs.ptr, pairs.idx, bl.start,
                                          bl.off, solver.rho0, solver.c0, solver.p0, solver.eta, buf)
                 t1 = time.perf_counter()
-                interact_gradients_pairs(pa.n_real, solver.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, pairs.ptr,
-                                         pairs.idx, bl.start, bl.off, buf)
+                interact_gradients_batched(pa.n_real, solver.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, pairs.ptr,
+                                           pairs.idx, bl.start, bl.off, buf)
                 tg.append(time.perf_counter() - t1)
                 tf.append(t1 - t0)
             n_in = count_interactions(pairs, pa.x, pa.h, KAPPA)

@@ -20,7 +20,7 @@ import sphale.solver as solver_module
 from sphale.cases import get_case_module
 from sphale.solver import Solver
 
-KERNELS = ["update_ghosts", "interact_gradients_pairs", "update_gradients", "update_ghost_gradients",
+KERNELS = ["update_ghosts", "interact_gradients_batched", "update_gradients", "update_ghost_gradients",
            "update_motion_correction", "interact_sph_ale_pairs", "update_sph_ale_rates"]
 
 

@@ -31,7 +31,7 @@ from .particles.arrays import DORMANT, FLUID, ParticleArrays
 from .physics.eos import tait_rho
 from .physics.motion import add_motion_correction, update_motion_correction
 from .physics.variables import MOTION_NAMES, update_primitives
-from .reconstruction.gradients import interact_gradients_pairs, update_gradients, gradient_columns
+from .reconstruction.gradients import interact_gradients_batched, update_gradients, gradient_columns
 from .reconstruction.limiters import LIMITER_NAMES
 from .refinement.hapr import Hapr, material_mask
 from .riemann.ids import RIEMANN_NAMES
@@ -519,8 +519,8 @@ class Solver:
         wk = self.work
         bl = self.blocks
         buf = wk.buffer(bl.n_rows, gradient_columns(self.dim))
-        interact_gradients_pairs(pa.n_real, self.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, self.pairs.ptr,
-                                  self.pairs.idx, bl.start, bl.off, buf)
+        interact_gradients_batched(pa.n_real, self.kid, KAPPA, pa.x, pa.h, pa.w, pa.rho, pa.v, self.pairs.ptr,
+                                    self.pairs.idx, bl.start, bl.off, buf)
         update_gradients(pa.n_real, self.kid, pa.h, pa.w, self.det_min, bl.start, bl.off, bl.first, buf,
                           wk.grad_rho, wk.grad_v, wk.b, wk.shepard, wk.shepard_nb, wk.det_m)
         update_ghost_gradients(pa.n_real, pa.n_ghost - pa.n_halo, pa.src, pa.ga, pa.kind, pa.rho, self.ghost_gravity,

@@ -56,3 +56,35 @@ def test_support_diagnostics_on_a_lattice(dim):
     # b_i points into the fluid
     face = x[0] < dx
     assert np.all(b[0, face] > 0)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("kid", [0, 1])
+def test_batched_pair_pass_is_the_pair_pass_bit_for_bit(dim, kid):
+    """interact_gradients_batched (the solver's) gives the scalar pair loop's buffers bit for bit:
+    disordered particles, unequal h, a Verlet skin (pairs outside the support), ghost partners
+    (the last quarter: only i's sums), several blocks."""
+    from sphale.kernels import KAPPA
+    from sphale.neighbours import plan_blocks
+    from sphale.reconstruction.gradients import (gradient_columns, interact_gradients_batched,
+                                                 interact_gradients_pairs)
+
+    rng = np.random.default_rng(10 * dim + kid)
+    m = {1: 1200, 2: 40, 3: 12}[dim]
+    dx = 1.0 / m
+    g = np.meshgrid(*([(np.arange(m) + 0.5) * dx] * dim), indexing="ij")
+    x = np.ascontiguousarray(np.stack([a.ravel() for a in g]) + rng.uniform(-0.25, 0.25, (dim, m**dim)) * dx)
+    n_total = x.shape[1]
+    n_real = 3 * n_total // 4
+    h = rng.uniform(1.2, 1.6, n_total) * dx
+    w = rng.uniform(0.8, 1.2, n_total) * dx**dim
+    rho = 1000.0 + rng.normal(size=n_total)
+    v = rng.normal(size=(dim, n_total))
+    nl = build_neighbours(x, h, n_real, n_total, KAPPA, 0.3 * dx, half=True)
+    bl = plan_blocks(nl, max_blocks=8)
+    assert bl.start.size - 1 > 1
+    bufs = [np.zeros((bl.n_rows, gradient_columns(dim))) for _ in range(2)]
+    for f, buf in zip((interact_gradients_pairs, interact_gradients_batched), bufs):
+        f(n_real, kid, KAPPA, x, h, w, rho, v, nl.ptr, nl.idx, bl.start, bl.off, buf)
+    assert np.abs(bufs[0]).max() > 0
+    np.testing.assert_array_equal(bufs[1], bufs[0])
