@@ -15,8 +15,8 @@ spacing dx within the disc) so that the row's particles tile exactly the disc's 
 :math:`\rho_0 \pi R^2 U^2` exactly, where the plain clipped lattice is off by the lattice count
 (Gauss's circle problem: +3.5 % at D = 8 dx on the cell-centred lattice). A point on the axis
 would stay on it (the lattice is symmetric about the axis, and so is the flow): on a plate the
-points arriving there stacked up at the stagnation point (26 within 0.3 dx of the axis and 4 dx
-of the plate at D/16, as the node-centred lattice did before), so the lattice has none.
+points arriving there stacked up at the stagnation point (27 within 0.3 dx of the axis and 4 dx
+of the plate at D/16 with the node-centred lattice used before), so the lattice has none.
 
 Outlet: fluid particles inside an outlet box, or outside the domain box, are
 removed; their mass is added to ``counters["mass_out"]``.
