@@ -104,7 +104,9 @@ def test_show_3d_jet_is_a_valid_case_file(tmp_path, shape):
         assert cfg.discretisation.dx == pytest.approx(B / 8)
         assert cfg.jet.span == pytest.approx(6 * B / 8)  # 6 dx: above the 4.6 dx ghost band
         assert cfg.jet.start == "theory"
-        assert cfg.time.t_end == pytest.approx(30 * B / U) and cfg.jet.inlet_height == pytest.approx(3 * B)
+        # the window of its validation against the 2D run, [6, 20] B/U
+        assert cfg.time.t_end == pytest.approx(20 * B / U) and cfg.jet.average_from == pytest.approx(6 * B / U)
+        assert cfg.jet.inlet_height == pytest.approx(3 * B)
     else:
         # the round jet's validated configuration (validation/jet_3d.py's round_d12)
         assert cfg.discretisation.dx == B / 12  # bit for bit the validation's dx

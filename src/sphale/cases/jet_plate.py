@@ -72,6 +72,10 @@ ROUND_D_OVER_DX = 12
 ROUND_INLET = 1.5
 ROUND_PLATE = 2.0
 ROUND_T_END = 18.0
+#: 3D plane jet, unset keys: the window of its validation against the 2D run ([6, 20] B/U, from
+#: the free-streamline start: docs/validation.md, "3D jets")
+PLANE_3D_T_END = 20.0
+PLANE_3D_AVERAGE_FROM = 6.0
 #: 3D plane jet: the default span in dx (more when the ghost band is wider)
 SPAN_MIN_DX = 6
 
@@ -137,16 +141,17 @@ def resolve(cfg):
     if cfg.fluid.c0 is None:
         upd["fluid.c0"] = 10.0 * u
     round_3d = round_jet and dim == 3
+    plane_3d = dim == 3 and not round_jet
     if cfg.discretisation.dx is None:
         upd["discretisation.dx"] = b / ROUND_D_OVER_DX if round_3d else b * (DX_3D if dim == 3 else 1.0 / 30.0)
     if cfg.time.t_end is None:
-        upd["time.t_end"] = (ROUND_T_END if round_3d else 30.0) * b / u
+        upd["time.t_end"] = (ROUND_T_END if round_3d else PLANE_3D_T_END if plane_3d else 30.0) * b / u
     if j.inlet_height is None:
         upd["jet.inlet_height"] = (ROUND_INLET if round_3d else 3.0) * b
     if j.plate_half_length is None:
         upd["jet.plate_half_length"] = (ROUND_PLATE if round_3d else 4.0) * b
     if j.average_from is None:
-        upd["jet.average_from"] = 10.0 * b / u
+        upd["jet.average_from"] = (PLANE_3D_AVERAGE_FROM if plane_3d else 10.0) * b / u
     upd.update(_check_3d(cfg, float(upd.get("discretisation.dx", cfg.discretisation.dx))))
     start = j.start
     if start is None:

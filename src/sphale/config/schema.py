@@ -437,7 +437,7 @@ class JetSection(Section):
                                    "at rest, accelerates smoothly to its speed over this time (unset: "
                                    "3 width/speed; 0 with start unset: impulsive start)", ge=0)
     average_from: Optional[float] = F(None, "s", "time averaging starts here "
-                                      "(unset: 10 width/speed)", ge=0)
+                                      "(unset: 10 width/speed; 3D plane jet: 6 width/speed)", ge=0)
     refine_below: Optional[float] = F(None, "m", "HAPR: refine the zone within this height above "
                                       "the plate (the thesis interface H_a) to level 1; unset: no "
                                       "zone from the jet", gt=0)
