@@ -64,18 +64,16 @@ PLATE_LOAD_EVERY = 4
 
 #: 3D: resolution derived when discretisation.dx is unset (B/30 in 2D)
 DX_3D = 1.0 / 8.0
-#: round jet, unset keys: the validated configuration (docs/validation.md, "Round jet": cp0 1.042,
-#: normal force 0.992 at D/12; at D/8 cp0 is 1.148 and the force 1.046): dx = D/12, the inlet at
-#: 1.5 D, a square plate of half side 2 D (the wall jet thins as D^2 / (8 r)), to 18 D/U (dx = D / 12
-#: as the validation's, not D * (1/12), which differs in the last bit)
+#: round jet: dx = D / 12 when unset (as the validation's D/12, not D * (1/12), which differs in the
+#: last bit)
 ROUND_D_OVER_DX = 12
-ROUND_INLET = 1.5
-ROUND_PLATE = 2.0
-ROUND_T_END = 18.0
-#: 3D plane jet, unset keys: the window of its validation against the 2D run ([6, 20] B/U, from
-#: the free-streamline start: docs/validation.md, "3D jets")
-PLANE_3D_T_END = 20.0
-PLANE_3D_AVERAGE_FROM = 6.0
+#: unset keys per kind of jet, in B and B/U: (t_end, inlet height, plate half length, averaging
+#: start). The 2D jet's validated defaults; the 3D plane jet's validation window against the 2D run
+#: ([6, 20] B/U from the free-streamline start, docs/validation.md "3D jets"); the round jet's
+#: validated configuration (docs/validation.md "Round jet": cp0 1.042, normal force 0.992 at D/12;
+#: at D/8 cp0 is 1.148 and the force 1.046), the inlet at 1.5 D over a square plate of half side
+#: 2 D (the wall jet thins as D^2 / (8 r))
+JET_DEFAULTS = {"2d": (30.0, 3.0, 4.0, 10.0), "plane_3d": (20.0, 3.0, 4.0, 6.0), "round": (18.0, 1.5, 2.0, 10.0)}
 #: 3D plane jet: the default span in dx (more when the ghost band is wider)
 SPAN_MIN_DX = 6
 
@@ -140,18 +138,18 @@ def resolve(cfg):
     upd = {}
     if cfg.fluid.c0 is None:
         upd["fluid.c0"] = 10.0 * u
-    round_3d = round_jet and dim == 3
-    plane_3d = dim == 3 and not round_jet
+    kind = "2d" if dim != 3 else "round" if round_jet else "plane_3d"
+    t_end, inlet, plate, average_from = JET_DEFAULTS[kind]
     if cfg.discretisation.dx is None:
-        upd["discretisation.dx"] = b / ROUND_D_OVER_DX if round_3d else b * (DX_3D if dim == 3 else 1.0 / 30.0)
+        upd["discretisation.dx"] = b / ROUND_D_OVER_DX if kind == "round" else b * (DX_3D if dim == 3 else 1.0 / 30.0)
     if cfg.time.t_end is None:
-        upd["time.t_end"] = (ROUND_T_END if round_3d else PLANE_3D_T_END if plane_3d else 30.0) * b / u
+        upd["time.t_end"] = t_end * b / u
     if j.inlet_height is None:
-        upd["jet.inlet_height"] = (ROUND_INLET if round_3d else 3.0) * b
+        upd["jet.inlet_height"] = inlet * b
     if j.plate_half_length is None:
-        upd["jet.plate_half_length"] = (ROUND_PLATE if round_3d else 4.0) * b
+        upd["jet.plate_half_length"] = plate * b
     if j.average_from is None:
-        upd["jet.average_from"] = (PLANE_3D_AVERAGE_FROM if plane_3d else 10.0) * b / u
+        upd["jet.average_from"] = average_from * b / u
     upd.update(_check_3d(cfg, float(upd.get("discretisation.dx", cfg.discretisation.dx))))
     start = j.start
     if start is None:

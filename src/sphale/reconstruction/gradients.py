@@ -50,6 +50,36 @@ def gradient_columns(dim):
 
 
 @njit(inline="always")
+def _pair_products(dim, fac, d0, d1, d2, dr, dv0, dv1, dv2):
+    """A pair's products, shared by i and j: t = grad_i W_ij = F d, t d (upper: 00 01 11 02 12 22),
+    dr t and dv t (row-major); the z terms only in 3D (0 otherwise)."""
+    t0 = fac * d0
+    t1 = fac * d1
+    t2 = fac * d2
+    q00 = t0 * d0
+    q01 = t0 * d1
+    q11 = t1 * d1
+    r0 = dr * t0
+    r1 = dr * t1
+    p00 = dv0 * t0
+    p01 = dv0 * t1
+    p10 = dv1 * t0
+    p11 = dv1 * t1
+    q02 = q12 = q22 = r2_ = p02 = p12 = p20 = p21 = p22 = 0.0
+    if dim > 2:
+        q02 = t0 * d2
+        q12 = t1 * d2
+        q22 = t2 * d2
+        r2_ = dr * t2
+        p02 = dv0 * t2
+        p12 = dv1 * t2
+        p20 = dv2 * t0
+        p21 = dv2 * t1
+        p22 = dv2 * t2
+    return t0, t1, t2, q00, q01, q11, q02, q12, q22, r0, r1, r2_, p00, p01, p02, p10, p11, p12, p20, p21, p22
+
+
+@njit(inline="always")
 def _add_pair_row(buf, row, dim, o_b, o_r, o_v, o_m, wi, wk, t0, t1, t2, r0, r1, r2_, p00, p01, p02, p10, p11,
                   p12, p20, p21, p22, q00, q01, q11, q02, q12, q22):
     """The j side of a pair into its buffer row: i's products with t -> -t and d -> -d."""
@@ -175,35 +205,13 @@ def interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bsta
                 if fac == 0.0:
                     continue
                 wj = w[j]
-                # t = grad_i W_ij
-                t0 = fac * d0
-                t1 = fac * d1
-                t2 = fac * d2
                 dr = rho[j] - rhoi
                 dv0 = v[0, j] - vi0
                 dv1 = (v[1, j] - vi1) if dim > 1 else 0.0
                 dv2 = (v[2, j] - vi2) if dim > 2 else 0.0
-                # pair products, shared by i and j (the z terms only in 3D)
-                q00 = t0 * d0
-                q01 = t0 * d1
-                q11 = t1 * d1
-                r0 = dr * t0
-                r1 = dr * t1
-                p00 = dv0 * t0
-                p01 = dv0 * t1
-                p10 = dv1 * t0
-                p11 = dv1 * t1
-                q02 = q12 = q22 = r2_ = p02 = p12 = p20 = p21 = p22 = 0.0
+                (t0, t1, t2, q00, q01, q11, q02, q12, q22, r0, r1, r2_, p00, p01, p02, p10, p11, p12, p20, p21,
+                 p22) = _pair_products(dim, fac, d0, d1, d2, dr, dv0, dv1, dv2)
                 if dim > 2:
-                    q02 = t0 * d2
-                    q12 = t1 * d2
-                    q22 = t2 * d2
-                    r2_ = dr * t2
-                    p02 = dv0 * t2
-                    p12 = dv1 * t2
-                    p20 = dv2 * t0
-                    p21 = dv2 * t1
-                    p22 = dv2 * t2
                     m02 -= wj * q02
                     m12 -= wj * q12
                     m22 -= wj * q22
@@ -320,33 +328,13 @@ def interact_gradients_batched(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bs
                     d1 = sc[_G_D + 1, m]
                     d2 = sc[_G_D + 2, m]
                     wj = w[j]
-                    t0 = fac * d0
-                    t1 = fac * d1
-                    t2 = fac * d2
                     dr = rho[j] - rhoi
                     dv0 = v[0, j] - vi0
                     dv1 = (v[1, j] - vi1) if dim > 1 else 0.0
                     dv2 = (v[2, j] - vi2) if dim > 2 else 0.0
-                    q00 = t0 * d0
-                    q01 = t0 * d1
-                    q11 = t1 * d1
-                    r0 = dr * t0
-                    r1 = dr * t1
-                    p00 = dv0 * t0
-                    p01 = dv0 * t1
-                    p10 = dv1 * t0
-                    p11 = dv1 * t1
-                    q02 = q12 = q22 = r2_ = p02 = p12 = p20 = p21 = p22 = 0.0
+                    (t0, t1, t2, q00, q01, q11, q02, q12, q22, r0, r1, r2_, p00, p01, p02, p10, p11, p12, p20, p21,
+                     p22) = _pair_products(dim, fac, d0, d1, d2, dr, dv0, dv1, dv2)
                     if dim > 2:
-                        q02 = t0 * d2
-                        q12 = t1 * d2
-                        q22 = t2 * d2
-                        r2_ = dr * t2
-                        p02 = dv0 * t2
-                        p12 = dv1 * t2
-                        p20 = dv2 * t0
-                        p21 = dv2 * t1
-                        p22 = dv2 * t2
                         m02 -= wj * q02
                         m12 -= wj * q12
                         m22 -= wj * q22
