@@ -31,7 +31,7 @@ RUNS = {
     "hapr_dts": (1, "jet-plate", [f"discretisation.dx={B / 15}", f"jet.refine_below={1.7 * B}",
                                   "time.integrator=\"dts\"", "scheme.corrections=[\"motion\"]", "time.t_end=0.008"]),
     "vane_moving": (1, "jet-vane", ["vane.angle=165.0", f"vane.speed={10.0 / 3}", "time.t_end=0.004"]),
-    "pelton": (1, "pelton-2d", ["time.t_end=0.004"]),
+    "pelton": (1, "pelton-2d", ["time.t_end=0.004", "jet.average_from=0.002"]),
     "dam_break": (1, "dam-break", ["time.t_end=0.05"]),
     "tg_box": (1, "taylor-green", ["taylor_green.n=24", "time.t_end=0.1",
                                    "refinement.zones=[{shape=\"box\", min=[0.3, 0.3], max=[0.7, 0.7]}]"]),
@@ -39,7 +39,7 @@ RUNS = {
     "mpi_jet": (2, "jet-plate", [f"discretisation.dx={B / 15}", "time.t_end=0.004"]),
 }
 CLOCK = {"wall_seconds", "wall_time", "started", "finished", "threading_layer", "seconds", "version", "git",
-         "commit", "elapsed", "steps_per_second", "particle_steps_per_second", "date", "host", "python"}
+         "commit", "elapsed", "steps_per_second", "particle_steps_per_s", "date", "host", "python"}
 
 
 def run(args):
@@ -83,13 +83,20 @@ def compare(a, b):
             if fa.suffix == ".h5":
                 with h5py.File(fa) as ha, h5py.File(fb) as hb:
                     def walk(name, obj):
-                        if isinstance(obj, h5py.Dataset):
+                        if isinstance(obj, h5py.Dataset) and name.rsplit("/", 1)[-1] not in CLOCK:
                             if name not in hb:
                                 diffs.append(f"{fa.name}:{name} missing")
                                 return
-                            x, y = obj[()], hb[name][()]
-                            if not (np.shape(x) == np.shape(y) and np.array_equal(x, y, equal_nan=x.dtype.kind == "f")):
+                            x, y = np.asarray(obj[()]), np.asarray(hb[name][()])
+                            if not (x.shape == y.shape and np.array_equal(x, y, equal_nan=x.dtype.kind == "f")):
                                 diffs.append(f"{fa.name}:{name} differs")
+                        for key, val in obj.attrs.items():
+                            if key in CLOCK:
+                                continue
+                            other = hb[name].attrs.get(key) if name in hb else None
+                            if not np.array_equal(np.asarray(val), np.asarray(other)):
+                                diffs.append(f"{fa.name}:{name}@{key} differs")
+                    walk("/", ha)
                     ha.visititems(walk)
             elif fa.suffix == ".json":
                 ja, jb = (_drop_clock(json.loads(f.read_text())) for f in (fa, fb))

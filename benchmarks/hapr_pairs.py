@@ -50,11 +50,11 @@ def main():
         pa = state.particles
         wk = solver.work
         solver.rates(pa, 0)  # gradients and primitives of the current state
-        if solver.hapr is None:
+        if not solver.levels.refined:
             plans, steps = {"all": (solver.nl, solver.blocks_all)}, {"all": 2}  # two B/30 steps per coarse step
         else:
-            plans = {f"level {l}": p for l, p in solver.level_plans.items()}
-            steps = {f"level {l}": 2 ** l for l in solver.level_plans}
+            plans = {f"level {l}": p for l, p in solver.levels.level_plans.items()}
+            steps = {f"level {l}": 2 ** l for l in solver.levels.level_plans}
         material = int(material_mask(pa, inlet=True).sum())  # every level's, as summary.json's n_particles
         ent = inter = 0
         for lab, (pairs, bl) in plans.items():

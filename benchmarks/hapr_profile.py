@@ -19,6 +19,7 @@ import numba
 import sphale.api as sph
 import sphale.neighbours.cell_list  # noqa: F401
 import sphale.refinement.hapr as hapr
+import sphale.refinement.levels as levels_mod
 import sphale.solver as solver_mod
 from sphale.simulation import Simulation
 
@@ -61,8 +62,8 @@ def main():
     timed(hapr.Hapr, "assign_roles", "roles")
     timed(hapr.Hapr, "regularise_dormant", "dormant mothers' shift")
     timed(hapr.Hapr, "correct_guard_motion", "guards' motion correction")
-    timed(solver_mod, "build_level_neighbours", "per-level neighbour lists")
-    timed(solver_mod, "level_cell_order", "per-level cell sort")
+    timed(levels_mod, "build_level_neighbours", "per-level neighbour lists")
+    timed(levels_mod, "level_cell_order", "per-level cell sort")
     timed(solver_mod.Solver, "step", "step (total)")
     over = {"output.vtk": False, "time.t_end": 1.0}
     if args.uniform:
@@ -91,8 +92,8 @@ def main():
     total = TIMES["step (total)"]
     for k, v in sorted(TIMES.items(), key=lambda kv: -kv[1]):
         print(f"{k:32s} {v:8.3f} s  {100 * v / total:5.1f} %  {CALLS[k]:6d} calls")
-    if solver.hapr is not None:
-        print(solver.hapr.census(state.particles))
+    if solver.levels.refined:
+        print(solver.levels.hapr.census(state.particles))
     print(f"step wall time per simulated ms: {total / ((state.t - t0) * 1e3):.4f} s")
 
 

@@ -17,8 +17,8 @@ window's inflow, with the sign of ``mass_balance`` (negative: the material gaine
   ``stages_l0`` / ``stages_l1``: the material particles of each level, without the inflow;
 * ``end``: the step's end (the guards' refresh: zero, no material particle changes there).
 
-begin + stages + end = mass_balance. Writes OUT/mass_split.json. Wraps ``Solver._begin_step``
-and ``Solver._end_step`` (no change to the numerics); two levels only.
+begin + stages + end = mass_balance. Writes OUT/mass_split.json. Wraps ``Solver.begin_step``
+and ``Solver.end_step`` (no change to the numerics); two levels only.
 """
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def main(argv=None) -> int:
                          "leave_l0", "leave_l1"), 0.0)
     acc.update(n_enter_l1=0, n_leave_l0=0)
     mark: dict = {}
-    begin_step, end_step = solver_module.Solver._begin_step, solver_module.Solver._end_step
+    begin_step, end_step = solver_module.Solver.begin_step, solver_module.Solver.end_step
 
     def begin(self, state):
         inside = state.t >= t0
@@ -95,11 +95,11 @@ def main(argv=None) -> int:
         if state.t - dt >= t0 and "mass_in" in mark:
             acc["end"] += _balance(state) - b1
 
-    solver_module.Solver._begin_step, solver_module.Solver._end_step = begin, end
+    solver_module.Solver.begin_step, solver_module.Solver.end_step = begin, end
     try:
         res = sph.run(cfg, out_dir=args.out, quiet=True)
     finally:
-        solver_module.Solver._begin_step, solver_module.Solver._end_step = begin_step, end_step
+        solver_module.Solver.begin_step, solver_module.Solver.end_step = begin_step, end_step
     s = res.summary
     inflow = res.state.counters["mass_in"] - mark["mass_in"]
     rep = {k: (v if k.startswith("n_") else -v / inflow) for k, v in acc.items()}

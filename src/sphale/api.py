@@ -58,7 +58,7 @@ def run(cfg: Config | str | Path, out_dir: str | Path | None = None,
     """
     if not isinstance(cfg, Config):
         cfg = load_case(cfg)
-    return Simulation(cfg, out_dir, solver_cls=solver_cls, progress=progress, quiet=quiet,
+    return Simulation(cfg, out_dir, solver_cls=solver_cls, progress=progress, terminal=_terminal(quiet),
                       threads=threads).run()
 
 
@@ -71,7 +71,16 @@ def resume(out_dir: str | Path, overrides: dict | list[str] | None = None,
     continues bit for bit as if it had never stopped (when nothing is overridden).
     """
     return Simulation.from_checkpoint(out_dir, overrides, solver_cls=solver_cls, progress=progress,
-                                      quiet=quiet, threads=threads).run()
+                                      terminal=_terminal(quiet), threads=threads).run()
+
+
+def _terminal(quiet: bool):
+    """The progress bar and messages on stderr, or None (``quiet``)."""
+    if quiet:
+        return None
+    from .terminal import Terminal
+
+    return Terminal()
 
 
 class RunData:

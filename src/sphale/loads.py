@@ -102,7 +102,7 @@ def wall_loads(state, solver, groups) -> np.ndarray:
     key = tuple((name, tuple(np.asarray(idx_g).tolist())) for name, idx_g, _ in groups)
     sc = per_solver.get(key)
     if sc is None or sc["nl"] is not nl:
-        wall_of = solver.ghost_info.get("wall", np.full(ng, -1, np.int64))
+        wall_of = solver.bc.info.get("wall", np.full(ng, -1, np.int64))
         subs = []
         for _, idx_g, _ in groups:
             member = np.isin(wall_of, idx_g)
@@ -121,8 +121,8 @@ def wall_loads(state, solver, groups) -> np.ndarray:
     if getattr(solver, "curved", None):
         # the curved mirrors at this state's positions and the bodies' pose at state.t (a step keeps
         # those of its start; the next step recomputes them from the same state, whatever they hold)
-        solver.wall_t = float(state.t)
-        solver.refresh_curved(pa)
+        solver.bc.wall_t = float(state.t)
+        solver.bc.refresh_curved(pa)
     g = slice(n, n + ng)
     ghost_fields = (pa.x, pa.v, pa.v0, pa.w, pa.rho, pa.p, pa.h)
     saved = [a[..., g].copy() for a in ghost_fields]

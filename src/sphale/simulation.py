@@ -51,9 +51,7 @@ from .config.schema import Config, ConfigError
 CONFIG_FILE = "config.toml"
 SUMMARY_FILE = "summary.json"
 CHECKPOINT_FILE = "checkpoint.h5"
-SNAPSHOT_DIR = "snapshots"
-PVD_FILE = "snapshots.pvd"
-WALLS_FILE = f"{SNAPSHOT_DIR}/walls.vtu"
+from .io.snapshots import PVD_FILE, SNAPSHOT_DIR, WALLS_FILE, Snapshots  # noqa: F401 (WALLS_FILE: api)
 
 # sections that may change when resuming (numerics and output, never the geometry)
 RESUME_SECTIONS = ("time", "output", "scheme", "dual_time")
@@ -132,21 +130,22 @@ class Simulation:
         Defaults to ``sphale.solver.Solver``; its module must define ``State``.
     progress : callable, optional
         Called with a :class:`Progress` after each step.
-    quiet : bool
-        No progress bar or messages.
+    terminal : optional
+        Where the run's messages and progress bar go (:class:`sphale.terminal.Terminal`); None:
+        nowhere.
     threads : int, optional
         Numba threads (a machine setting, not part of the case).
     """
 
     def __init__(self, cfg: Config, out_dir=None, *, solver_cls=None, progress: Callable | None = None,
-                 quiet: bool = True, threads: int | None = None, _checkpoint=None):
+                 terminal=None, threads: int | None = None, _checkpoint=None):
         from .cases import get_case_module
         from .parallel.comm import world
 
         self.comm = world()  # None on one process (no mpiexec): the serial path
         self.writer = self.comm is None or self.comm.rank == 0  # the rank that writes files and talks
         if not self.writer:
-            quiet = True
+            terminal = None
         self.cfg = cfg
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.case_module = get_case_module(cfg.case.template)
@@ -155,14 +154,12 @@ class Simulation:
         self.solver_cls = solver_cls
         self.State = importlib.import_module(solver_cls.__module__).State
         self.progress_cb = progress
-        self.quiet = quiet
+        self.terminal = terminal
         self.threads = threads
         self._ck = _checkpoint
         self._signal: int | None = None
-        self._console = None
         # run-loop state (stored in checkpoints)
-        self.snapshots: list[tuple[float, str]] = []
-        self.snap_index = 0  # next snapshot file number
+        self.snaps = Snapshots(self.out_dir, self.comm)  # the snapshot series (io/snapshots.py)
         self.snap_k = 0  # next snapshot time = snap_k * snapshot_every
         self.wall_before = 0.0  # wall seconds of earlier legs
         self.particle_steps_before = 0.0
@@ -170,9 +167,6 @@ class Simulation:
         self.particle_steps = 0.0
         self.last_checkpoint: tuple[int, float] | None = None  # (step, t)
         self.meas = None  # Measurements (history, probes, gauges) of a run with an output folder
-        self.statics: list[str] = []  # files shown at every time of the pvd (the walls)
-        self.moving_walls: list = []  # moving curved wall groups, drawn at every snapshot
-        self.moving_numbers: list = []  # their wall numbers (wall_crossings.csv, the meshes' ``wall``)
 
     # -- construction from a checkpoint -------------------------------------
     @classmethod
@@ -210,15 +204,8 @@ class Simulation:
 
     # -- messages -----------------------------------------------------------
     def _say(self, text: str) -> None:
-        if not self.quiet:
-            self._con().print(text, highlight=False)
-
-    def _con(self):
-        if self._console is None:
-            from rich.console import Console
-
-            self._console = Console(stderr=True)
-        return self._console
+        if self.terminal is not None:
+            self.terminal.say(text)
 
     # -- paths --------------------------------------------------------------
     def _p(self, name: str) -> Path:
@@ -261,59 +248,15 @@ class Simulation:
         return self._solver.gathered(state)
 
     def _snapshot(self, state) -> None:
-        if self.out_dir is None or not self.cfg.output.vtk:
-            return
-        from .io.vtk import piece_file, write_pvd, write_pvtu, write_vtu
-
-        if self.comm is not None:  # one piece per rank, and the .pvtu that holds them
-            rel = f"{SNAPSHOT_DIR}/snap_{self.snap_index:05d}.pvtu"
-            if not self.writer:
-                self._p(SNAPSHOT_DIR).mkdir(parents=True, exist_ok=True)
-            write_vtu(self._p(piece_file(rel, self.comm.rank)), state.particles)
-            self.comm.barrier()
-            if not self.writer:  # the same list on every rank (the end of the run reads it)
-                self.snapshots.append((float(state.t), rel))
-                self.snap_index += 1
-                return
-            write_pvtu(self._p(rel), [Path(piece_file(rel, r)).name for r in range(self.comm.size)],
-                       state.particles)
-        else:
-            rel = f"{SNAPSHOT_DIR}/snap_{self.snap_index:05d}.vtu"
-            write_vtu(self._p(rel), state.particles)
-        if self.moving_walls:  # the moving walls at this snapshot's time
-            from .io.vtk import curved_walls_mesh, moving_walls_file, write_mesh
-
-            write_mesh(self._p(moving_walls_file(rel)), curved_walls_mesh(self.moving_walls, float(state.t),
-                                                                          numbers=self.moving_numbers))
-        self.snapshots.append((float(state.t), rel))
-        self.snap_index += 1
-        write_pvd(self._p(PVD_FILE), self.snapshots, self.statics, moving=bool(self.moving_walls))
+        if self.out_dir is not None and self.cfg.output.vtk:
+            self.snaps.write(state)
 
     def _write_walls(self, solver, state) -> None:
-        """snapshots/walls.vtu (plane walls and fixed curved groups), once per run folder (a resumed
-        run keeps the file of its start); moving curved groups are drawn at each snapshot."""
-        bnd = getattr(solver, "bnd", None)
-        curved = list(getattr(bnd, "curved", ()))
-        self.moving_walls = [cw for cw in curved if cw.moving]
-        fixed = [cw for cw in curved if not cw.moving]
-        # the wall numbers of wall_crossings.csv: plane walls first, then the curved groups
-        n_plane = len(bnd.walls) if bnd is not None else 0
-        self.moving_numbers = [n_plane + k for k, cw in enumerate(curved) if cw.moving]
-        fixed_numbers = [n_plane + k for k, cw in enumerate(curved) if not cw.moving]
-        if self.out_dir is None or not self.cfg.output.vtk or bnd is None or not (bnd.walls or fixed):
-            return
-        from .io.vtk import wall_clip_box, write_walls
-
-        state = self._out(state)
-        if state is None:
-            self.statics = [WALLS_FILE]
-            return
-
-        path = self._p(WALLS_FILE)
-        path.parent.mkdir(parents=True, exist_ok=True)  # a resumed folder may have lost snapshots/
-        lo_hi = wall_clip_box(bnd.walls, state.particles.real("x"), bnd.domain)
-        if path.is_file() or write_walls(path, bnd.walls, *lo_hi, curved=fixed, numbers=fixed_numbers):
-            self.statics = [WALLS_FILE]
+        """The walls' meshes (io/snapshots.py): fixed walls once per run folder, moving ones at
+        every snapshot."""
+        walls = self.snaps.set_walls(getattr(solver, "bnd", None))
+        if self.out_dir is not None and self.cfg.output.vtk and walls:
+            self.snaps.write_walls(self._out(state))
 
     def _flush_measurements(self, collective: bool = True) -> None:
         if self.meas is not None and self.out_dir is not None:
@@ -337,8 +280,8 @@ class Simulation:
             return
         state = full
         sim = {
-            "snapshots_json": [[t, f] for t, f in self.snapshots],
-            "snap_index": int(self.snap_index),
+            "snapshots_json": [[t, f] for t, f in self.snaps.series],
+            "snap_index": int(self.snaps.index),
             "snap_k": int(self.snap_k),
             "wall_seconds": float(self.wall_before + self._leg_wall()),
             "particle_steps": float(self.particle_steps_before + self.particle_steps),
@@ -491,7 +434,7 @@ class Simulation:
             self._say(f"  [bold]note[/bold]: {line}")
 
         # Main loop
-        bar = _Bar(self, t_end) if not self.quiet else None
+        bar = self.terminal.bar(cfg.case.name, t_end, cfg.output.log_every) if self.terminal is not None else None
         window: collections.deque = collections.deque(maxlen=64)
         window.append((time.monotonic(), state.t, state.step))
         metric = None
@@ -565,7 +508,7 @@ class Simulation:
                 bar.close()
 
         # Final outputs
-        if self.snapshots and self.snapshots[-1][0] != state.t:
+        if self.snaps.series and self.snaps.series[-1][0] != state.t:
             self._snapshot(state)
         if self.meas is not None and stop == "t_end" and self.meas.due(state.t, t_end):
             self.meas.sample(state)
@@ -581,8 +524,8 @@ class Simulation:
         if self.progress_cb is not None:
             self.progress_cb(_progress(window, state, t_end, 0.0, metric if self.comm else solver.live_metric(state),
                                        self._leg_wall()))
-        if self.writer:
-            self._say(_final_message(summary, self.out_dir, stop, max_steps))
+        if self.terminal is not None:
+            self.terminal.final(summary, self.out_dir, stop, max_steps)
         if self.comm is not None:
             full = self._out(state)
             state = full if full is not None else state
@@ -598,19 +541,16 @@ class Simulation:
                            counters=dict(ck.counters))
         solver.prepare(state)
         sim = ck.simulation
-        self.snapshots = [(float(t), str(f)) for t, f in sim.get("snapshots_json", [])]
-        self.snap_index = int(sim.get("snap_index", len(self.snapshots)))
+        self.snaps.series = [(float(t), str(f)) for t, f in sim.get("snapshots_json", [])]
+        self.snaps.index = int(sim.get("snap_index", len(self.snaps.series)))
         self.snap_k = int(sim.get("snap_k", 0))
         self.wall_before = float(sim.get("wall_seconds", 0.0))
         self.particle_steps_before = float(sim.get("particle_steps", 0.0))
         self.last_checkpoint = (int(ck.step), float(ck.t))
         if self.out_dir is not None and self.cfg.output.vtk:
             self._write_walls(solver, state)
-        if self.out_dir is not None and self.cfg.output.vtk and self.snapshots:
-            from .io.vtk import write_pvd
-
-            # snapshots written after the checkpoint are rewritten by this leg
-            write_pvd(self.out_dir / PVD_FILE, self.snapshots, self.statics, moving=bool(self.moving_walls))
+        if self.out_dir is not None and self.cfg.output.vtk and self.snaps.series:
+            self.snaps.write_pvd()  # snapshots written after the checkpoint are rewritten by this leg
         return state
 
     # -- failure paths ----------------------------------------------------------
@@ -728,103 +668,3 @@ def _json_default(o):
     if isinstance(o, Path):
         return str(o)
     return str(o)
-
-
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
-
-
-def _final_message(summary, out_dir, stop, max_steps) -> str:
-    head = (f"[bold green]done[/bold green]: t = {summary['t']:.6g} s, {summary['steps']} steps, "
-            f"{summary['wall_seconds']:.1f} s wall, "
-            f"{summary['particle_steps_per_s']:.3g} particle-steps/s")
-    if stop == "max_steps":
-        head = (f"[bold yellow]stopped at time.max_steps = {max_steps}[/bold yellow]: "
-                f"t = {summary['t']:.6g} s")
-        if out_dir is not None:
-            head += f"; continue with: sphale resume {out_dir}"
-    skip = {"case", "template", "status", "versions", "threading_layer", "t", "steps",
-            "wall_seconds", "particle_steps_per_s"}
-    metrics = ", ".join(f"{k} = {_fmt(v)}" for k, v in summary.items()
-                        if k not in skip and isinstance(v, (int, float)))
-    lines = [head]
-    if metrics:
-        lines.append(f"  {metrics}")
-    for w in summary.get("warnings", []):
-        lines.append(f"  [bold yellow]warning[/bold yellow]: {w}")
-    if summary.get("dts_substeps"):
-        lines.append(f"  note: dual-time steps that did not converge were redone in halves: "
-                     f"{summary['dts_substeps']} sub-steps (dts_substeps; time.cfl is too large for them)")
-    bad = summary.get("dts_steps_not_converged", 0)
-    if bad and not any("dual-time steps" in w for w in summary.get("warnings", [])):
-        lines.append(f"  note: {bad} of {summary.get('steps', 0)} dual-time steps ended without reaching "
-                     "dual_time.tol (below the share that makes it a warning)")
-    if out_dir is not None:
-        lines.append(f"  results in {out_dir}/ (summary.json, snapshots.pvd, history.csv, checkpoint.h5)")
-    return "\n".join(lines)
-
-
-class _Bar:
-    """Progress: simulated time, ETA, steps/s, particles, the case's live metric.
-
-    On a terminal, a live rich bar. Elsewhere (a batch job's log, stderr redirected to a file)
-    a live bar prints nothing until the end, so a plain line is written instead every
-    ``output.log_every`` wall seconds (and one at the end).
-    """
-
-    def __init__(self, sim: Simulation, t_end: float):
-        con = sim._con()
-        self._last = 0.0
-        self._plain = not (con.is_terminal or con.is_jupyter)
-        if self._plain:
-            self._file = con.file
-            self._name = sim.cfg.case.name
-            self._every = float(sim.cfg.output.log_every)
-            self._last = time.monotonic()  # the first line after log_every
-            return
-        from rich.progress import BarColumn, Progress, TextColumn
-
-        self._p = Progress(
-            BarColumn(bar_width=24),
-            TextColumn("{task.fields[info]}"),
-            console=con, transient=False, refresh_per_second=4,
-        )
-        self._task = self._p.add_task(sim.cfg.case.name, total=t_end, info="starting")
-        self._p.start()
-
-    @staticmethod
-    def info(p: Progress) -> str:
-        eta = "-" if not math.isfinite(p.eta_s) else time.strftime("%H:%M:%S", time.gmtime(p.eta_s))
-        sps = "-" if not math.isfinite(p.steps_per_s) else f"{p.steps_per_s:.3g}"
-        if p.by_level and len(p.by_level) > 1:
-            parts = "+".join(str(c) for c in p.by_level)
-            info = f"t {p.t:.4g}/{p.t_end:.4g} s  ETA {eta}  {sps} steps/s  {parts} particles (levels)"
-        else:
-            info = f"t {p.t:.4g}/{p.t_end:.4g} s  ETA {eta}  {sps} steps/s  {p.n_particles} particles"
-        if p.n_inner:
-            info += f"  {p.n_inner} it/step"
-        if p.metric:
-            info += f"  {p.metric[0]} {p.metric[1]:.4g}"
-        return info
-
-    def update(self, p: Progress, force: bool = False) -> None:
-        now = time.monotonic()
-        if self._plain:
-            if self._every <= 0.0 or not (force or now - self._last >= self._every):
-                return
-            self._last = now
-            done = 100.0 * p.t / p.t_end if p.t_end > 0 else 100.0
-            wall = time.strftime("%H:%M:%S", time.gmtime(p.wall_s))
-            self._file.write(f"{self._name}: {done:5.1f} %  step {p.step}  wall {wall}  {self.info(p)}\n")
-            self._file.flush()
-            return
-        if not force and now - self._last < 0.1:
-            return
-        self._last = now
-        self._p.update(self._task, completed=p.t, info=self.info(p))
-
-    def close(self) -> None:
-        if not self._plain:
-            self._p.stop()

@@ -172,7 +172,7 @@ def test_a_per_level_step_interpolates_each_level_once_per_new_state(monkeypatch
     refresh = hapr_mod.Hapr.refresh
 
     def spy(self, pa, blend=True, dormant=True, level=None, donors=None):
-        ctx = solver.level_ctx
+        ctx = solver.levels.ctx
         theta = None
         if ctx is not None and ctx[1] is not None:
             _, _, _, _, start, frac, c_s = ctx[1]
@@ -183,12 +183,12 @@ def test_a_per_level_step_interpolates_each_level_once_per_new_state(monkeypatch
     monkeypatch.setattr(hapr_mod.Hapr, "refresh", spy)
     later = [(1, 0.5), (1, 0.25), (1, 0.5), (1, 1.0), (1, 0.75), (None, None)]
     seen = {False: 0, True: 0}
-    solver._begin_step = lambda st, f=type(solver)._begin_step: (f(solver, st), calls.clear())
+    solver.begin_step = lambda st, f=type(solver).begin_step: (f(solver, st), calls.clear())
     due = type(solver).needs_rebuild
     for k in range(10):
         # the last steps with a build after the coarse level's step (rare on its own: the coarse
         # level's skin is twice the fine one's)
-        solver.needs_rebuild = (lambda pa: solver.level_rows is not None or due(solver, pa)) if k >= 6 else \
+        solver.needs_rebuild = (lambda pa: solver.rows is not None or due(solver, pa)) if k >= 6 else \
             (lambda pa: due(solver, pa))
         solver.step(state, solver.stable_dt(state))
         built = any(not blend for blend, *_ in calls)  # a build between the coarse step and the fine
@@ -260,12 +260,12 @@ def test_a_refined_run_that_loses_mass_says_so(monkeypatch):
     """A refined run whose material mass balance is off by more than 1 % must not end as a plain
     success: the warnings, and the status, in summary.json (the rule, then a real run with the
     tolerance lowered below what it measures)."""
-    from sphale import solver as solver_mod
+    from sphale import report as report_mod, solver as solver_mod
 
     w = solver_mod.Solver.run_warnings({"mass_balance": 0.34, "interpolations": 10, "interpolation_misses": 0})
     assert len(w) == 1 and w[0].startswith("mass_balance = 0.34")
     assert solver_mod.Solver.run_warnings({"mass_balance": 1e-4, "interpolations": 10}) == []
-    monkeypatch.setattr(solver_mod, "REFINED_MASS_TOL", 1e-9)
+    monkeypatch.setattr(report_mod, "REFINED_MASS_TOL", 1e-9)
     s = sph.run(sph.load_case("jet-plate", {**JET_BOX, "time.t_end": 0.0015})).summary
     assert abs(s["mass_balance"]) > 1e-9
     assert s["status"] == "completed_with_warnings"

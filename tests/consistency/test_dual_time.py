@@ -149,7 +149,7 @@ def test_dual_time_alone_gives_the_validated_configuration():
 
 def test_unconverged_steps_are_not_a_plain_success():
     """Every step stopped at max_iter far from tol: the status and the terminal say so."""
-    from sphale.simulation import _final_message
+    from sphale.terminal import final_message as _final_message
 
     s = sph.run(sph.load_case("taylor-green", {**TG, "time.t_end": 0.02, "dual_time.tol": 1e-12,
                                                "dual_time.max_iter": 2, "dual_time.min_iter": 1})).summary
@@ -175,14 +175,14 @@ def test_a_step_that_cannot_converge_is_redone_in_halves():
     s = _run(over).summary
     assert s["dts_substeps"] > 0
     assert abs(s["mass_drift"]) < 1e-12 and abs(s["momentum_drift"]) < 1e-12
-    from sphale import solver as solver_mod
+    from sphale.time import dual as dual_mod
 
-    old = solver_mod.DTS_MAX_HALVINGS
+    old = dual_mod.DTS_MAX_HALVINGS
     try:
-        solver_mod.DTS_MAX_HALVINGS = 0
+        dual_mod.DTS_MAX_HALVINGS = 0
         s0 = _run(over).summary
     finally:
-        solver_mod.DTS_MAX_HALVINGS = old
+        dual_mod.DTS_MAX_HALVINGS = old
     assert s0["dts_substeps"] == 0 and abs(s0["mass_drift"]) > 1e-5
 
 

@@ -232,7 +232,7 @@ def _disordered_rates(zone, extra, seed):
     rng = np.random.default_rng(seed)
     pa.x[:, :n] += 0.1 * 0.05 * (0.5 ** pa.level[:n]) * rng.uniform(-1.0, 1.0, (2, n))
     solver.rebuild(state)
-    solver.guards_stale = True
+    solver.levels.state_changed()
     solver.rates(pa, 0)
     return cfg, solver, state
 
@@ -258,7 +258,7 @@ def test_daughters_on_the_fixed_pattern_with_their_links():
         np.testing.assert_allclose(pa.w[mine], pa.w[m] / 4, rtol=1e-3)
         np.testing.assert_allclose(pa.h[mine], pa.h[m] / 2, rtol=1e-14)
     # the mothers refined are those within the creation band of the zone
-    hp = solver.hapr
+    hp = solver.levels.hapr
     d = hp.distance(1, pa.x[:, mothers])
     assert {int(g) for g in pa.gid[mothers][d < hp.creation_width(1)]} == refined
 
@@ -267,7 +267,7 @@ def test_roles_follow_the_bands():
     cfg, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]})
     pa = state.particles
     n = pa.n_real
-    hp = solver.hapr
+    hp = solver.levels.hapr
     x = pa.x_ref[:, :n]
     lv, role, kind = pa.level[:n], pa.role[:n], pa.kind[:n]
     d = hp.distance(1, x)
@@ -296,7 +296,7 @@ def test_a_new_mother_removes_stale_daughters_only():
     mothers converge on the interface, their cells overlap: removing those lost mass)."""
     cfg, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]})
     pa = state.particles
-    hp = solver.hapr
+    hp = solver.levels.hapr
     n = pa.n_real
     lv, role = pa.level[:n], pa.role[:n]
     stale = set(hp._stale_daughters(pa, 1).tolist())
@@ -316,7 +316,7 @@ def test_a_new_mother_removes_stale_daughters_only():
 def test_plain_apr_has_no_hybrids():
     _, solver, state = _refined_state({"shape": "box", "min": [0.6, 0.6], "max": [1.4, 1.4]},
                                       {"refinement.hybrid_width": 0.0})
-    assert solver.hapr.census(state.particles)["n_hybrids"] == 0
+    assert solver.levels.hapr.census(state.particles)["n_hybrids"] == 0
 
 
 @pytest.mark.parametrize("guard_motion", [True, False])
@@ -378,7 +378,7 @@ def test_no_daughter_is_created_behind_a_wall():
         {"shape": "box", "min": [-0.06, -0.01], "max": [0.06, 0.045]}]})
     from sphale.cases import get_case_module
     solver = Solver(cfg, get_case_module(cfg.case.template))
-    hapr = solver.hapr
+    hapr = solver.levels.hapr
     assert hapr.walls  # the plate, given by the solver
     dx0 = 0.003
     mother = np.array([0.01, 0.1 * dx0])  # 0.1 dx above the plate (y = 0)
@@ -437,7 +437,7 @@ def test_interface_particles_take_the_motion_correction_along_the_band(motion):
     n = pa.n_real
     dv0 = solver.work.dv0[:, :n]
     y, lv, fluid = pa.x_ref[1, :n], pa.level[:n], pa.kind[:n] == FLUID
-    reach = solver.hapr.reach
+    reach = solver.levels.hapr.reach
     # the band: fine particles from a fine reach inside to the hybrid band's edge, coarse ones a
     # coarse reach outside (with margins, away from the free surface and the walls of the square)
     inner = (y > 0.3) & (y < 1.7) & (pa.x_ref[0, :n] > 0.3) & (pa.x_ref[0, :n] < 1.7)

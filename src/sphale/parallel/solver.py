@@ -30,7 +30,7 @@ from ..config.schema import ConfigError
 from ..kernels import KAPPA
 from ..particles.arrays import DORMANT, FIELDS, ParticleArrays
 from ..solver import Solver, State
-from ..time.dual import history_index
+from ..time.dual import HISTORY_PREFIX, history_columns, history_of
 from .decomposition import rcb
 from .halo import Halo, ncomp, pack, unpack
 from .peers import Peers
@@ -71,7 +71,7 @@ class DistributedSolver(Solver):
     def needs_rebuild(self, pa: ParticleArrays) -> bool:
         return self.comm.any(super().needs_rebuild(pa))
 
-    def _begin_step(self, state: State) -> None:
+    def begin_step(self, state: State) -> None:
         pa = state.particles
         if self.dual is not None and self.dec is not None and not self.needs_rebuild(pa):
             # dual time rebuilds inside its steps, without migration: at a step's start, particles
@@ -81,7 +81,7 @@ class DistributedSolver(Solver):
             n = pa.n_real
             if self.comm.any(bool((self.dec.owner(pa.x[:, :n]) != self.comm.rank).any())):
                 self._migration_build(state)
-        super()._begin_step(state)
+        super().begin_step(state)
 
     def _migration_build(self, state: State) -> None:
         """Migration and the build from the same reference positions ``x_ref`` (no outlet, no
@@ -118,7 +118,7 @@ class DistributedSolver(Solver):
     def step(self, state: State, dt: float):
         c = state.counters
         self._counted = _counts(c, ADDITIVE)
-        late = _counts(c, INTERPOLATION_COUNTS) if self.hapr is not None else None
+        late = _counts(c, INTERPOLATION_COUNTS) if self.levels.refined else None
         status = super().step(state, dt)
         if late is not None:
             self._sum_counters(c, INTERPOLATION_COUNTS, late)
@@ -127,10 +127,10 @@ class DistributedSolver(Solver):
             status.message = "the step failed on another rank"
         return status
 
-    def _end_step(self, state: State, dt: float) -> None:
+    def end_step(self, state: State, dt: float) -> None:
         """The additive counters summed over the ranks first: the case's sampling reads them."""
         self._sum_counters(state.counters, ADDITIVE, self._counted)
-        super()._end_step(state, dt)
+        super().end_step(state, dt)
 
     def _sum_counters(self, c: dict, names, counted) -> None:
         """Each of ``names`` = its value at ``counted`` (:func:`_counts`) plus every rank's increment since."""
@@ -146,11 +146,11 @@ class DistributedSolver(Solver):
     # ------------------------------------------------------------------ start
     def initial_state(self) -> State:
         state = super().initial_state()  # the whole flow, on every rank (self.dec is None: serial)
-        misses = self.interp_misses  # (of the whole flow's first build: counted once, by rank 0)
+        misses = self.levels.interp_misses  # (of the whole flow's first build: counted once, by rank 0)
         self._partition(state)
         self.rebuild(state)
         state.counters["rebuilds"] -= 1.0  # the serial build of the whole set above is not a step's
-        self.interp_misses = misses if self.comm.rank == 0 else 0
+        self.levels.interp_misses = misses if self.comm.rank == 0 else 0
         return state
 
     def prepare(self, state: State) -> None:
@@ -174,8 +174,8 @@ class DistributedSolver(Solver):
         pa.n_ghost = pa.n_halo = 0
         self.nl = None  # the whole set's list: no pair counts of this rank's particles
         self.n_global = n
-        if self.hapr is not None:  # from now on adapt asks the other ranks too
-            self.hapr.peers = Peers(self.comm)
+        if self.levels.refined:  # from now on adapt asks the other ranks too
+            self.levels.set_peers(Peers(self.comm))
 
     # ------------------------------------------------------------------ builds
     def any_rank(self, flag: bool) -> bool:
@@ -205,7 +205,7 @@ class DistributedSolver(Solver):
         self.halo.seconds["migration"] = self.halo.seconds.get("migration", 0.0) + time.perf_counter() - t0
         n = pa.n_real
         pa.x_ref[:, :n] = pa.x[:, :n]
-        self.wall_t_build = self.wall_t = float(state.t)
+        self.bc.wall_t_build = self.bc.wall_t = float(state.t)
         self._sort(pa)
         self._build(pa)
         state.counters["rebuilds"] = state.counters.get("rebuilds", 0.0) + 1
@@ -229,15 +229,7 @@ class DistributedSolver(Solver):
     def _history_columns(self, state, pa):
         """Dual time's BDF2 history (Psi^{n-1}, stored by particle id in the case state) as
         per-particle fields of the current particles, to travel with them; None without one."""
-        cs = state.case_state
-        if "_dts_prev_gid" not in cs:
-            return None
-        n = pa.n_real
-        src, found = history_index(cs["_dts_prev_gid"], pa.gid[:n])
-        cols = {"_dts_prev_gid": np.where(found, pa.gid[:n], -1)}
-        for name in ("x", "w", "m", "mv"):
-            cols["_dts_prev_" + name] = cs["_dts_prev_" + name][:, src]
-        return cols
+        return history_columns(state.case_state, pa.gid[: pa.n_real])
 
     def _migrate(self, pa, state=None) -> None:
         """Send the particles outside this rank's box to their owners (with their BDF2 history)."""
@@ -270,7 +262,7 @@ class DistributedSolver(Solver):
         pa.n_real = a
         pa.n_ghost = pa.n_halo = 0
         for k, v in extra.items():  # the history now indexed like this rank's particles
-            state.case_state[k] = v[0].astype(np.int64) if k == "_dts_prev_gid" else np.ascontiguousarray(v)
+            state.case_state[k] = v[0].astype(np.int64) if k == HISTORY_PREFIX + "gid" else np.ascontiguousarray(v)
 
     def exchange_halo(self, pa, what: str, arrays=None) -> None:
         if self.dec is None:
@@ -281,15 +273,15 @@ class DistributedSolver(Solver):
             self.halo.build(pa, r_halo)
             # the wall of each halo ghost (the wall loads of named groups read it), from its owner
             wall = np.full(pa.capacity, -1.0)
-            if "wall" in self.ghost_info:
-                wall[pa.n_real: pa.n_real + n_local] = self.ghost_info["wall"]
+            info = self.bc.info
+            if "wall" in info:
+                wall[pa.n_real: pa.n_real + n_local] = info["wall"]
                 self.halo.refresh({"wall": wall}, "build", tag=13)
-                self.ghost_info["wall"] = wall[pa.n_real: pa.n_real + pa.n_ghost].astype(np.int64)
-            if self.ghost_gv is not None:
+                info["wall"] = wall[pa.n_real: pa.n_real + pa.n_ghost].astype(np.int64)
+            if self.bc.gv is not None:
                 self._halo_viscous_maps(pa, n_local)
-            if self.hapr is not None:
-                self.hapr.halo_reals = self.halo.reals
-        elif what == "donors":  # HAPR: the fields interpolation and the dormant tiling read
+            self.levels.set_peers(None, halo_reals=self.halo.reals)
+        elif what == "donors":  # refinement: the fields interpolation and the dormant tiling read
             if arrays is None:
                 arrays = {f: getattr(pa, f) for f in ("x", "w", "rho", "v")}
             self.halo.refresh(arrays, "donors", tag=33)
@@ -303,7 +295,7 @@ class DistributedSolver(Solver):
             self.halo.refresh(arrays, "gradients", tag=32)
 
     def _halo_viscous_maps(self, pa, n_local) -> None:
-        """No-slip walls: the viscous pass reads a ghost's velocity as B_g v_src (``ghost_gv``,
+        """No-slip walls: the viscous pass reads a ghost's velocity as B_g v_src (``bc.gv``,
         ``src``). A halo entry has its source on another rank but its own velocity v_g = A_g v_src
         (A orthogonal): its map is B_g A_g^T applied to itself (the identity for a real), sent by
         its owner at each build."""
@@ -311,10 +303,10 @@ class DistributedSolver(Solver):
         maps = np.zeros((dim, dim, pa.capacity))
         maps[:, :, :n] = np.eye(dim)[:, :, None]
         g = slice(n, n + n_local)
-        maps[:, :, g] = np.einsum("abn,cbn->acn", self.ghost_gv, pa.ga[:, :, g])
+        maps[:, :, g] = np.einsum("abn,cbn->acn", self.bc.gv, pa.ga[:, :, g])
         self.halo.refresh({"gv": maps}, "build", tag=14)
         hal = slice(n + n_local, n + pa.n_ghost)
-        self.ghost_gv = np.ascontiguousarray(np.concatenate([self.ghost_gv, maps[:, :, hal]], axis=2))
+        self.bc.gv = np.ascontiguousarray(np.concatenate([self.bc.gv, maps[:, :, hal]], axis=2))
         pa.src[hal] = np.arange(hal.start, hal.stop)
 
     # ------------------------------------------------------------------ outputs
@@ -332,7 +324,7 @@ class DistributedSolver(Solver):
         """The whole flow on rank 0 (particles in the order of their ids, by level first), None elsewhere: what
         the outputs (snapshots, checkpoint, summary) read. Collective."""
         pa = state.particles
-        hist = {k: v for k, v in state.case_state.items() if k.startswith("_dts_prev_")}
+        hist = history_of(state.case_state)
         parts = self.comm.gather((pa.to_dict(), hist))
         if self.comm.rank != 0:
             return None

@@ -13,6 +13,9 @@ surface; its normal component must go, so particles without a full support
 from .._numba import pnjit, prange
 from ..particles.arrays import FLUID, GUARD
 
+#: Shepard sum above which a particle has a full kernel support (not at a free surface)
+FULL_SUPPORT = 0.98
+
 
 
 @pnjit(size_arg=("lo", "hi"))

@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from .._numba import njit, pnjit, prange
+from ..config.schema import ConfigError
 from ..particles.arrays import FLUID, HYBRID
 from ..physics.variables import primitives_of
 
@@ -57,6 +58,10 @@ NK_EVALS_PER_CFL = 20.0
 STALL_WINDOW = 5
 #: an unconverged step still ends with the conservative update when its residual fell this far
 FINAL_TOL = 0.1
+#: a step that ends far from converged is redone as two half steps, at most this deep
+DTS_MAX_HALVINGS = 2
+#: the fields a step's redo restores
+_SAVED = ("x", "w", "m", "mv", "v", "rho", "p", "v0")
 
 
 @njit(inline="always")
@@ -204,6 +209,10 @@ class DualTime:
         auto = d.solver == "auto" and getattr(cfg, "refinement", None) is None and self.fixed is None
         self.newton = d.solver == "newton_krylov" or (auto and cfl > AUTO_NEWTON_CFL)
         self.fallback = auto and not self.newton
+        if self.newton and getattr(cfg, "refinement", None) is not None:
+            raise ConfigError("bad value for dual_time.solver = 'newton_krylov' with [refinement]: HAPR's hybrids "
+                              "are blended after each residual evaluation, which a Newton step cannot linearise; "
+                              "use dual_time.solver = 'pseudo_time'", "dual_time.solver")
         # Newton alone (K_CFL > 2) solves each step to 5 % of its first residual: 0.01 took 1.34 x
         # the residual evaluations (B/30 jet, K_CFL 5: docs/validation.md, "Large K_CFL")
         self.tol = float(d.tol) if d.tol is not None else (NK_TOL if self.newton else PSEUDO_TOL)
@@ -295,7 +304,8 @@ class DualTime:
 
         def sweep(mode):
             k = wk.k
-            solver.guards_stale = solver.guards_stale or mode != 0  # HAPR: the state changed
+            if mode != 0:
+                solver.levels.state_changed()  # (refinement: the interpolated particles follow)
             if own is not None:
                 if mode == 0:
                     blended = (pa.m[hybrids].copy(), pa.mv[:, hybrids].copy())
@@ -433,7 +443,7 @@ class DualTime:
             _nk_set_state(n, pa.kind, solver.local_part(z).reshape(nv, n), pa.h, c0, y0["x"], y0["w"], y0["m"], y0["mv"], pa.x,
                           pa.w[None, :], pa.m[None, :], pa.mv)
             solver.update_primitives(pa)
-            solver.guards_stale = True
+            solver.levels.state_changed()
             solver.refresh_if_moved(pa)
             solver.rates(pa, 0)
             solver.freeze_motion = self.freeze_motion
@@ -520,6 +530,91 @@ class DualTime:
                 break
         return count[0], r, r0
 
+    # ------------------------------------------------------------------ the physical step
+    def physical_step(self, solver, state, dt):
+        """One implicit step over dt, halving where needed (:meth:`advance`), with its counters.
+
+        Returns (iterations, failure): failure is the message of a step that diverged even in
+        its smallest sub-steps, None otherwise.
+        """
+        pa = state.particles
+        if getattr(solver.work, "res", None) is None or solver.work.res.size < pa.capacity:
+            allocate_dual(solver.work, solver.dim, pa.capacity)
+        solver.update_primitives(pa)
+        solver.pairs = solver.nl  # positions move by up to dt |v|: the whole Verlet list
+        n_inner, ok, diverged = self.advance(solver, state, dt, 0)
+        c = state.counters
+        c["pseudo_iterations"] = c.get("pseudo_iterations", 0.0) + n_inner
+        if diverged:
+            return n_inner, (f"the dual-time pseudo-iterations diverged (residual not finite), also in "
+                             f"sub-steps of dt/{2**DTS_MAX_HALVINGS}: lower time.cfl or dual_time.k_pseudo")
+        c["dts_not_converged"] = c.get("dts_not_converged", 0.0) + (0.0 if ok else 1.0)
+        return n_inner, None
+
+    def advance(self, solver, state, dt: float, depth: int):
+        """The implicit step over dt; one whose iterations end far from converged (residual
+        above FINAL_TOL of its first value: its last update is a pseudo-step, not the implicit
+        step's solution) is redone from its start as two steps of dt/2, down to
+        dt / 2^DTS_MAX_HALVINGS (``dts_substeps`` counts them); so is one whose residual
+        became NaN or infinite (diverged), and, with Newton-Krylov in the loop
+        (``halve_unconverged``), any step that did not reach the tolerance. Returns (iterations,
+        converged, diverged): diverged when even the smallest sub-step did."""
+        c = state.counters
+        saved = self._save(state) if depth < DTS_MAX_HALVINGS else None
+        n_inner, res, ok = self.step(solver, state, dt)
+        if saved is None and not math.isfinite(res):
+            return n_inner, False, True
+        if ok or saved is None or (res <= FINAL_TOL and not self.halve_unconverged):
+            if solver.bnd.inlets:
+                c["mass_in"] += self.mass_increment(state, dt * float(solver.work.m_in[0, : state.particles.n_real].sum()))
+            c["dts_bdf2_steps"] = c.get("dts_bdf2_steps", 0.0) + (1.0 if self._used_bdf2 else 0.0)
+            return n_inner, ok, False
+        self._restore(state, saved)
+        solver.levels.state_changed()
+        c["dts_substeps"] = c.get("dts_substeps", 0.0) + 2.0
+        n1, ok1, bad1 = self.advance(solver, state, 0.5 * dt, depth + 1)
+        if bad1:
+            return n_inner + n1, False, True
+        n2, ok2, bad2 = self.advance(solver, state, 0.5 * dt, depth + 1)
+        return n_inner + n1 + n2, ok1 and ok2, bad2
+
+    @staticmethod
+    def _save(state) -> dict:
+        """The state a step starts from (particles, BDF2 history), to redo it."""
+        pa = state.particles
+        n = pa.n_real
+        out = {name: getattr(pa, name)[..., :n].copy() for name in _SAVED}
+        out["case_state"] = {k: np.array(v, copy=True) for k, v in state.case_state.items() if k.startswith("_dts_prev_")}
+        out["counters"] = {k: state.counters[k] for k in ("dts_prev_dt", "dts_prev_valid") if k in state.counters}
+        return out
+
+    @staticmethod
+    def _restore(state, saved: dict) -> None:
+        pa = state.particles
+        n = pa.n_real
+        for name in _SAVED:
+            getattr(pa, name)[..., :n] = saved[name]
+        for k in [k for k in state.case_state if k.startswith("_dts_prev_")]:
+            del state.case_state[k]
+        state.case_state.update(saved["case_state"])
+        for k in ("dts_prev_dt", "dts_prev_valid"):
+            state.counters.pop(k, None)
+        state.counters.update(saved["counters"])
+
+    def summary(self, counters, steps: int) -> dict:
+        """Dual time's figures of a run (summary.json)."""
+        c = counters
+        out = {"pseudo_iterations_per_step": c.get("pseudo_iterations", 0.0) / steps,
+               "dts_steps_not_converged": int(c.get("dts_not_converged", 0.0)),
+               "dts_substeps": int(c.get("dts_substeps", 0.0)),
+               "dts_solver": ("newton_krylov" if self.newton else
+                              "pseudo_time+newton_krylov" if self.fallback else "pseudo_time")}
+        if self.fallback:
+            out["dts_newton_fallbacks"] = int(c.get("dts_newton_fallbacks", 0.0))
+        if self.bdf2:
+            out["dts_bdf2_steps"] = int(c.get("dts_bdf2_steps", 0.0))
+        return out
+
     def mass_increment(self, state, dt_rate):
         """Mass received over the step from a rate integrated as the update did.
 
@@ -533,6 +628,35 @@ class DualTime:
         if self._used_bdf2:
             return self._hist_dm / 3.0 + 2.0 / 3.0 * dt_rate
         return dt_rate
+
+
+#: the case-state keys of BDF2's history Psi^{n-1} (stored by particle id: ``_dts_prev_gid``,
+#: ``_dts_prev_x``, ``_dts_prev_w``, ``_dts_prev_m``, ``_dts_prev_mv``), checkpointed with the state
+HISTORY_PREFIX = "_dts_prev_"
+
+
+def history_of(case_state) -> dict:
+    """BDF2's history entries of a case state (empty without one)."""
+    return {k: v for k, v in case_state.items() if k.startswith(HISTORY_PREFIX)}
+
+
+def history_columns(case_state, gid):
+    """The history as per-particle columns of the particles ``gid`` (to travel with them when
+    they change rank; a particle without history gets gid -1), None without a history."""
+    if HISTORY_PREFIX + "gid" not in case_state:
+        return None
+    src, found = history_index(case_state[HISTORY_PREFIX + "gid"], gid)
+    cols = {HISTORY_PREFIX + "gid": np.where(found, gid, -1)}
+    for name in ("x", "w", "m", "mv"):
+        cols[HISTORY_PREFIX + name] = case_state[HISTORY_PREFIX + name][:, src]
+    return cols
+
+
+def shift_history(case_state, gid, moved, shift) -> None:
+    """Psi^{n-1} of BDF2 (by particle id) shifted with the particles ``moved`` (indices) by
+    ``shift`` (their periodic wrap), so that x^n - x^{n-1} stays the motion over a step."""
+    src, found = history_index(case_state["_dts_prev_gid"], gid[moved])
+    case_state["_dts_prev_x"][:, src[found]] += shift[:, moved[found]]
 
 
 def allocate_dual(work, dim, cap):

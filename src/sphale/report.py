@@ -1,0 +1,115 @@
+"""What a run says about itself: the health check, the conservation figures, summary.json's
+solver part and the warnings that turn a run's status into ``completed_with_warnings``.
+
+Functions of a solver and its state; the solver's :meth:`~sphale.solver.Solver.summary` and
+:meth:`~sphale.solver.Solver.diagnose` call them.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .particles.arrays import FLUID
+from .refinement.levels import material_mask
+
+#: a refined run whose material mass balance or drift exceeds this reports a warning
+REFINED_MASS_TOL = 1e-2
+
+#: a dual-time run with more than this share of its steps unconverged reports a warning
+DTS_UNCONVERGED_SHARE = 0.01
+
+
+def diagnose(state, rho0: float) -> str | None:
+    """A blow-up's message (NaN, non-positive volume or mass, density ratio outside [0.5, 1.5]),
+    None when the state is healthy."""
+    pa = state.particles
+    n = pa.n_real
+    fluid = pa.kind[:n] == FLUID
+    bad = ~np.isfinite(pa.x[:, :n]).all(axis=0) | ~np.isfinite(pa.m[:n]) | ~np.isfinite(pa.mv[:, :n]).all(axis=0)
+    bad |= fluid & ((pa.w[:n] <= 0) | (pa.m[:n] <= 0))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        return (f"blow-up at step {state.step}, t = {state.t:.6g} s: {int(bad.sum())} particle(s) with "
+                f"NaN or non-positive volume/mass, first gid {int(pa.gid[i])} at x = {pa.x[:, i].tolist()}")
+    ratio = pa.rho[:n][fluid] / rho0
+    if ratio.size and (ratio.min() < 0.5 or ratio.max() > 1.5):
+        k = int(np.argmax(np.abs(ratio - 1.0)))
+        i = int(np.flatnonzero(fluid)[k])
+        return (f"blow-up at step {state.step}, t = {state.t:.6g} s: density ratio {ratio[k]:.3g} "
+                f"(weak compressibility lost) at gid {int(pa.gid[i])}, x = {pa.x[:, i].tolist()}")
+    return None
+
+
+def material(pa) -> np.ndarray:
+    """Mask of the material particles: all real ones but HAPR's guards, hybrids and dormant."""
+    return material_mask(pa, inlet=True)
+
+
+def conservation(state) -> dict:
+    """Mass and momentum of the material particles against their initial values."""
+    pa = state.particles
+    mat = material(pa)
+    m = float(pa.real("m")[mat].sum())
+    mv = pa.real("mv")[:, mat].sum(axis=1)
+    m0 = state.counters.get("mass0", m) or 1.0
+    # momentum drift relative to M U with U the initial peak speed (not the current one,
+    # which goes to zero as a flow dies out)
+    u_ref = state.counters.get("speed0") or float(np.abs(pa.real("v")[:, mat]).max(initial=0.0))
+    u_ref = max(u_ref, 1e-300)
+    mom0 = np.asarray(state.counters.get("momentum0", mv))
+    return {"mass": m, "mass_drift": (m - m0) / m0,
+            "momentum_drift": float(np.abs(mv - mom0).max() / (m0 * u_ref))}
+
+
+def summary(solver, state) -> dict:
+    """The solver's part of summary.json: counts, refinement and dual time's figures, the
+    conservation figures that apply, the case's own figures, then the warnings."""
+    pa = state.particles
+    out = {"n_particles": int(material(pa).sum()), "n_ghosts": int(pa.n_ghost),
+           "steps": int(state.step), "t": float(state.t)}
+    cons = conservation(state)
+    c = state.counters
+    out.update(solver.levels.summary(pa, c))
+    if solver.dual is not None and state.step:
+        out.update(solver.dual.summary(c, state.step))
+    out["rebuilds"] = int(c.get("rebuilds", 0.0))
+    bnd = solver.bnd
+    open_system = bool(bnd.inlets or bnd.outlets or bnd.half_spaces or bnd.domain)
+    if not open_system:
+        out["mass_drift"] = cons["mass_drift"]
+        if not bnd.walls and not solver.curved and not solver.gravity.any():
+            out["momentum_drift"] = cons["momentum_drift"]
+    elif solver.levels.refined:
+        out["material_mass"] = cons["mass"]
+    fn = getattr(solver.case, "summary", None)
+    if fn is not None:
+        out.update(fn(state, solver))
+    out["wall_crossings"] = int(c.get("wall_crossings", 0.0))
+    # a case's own warnings (its summary's "warnings") first, then the run's
+    out["warnings"] = list(out.get("warnings", [])) + run_warnings(out)
+    return out
+
+
+def run_warnings(out) -> list:
+    """What a run must not report as a plain success (README, "Warnings"): the status then
+    says ``completed_with_warnings`` and the terminal lists these at the end."""
+    warn = []
+    for key in ("mass_balance", "mass_drift"):
+        v = out.get(key)
+        if v is not None and abs(v) > REFINED_MASS_TOL:
+            warn.append(f"{key} = {v:.3g}: refinement lost or made more than {REFINED_MASS_TOL:g} of the "
+                        "material mass (refinement is not conservative; see docs/validation.md)"
+                        if "n_particles_by_level" in out else
+                        f"{key} = {v:.3g}: the fluid's mass changed by more than {REFINED_MASS_TOL:g} of it, "
+                        "which the scheme conserves to round-off (particles lost, or, with dual time at a "
+                        "large time.cfl in a periodic box, particles crossing the box within one step)")
+    if out.get("interpolation_misses", 0) > 1e-3 * max(out.get("interpolations", 0), 1):
+        warn.append(f"{out['interpolation_misses']} guard updates found no donor (kept their fields)")
+    if out.get("wall_crossings", 0) or out.get("guard_wall_crossings", 0):
+        warn.append(f"{out.get('wall_crossings', 0)} fluid particles and {out.get('guard_wall_crossings', 0)} "
+                    "guards were put back from behind a wall (where and when: wall_crossings.csv)")
+    bad = out.get("dts_steps_not_converged", 0)
+    if bad > DTS_UNCONVERGED_SHARE * max(out.get("steps", 0), 1):
+        warn.append(f"{bad} of {out.get('steps', 0)} dual-time steps ended without reaching "
+                    f"dual_time.tol (more than {DTS_UNCONVERGED_SHARE:.0%}): their states are not the "
+                    "implicit step's solution (lower time.cfl, or raise dual_time.max_iter)")
+    return warn
