@@ -72,7 +72,7 @@ def compare(a, b):
     bad = 0
     for run_a in sorted(Path(a).iterdir()):
         run_b = Path(b) / run_a.name
-        diffs = []
+        diffs, notes = [], []
         for fa in sorted(run_a.rglob("*")):
             if fa.is_dir() or fa.suffix in (".log", ".png", ".vtu", ".pvd", ".vtk"):
                 continue
@@ -100,15 +100,19 @@ def compare(a, b):
                     ha.visititems(walk)
             elif fa.suffix == ".json":
                 ja, jb = (_drop_clock(json.loads(f.read_text())) for f in (fa, fb))
-                if ja != jb:
-                    keys = sorted(k for k in set(ja) | set(jb) if ja.get(k) != jb.get(k))
+                keys = sorted(k for k in ja if ja[k] != jb.get(k, object()))
+                if keys:
                     diffs.append(f"{fa.name}: {keys}")
+                added = sorted(set(jb) - set(ja))
+                if added:  # new figures of B: not a difference of the numerics
+                    notes.append(f"{fa.name} adds {added}")
             elif fa.suffix == ".csv":
                 la, lb = fa.read_text().splitlines(), fb.read_text().splitlines()
                 if la != lb:
                     diffs.append(f"{fa.name}: {sum(x != y for x, y in zip(la, lb)) + abs(len(la) - len(lb))} rows")
         bad += bool(diffs)
-        print(f"{run_a.name}: {'identical' if not diffs else '; '.join(diffs[:8])}")
+        print(f"{run_a.name}: {'identical' if not diffs else '; '.join(diffs[:8])}"
+              + (f" ({'; '.join(notes)})" if notes else ""))
     return bad
 
 

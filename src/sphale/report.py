@@ -14,6 +14,10 @@ from .refinement.levels import material_mask
 #: a refined run whose material mass balance or drift exceeds this reports a warning
 REFINED_MASS_TOL = 1e-2
 
+#: a closed run free of walls and gravity (periodic boxes) whose momentum drifts by more than this
+#: (of M U) reports a warning: the scheme conserves it to round-off
+MOMENTUM_TOL = 1e-4
+
 #: a dual-time run with more than this share of its steps unconverged reports a warning
 DTS_UNCONVERGED_SHARE = 0.01
 
@@ -68,7 +72,7 @@ def summary(solver, state) -> dict:
            "steps": int(state.step), "t": float(state.t)}
     cons = conservation(state)
     c = state.counters
-    out.update(solver.levels.summary(pa, c))
+    out.update(solver.levels.summary(pa, c, state.step))
     if solver.dual is not None and state.step:
         out.update(solver.dual.summary(c, state.step))
     out["rebuilds"] = int(c.get("rebuilds", 0.0))
@@ -102,6 +106,12 @@ def run_warnings(out) -> list:
                         f"{key} = {v:.3g}: the fluid's mass changed by more than {REFINED_MASS_TOL:g} of it, "
                         "which the scheme conserves to round-off (particles lost, or, with dual time at a "
                         "large time.cfl in a periodic box, particles crossing the box within one step)")
+    drift = out.get("momentum_drift")
+    if drift is not None and abs(drift) > MOMENTUM_TOL:
+        warn.append(f"momentum_drift = {drift:.3g}: the momentum changed by more than {MOMENTUM_TOL:g} of M U, "
+                    "which the scheme conserves to round-off in a box without walls or gravity"
+                    + (" (refinement is not conservative there; see docs/validation.md)"
+                       if "n_particles_by_level" in out else " (particles lost or crossing the box)"))
     if out.get("interpolation_misses", 0) > 1e-3 * max(out.get("interpolations", 0), 1):
         warn.append(f"{out['interpolation_misses']} guard updates found no donor (kept their fields)")
     if out.get("wall_crossings", 0) or out.get("guard_wall_crossings", 0):
@@ -113,3 +123,42 @@ def run_warnings(out) -> list:
                     f"dual_time.tol (more than {DTS_UNCONVERGED_SHARE:.0%}): their states are not the "
                     "implicit step's solution (lower time.cfl, or raise dual_time.max_iter)")
     return warn
+
+
+#: the weakly compressible scheme's Mach limit; a blow-up whose flow exceeds it (by this margin)
+#: is said to come from too low a sound speed
+MACH_MAX = 0.1
+MACH_MARGIN = 1.1
+
+
+def blowup_causes(state, rho0: float, c0: float, p0: float = 0.0) -> list[str]:
+    """The likely causes of a blow-up that the state shows, each with what to change: a flow
+    faster than Mach 0.1, or pressures above 1 % of rho0 c0^2 (hydrostatic or dynamic; the speed
+    scale sqrt(2 |p - p0| / rho0) counts as a flow speed), taken over 95 % of the fluid particles
+    so that the few that blew up do not count; particles that had crossed a wall. Empty when
+    neither shows."""
+    pa = state.particles
+    n = pa.n_real
+    fluid = pa.kind[:n] == FLUID
+    speed = np.sqrt((pa.v[:, :n][:, fluid] ** 2).sum(axis=0)) if fluid.any() else np.zeros(0)
+    speed = speed[np.isfinite(speed)]
+    dp = np.abs(pa.p[:n][fluid] - p0) if fluid.any() else np.zeros(0)
+    dp = dp[np.isfinite(dp)]
+    causes = []
+    u_flow = max(float(np.percentile(speed, 95)) if speed.size else 0.0, float(state.counters.get("speed0", 0.0)))
+    u_head = float(np.sqrt(2.0 * np.percentile(dp, 95) / rho0)) if dp.size and rho0 > 0.0 else 0.0
+    u = max(u_flow, u_head)
+    if c0 > 0.0 and u > MACH_MARGIN * MACH_MAX * c0:
+        what = (f"the flow reaches Mach {u / c0:.2g} (95 % of the fluid particles at up to {u_flow:.3g} m/s"
+                if u_flow >= u_head else
+                f"the pressure reaches {u_head ** 2 / c0 ** 2 * 50:.2g} % of rho0 c0^2 (95 % of the fluid "
+                f"particles within |p - p0| = {0.5 * rho0 * u_head ** 2:.3g} Pa, a head of {u_head:.3g} m/s")
+        causes.append(f"{what}, against fluid.c0 = {c0:g} m/s): the weakly compressible scheme needs Mach "
+                      f"<= {MACH_MAX:g}; set fluid.c0 >= {10.0 * u:.3g} (a smaller time step does not help)")
+    crossed = int(state.counters.get("wall_crossings", 0.0))
+    if crossed:
+        causes.append(f"{crossed} fluid particles had crossed a wall before the blow-up (where and when: "
+                      "wall_crossings.csv): a wall too thin or a joint too open for this dx; a finer "
+                      "discretisation.dx, or closed walls (a box or a polygon)")
+    return causes
+

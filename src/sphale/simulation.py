@@ -51,6 +51,8 @@ from .config.schema import Config, ConfigError
 CONFIG_FILE = "config.toml"
 SUMMARY_FILE = "summary.json"
 CHECKPOINT_FILE = "checkpoint.h5"
+PREV_CHECKPOINT_FILE = "checkpoint.prev.h5"  # the one before (io/hdf5.py keeps it)
+DAMAGED_CHECKPOINT_FILE = "checkpoint.damaged.h5"  # a damaged checkpoint set aside by a resume
 from .io.snapshots import PVD_FILE, SNAPSHOT_DIR, WALLS_FILE, Snapshots  # noqa: F401 (WALLS_FILE: api)
 
 # sections that may change when resuming (numerics and output, never the geometry)
@@ -157,6 +159,7 @@ class Simulation:
         self.terminal = terminal
         self.threads = threads
         self._ck = _checkpoint
+        self.resume_warnings: list[str] = []  # a resume from the previous checkpoint says why
         self._signal: int | None = None
         # run-loop state (stored in checkpoints)
         self.snaps = Snapshots(self.out_dir, self.comm)  # the snapshot series (io/snapshots.py)
@@ -179,15 +182,11 @@ class Simulation:
         """
         from .cases.loading import config_from_toml
         from .config.load import parse_overrides
-        from .io.hdf5 import read_checkpoint
 
         out_dir = Path(out_dir)
-        path = out_dir / CHECKPOINT_FILE
         if not out_dir.is_dir():
             raise ConfigError(f"run folder not found: {out_dir}")
-        if not path.is_file():
-            raise ConfigError(f"no checkpoint in {out_dir} (expected {path})")
-        ck = read_checkpoint(path)
+        ck, warning = _read_checkpoint(out_dir)
         cfg = config_from_toml(ck.config_toml)
         upd = parse_overrides(overrides)
         bad = [k for k in upd if k.split(".", 1)[0] not in RESUME_SECTIONS]
@@ -200,7 +199,10 @@ class Simulation:
             upd["time.max_steps"] = None
         if upd:
             cfg = cfg.with_updates(upd)
-        return cls(cfg, out_dir, _checkpoint=ck, **kwargs)
+        sim = cls(cfg, out_dir, _checkpoint=ck, **kwargs)
+        if warning:
+            sim.resume_warnings.append(warning)
+        return sim
 
     # -- messages -----------------------------------------------------------
     def _say(self, text: str) -> None:
@@ -230,7 +232,8 @@ class Simulation:
             from .measure import FILES
 
             case_files = tuple(getattr(self.case_module, "OUTPUTS", ()))  # its CSVs and figures
-            for name in (CHECKPOINT_FILE, SUMMARY_FILE, PVD_FILE, CONFIG_FILE, *FILES, *case_files):
+            for name in (CHECKPOINT_FILE, PREV_CHECKPOINT_FILE, DAMAGED_CHECKPOINT_FILE, SUMMARY_FILE, PVD_FILE,
+                         CONFIG_FILE, *FILES, *case_files):
                 self._p(name).unlink(missing_ok=True)
             shutil.rmtree(self._p(SNAPSHOT_DIR), ignore_errors=True)
         if self.cfg.output.vtk:
@@ -331,6 +334,8 @@ class Simulation:
             out.update(self.meas.summary())
             if self.meas.warnings():
                 out["warnings"] = list(out.get("warnings", [])) + self.meas.warnings()
+        if self.resume_warnings:
+            out["warnings"] = list(out.get("warnings", [])) + self.resume_warnings
         out.update({
             "t": float(state.t),
             "steps": int(state.step),
@@ -432,6 +437,8 @@ class Simulation:
                   + (f", output {self.out_dir}" if self.out_dir else ""))
         for line in self._notes():
             self._say(f"  [bold]note[/bold]: {line}")
+        for line in self.resume_warnings:
+            self._say(f"  [bold yellow]warning[/bold yellow]: {line}")
 
         # Main loop
         bar = self.terminal.bar(cfg.case.name, t_end, cfg.output.log_every) if self.terminal is not None else None
@@ -490,10 +497,8 @@ class Simulation:
                         counts = getattr(solver, "level_counts", None)
                         by_level = counts(state) if counts is not None else None
                         metric_wall = now
-                    p = _progress(window, state, t_end, dt, metric, self._leg_wall())
+                    p = _progress(window, state, t_end, dt, metric, self._leg_wall(), self._n_particles(solver, state))
                     p.n_inner = int(getattr(status, "n_inner", 0) or 0)
-                    if self.comm is not None:
-                        p.n_particles = solver.n_global
                     p.by_level = by_level
                     if bar is not None:
                         bar.update(p)
@@ -502,7 +507,8 @@ class Simulation:
         finally:
             if bar is not None:
                 try:
-                    bar.update(_progress(window, state, t_end, 0.0, metric, self._leg_wall()), force=True)
+                    bar.update(_progress(window, state, t_end, 0.0, metric, self._leg_wall(),
+                                         self._n_particles(solver, state)), force=True)
                 except Exception:  # never mask the reason the loop ended
                     pass
                 bar.close()
@@ -523,7 +529,7 @@ class Simulation:
         self._write_summary(summary)
         if self.progress_cb is not None:
             self.progress_cb(_progress(window, state, t_end, 0.0, metric if self.comm else solver.live_metric(state),
-                                       self._leg_wall()))
+                                       self._leg_wall(), self._n_particles(solver, state)))
         if self.terminal is not None:
             self.terminal.final(summary, self.out_dir, stop, max_steps)
         if self.comm is not None:
@@ -553,6 +559,10 @@ class Simulation:
             self.snaps.write_pvd()  # snapshots written after the checkpoint are rewritten by this leg
         return state
 
+    def _n_particles(self, solver, state) -> int:
+        """Every rank's particles (the flow's, not this rank's share)."""
+        return int(state.particles.n_real if self.comm is None else solver.n_global)
+
     # -- failure paths ----------------------------------------------------------
     def _check_state(self, solver, state, when: str | None) -> None:
         msg = solver.diagnose(state)
@@ -572,6 +582,9 @@ class Simulation:
             msg = f"blow-up at step {state.step}, t = {state.t:.6g} s: {msg}"
         ck_path = None
         lines = [msg]
+        fl = self.cfg.fluid
+        causes = _blowup_causes(state, float(fl.rho0), float(fl.c0), float(fl.p0))
+        lines += [f"  likely cause: {c}" for c in causes]
         self._flush_measurements(collective=False)  # the rows up to the blow-up (a resume cuts them back)
         if self.out_dir is not None:
             if self.cfg.output.vtk:
@@ -584,13 +597,17 @@ class Simulation:
                     lines.append(f"  bad state written to {self._p(SNAPSHOT_DIR + '/blowup.vtu')}")
                 except Exception:
                     pass
-            self._write_summary(self._summary(solver, state, "blow-up", msg))
+            summary = self._summary(solver, state, "blow-up", msg)
+            if causes:
+                summary["likely_causes"] = causes
+            self._write_summary(summary)
             if self.last_checkpoint is not None:
                 ck_path = self._p(CHECKPOINT_FILE)
                 s, t = self.last_checkpoint
                 lines.append(f"  last good checkpoint kept: {ck_path} (step {s}, t = {t:.6g} s)")
-                lines.append(f"  to retry with a smaller time step: sphale resume {self.out_dir} "
-                             f"--set time.cfl={self.cfg.time.cfl / 2:g}")
+                if not causes:
+                    lines.append(f"  to retry with a smaller time step: sphale resume {self.out_dir} "
+                                 f"--set time.cfl={self.cfg.time.cfl / 2:g}")
         raise BlowUp("\n".join(lines), int(state.step), float(state.t), ck_path)
 
     def _interrupt(self, solver, state):
@@ -606,6 +623,43 @@ class Simulation:
 # ---------------------------------------------------------------------------
 # Helpers
 # ---------------------------------------------------------------------------
+def _blowup_causes(state, rho0, c0, p0):
+    from .report import blowup_causes
+
+    try:
+        return blowup_causes(state, rho0, c0, p0)
+    except Exception:  # a state too broken to read must not hide the blow-up's own message
+        return []
+
+
+def _read_checkpoint(out_dir: Path):
+    """(checkpoint, warning) of a run folder: its checkpoint.h5, or, when that one is damaged or
+    missing, the previous one (checkpoint.prev.h5) with a warning that says so; the damaged file
+    is set aside as checkpoint.damaged.h5 (the next checkpoint must not keep it as the previous)."""
+    from .io.hdf5 import CheckpointError, read_checkpoint
+
+    path, prev = out_dir / CHECKPOINT_FILE, out_dir / PREV_CHECKPOINT_FILE
+    if not path.is_file() and not prev.is_file():
+        raise ConfigError(f"no checkpoint in {out_dir} (expected {path})")
+    try:
+        if not path.is_file():
+            raise CheckpointError(f"{path} is missing")
+        return read_checkpoint(path), None
+    except CheckpointError as e:
+        if not prev.is_file():
+            raise
+        try:
+            ck = read_checkpoint(prev)
+        except CheckpointError as e_prev:
+            raise CheckpointError(f"{e}\n  and the previous one: {e_prev}") from None
+        why = str(e)
+        if path.is_file():
+            os.replace(path, out_dir / DAMAGED_CHECKPOINT_FILE)
+            why += f" (set aside as {DAMAGED_CHECKPOINT_FILE})"
+    return ck, (f"resumed from the previous checkpoint {prev.name} (step {ck.step}, t = {ck.t:.6g} s): the last "
+                f"one is damaged: {why}")
+
+
 def real_fields(pa) -> dict[str, np.ndarray]:
     """Copies of every per-particle field over the real particles (x, v, p, rho, w, kind, ...)."""
     from .particles.arrays import FIELDS
@@ -628,14 +682,14 @@ def _nan_message(state) -> str | None:
             f"at x = {pa.x[:, i].tolist()}")
 
 
-def _progress(window, state, t_end, dt, metric, wall) -> Progress:
+def _progress(window, state, t_end, dt, metric, wall, n_particles) -> Progress:
     (w0, t0, s0), (w1, t1, s1) = window[0], window[-1]
     span = w1 - w0
     sps = (s1 - s0) / span if span > 0 else float("nan")
     rate = (t1 - t0) / span if span > 0 else 0.0
     eta = (t_end - state.t) / rate if rate > 0 else float("nan")
     return Progress(t=float(state.t), t_end=float(t_end), step=int(state.step), dt=float(dt),
-                    n_particles=int(state.particles.n_real), wall_s=wall, steps_per_s=sps,
+                    n_particles=int(n_particles), wall_s=wall, steps_per_s=sps,
                     eta_s=eta, metric=metric)
 
 

@@ -10,6 +10,14 @@ import math
 import time
 
 
+def duration(seconds: float) -> str:
+    """Wall seconds as H:MM:SS, with the days in front past a day ("3 d 04:05:06")."""
+    s = int(round(max(seconds, 0.0)))
+    days, s = divmod(s, 86400)
+    hms = f"{s // 3600:02d}:{s % 3600 // 60:02d}:{s % 60:02d}"
+    return f"{days} d {hms}" if days else hms
+
+
 class Terminal:
     """Messages and the progress bar of one run on stderr (rich)."""
 
@@ -93,7 +101,7 @@ class Bar:
 
     @staticmethod
     def info(p) -> str:
-        eta = "-" if not math.isfinite(p.eta_s) else time.strftime("%H:%M:%S", time.gmtime(p.eta_s))
+        eta = "-" if not math.isfinite(p.eta_s) else duration(p.eta_s)
         sps = "-" if not math.isfinite(p.steps_per_s) else f"{p.steps_per_s:.3g}"
         if p.by_level and len(p.by_level) > 1:
             parts = "+".join(str(c) for c in p.by_level)
@@ -113,7 +121,7 @@ class Bar:
                 return
             self._last = now
             done = 100.0 * p.t / p.t_end if p.t_end > 0 else 100.0
-            wall = time.strftime("%H:%M:%S", time.gmtime(p.wall_s))
+            wall = duration(p.wall_s)
             self._file.write(f"{self._name}: {done:5.1f} %  step {p.step}  wall {wall}  {self.info(p)}\n")
             self._file.flush()
             return

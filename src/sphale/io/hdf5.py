@@ -10,8 +10,9 @@ Layout of ``checkpoint.h5``::
            format
 
 Writes go to a temporary file in the same folder, flushed and fsynced, then
-``os.replace``-d over the old checkpoint: a crash mid-write never destroys the last good
-checkpoint.
+``os.replace``-d over the old checkpoint, which is kept as ``checkpoint.prev.h5``: a crash
+mid-write never destroys the last good checkpoint, and a checkpoint damaged later (a full disk,
+a copy cut short) leaves the one before it to resume from.
 """
 from __future__ import annotations
 
@@ -22,7 +23,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config.schema import ConfigError
+
 FORMAT = 1
+
+#: the checkpoint before the last one, beside it (``checkpoint.prev.h5`` for ``checkpoint.h5``)
+PREV_SUFFIX = ".prev"
+
+
+class CheckpointError(ConfigError):
+    """A checkpoint that cannot be read: empty, truncated, not sphale's, or of a newer format."""
+
+
+def previous_path(path: str | Path) -> Path:
+    """Where the checkpoint before ``path`` is kept."""
+    path = Path(path)
+    return path.with_name(path.stem + PREV_SUFFIX + path.suffix)
 
 
 @dataclass
@@ -111,24 +127,60 @@ def write_checkpoint(path: str | Path, state, config_toml: str, case_name: str,
         f.flush()
     with open(tmp, "rb+") as fh:
         os.fsync(fh.fileno())
+    if path.is_file():  # the last one becomes the previous one (a hard link: no copy, no gap)
+        prev, link = previous_path(path), path.with_name(f".{path.name}.prev.tmp")
+        link.unlink(missing_ok=True)
+        try:
+            os.link(path, link)
+        except OSError:  # a file system without hard links
+            import shutil
+
+            shutil.copy2(path, link)
+        os.replace(link, prev)
     os.replace(tmp, path)
 
 
 def read_checkpoint(path: str | Path) -> Checkpoint:
+    """The checkpoint at ``path``; :class:`CheckpointError` (the file named, what is wrong with
+    it) for one that is empty, truncated, foreign or of a newer format."""
     import h5py
 
-    with h5py.File(path, "r") as f:
-        sim = {}
-        for k, ds in f["simulation"].items():
-            v = _get(ds)
-            sim[k] = json.loads(v) if k.endswith("_json") else v
-        return Checkpoint(
-            particles={k: np.array(ds[...]) for k, ds in f["particles"].items()},
-            t=float(f.attrs["t"]),
-            step=int(f.attrs["step"]),
-            case_state={k: _get(ds) for k, ds in f["case_state"].items()},
-            counters={k: _get(ds) for k, ds in f["counters"].items()},
-            config_toml=str(f.attrs["config_toml"]),
-            case_name=str(f.attrs["case_name"]),
-            simulation=sim,
-        )
+    path = Path(path)
+    what = "delete it and run again, or resume from a copy of the run folder"
+    if path.is_file() and path.stat().st_size == 0:
+        raise CheckpointError(f"damaged checkpoint {path}: the file is empty (0 bytes); {what}")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise CheckpointError(f"damaged checkpoint {path}: not a readable HDF5 file (truncated or corrupted: "
+                              f"{e}); {what}") from None
+    with f:
+        fmt = f.attrs.get("format")
+        if fmt is None or "particles" not in f or "config_toml" not in f.attrs:
+            raise CheckpointError(f"not a sphale checkpoint: {path} (no format, particles or configuration "
+                                  "inside)")
+        if int(fmt) > FORMAT:
+            raise CheckpointError(f"checkpoint {path} has format {int(fmt)}, written by a newer sphale "
+                                  f"({f.attrs.get('sphale_version', '?')}); this one reads format {FORMAT} and "
+                                  "older: update sphale to resume it")
+        try:
+            return _read(f)
+        except (KeyError, OSError, ValueError) as e:
+            raise CheckpointError(f"damaged checkpoint {path}: {type(e).__name__}: {e}; {what}") from None
+
+
+def _read(f) -> Checkpoint:
+    sim = {}
+    for k, ds in f["simulation"].items():
+        v = _get(ds)
+        sim[k] = json.loads(v) if k.endswith("_json") else v
+    return Checkpoint(
+        particles={k: np.array(ds[...]) for k, ds in f["particles"].items()},
+        t=float(f.attrs["t"]),
+        step=int(f.attrs["step"]),
+        case_state={k: _get(ds) for k, ds in f["case_state"].items()},
+        counters={k: _get(ds) for k, ds in f["counters"].items()},
+        config_toml=str(f.attrs["config_toml"]),
+        case_name=str(f.attrs["case_name"]),
+        simulation=sim,
+    )

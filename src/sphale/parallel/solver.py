@@ -62,6 +62,7 @@ class DistributedSolver(Solver):
         self.rebalances = 0
         self.migration_builds = 0
         self._vec_block = slice(0, 0)
+        self.n_ghosts_global = 0  # every rank's wall and periodic ghosts (gathered)
 
 
     # ------------------------------------------------------------------ reductions
@@ -315,6 +316,7 @@ class DistributedSolver(Solver):
         boxes were recomputed from the pair counts, and under dual time ``migration_builds``:
         the builds that only moved particles to their rank (not in ``rebuilds``)."""
         out = super().summary(state)
+        out["n_ghosts"] = int(self.n_ghosts_global)  # the gathered flow has none: every rank's own
         out["rebalances"] = int(self.rebalances)
         if self.dual is not None:
             out["migration_builds"] = int(self.migration_builds)
@@ -325,6 +327,8 @@ class DistributedSolver(Solver):
         the outputs (snapshots, checkpoint, summary) read. Collective."""
         pa = state.particles
         hist = history_of(state.case_state)
+        # the wall and periodic ghosts of every rank (not the halo: other ranks' particles)
+        self.n_ghosts_global = int(self.comm.sum_array(np.array([float(pa.n_ghost - pa.n_halo)]))[0])
         parts = self.comm.gather((pa.to_dict(), hist))
         if self.comm.rank != 0:
             return None

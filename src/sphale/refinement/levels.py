@@ -116,7 +116,7 @@ class SingleLevel:
     def set_peers(self, peers, halo_reals=None) -> None:
         pass
 
-    def summary(self, pa, counters) -> dict:
+    def summary(self, pa, counters, steps: int = 0) -> dict:
         return {}
 
     def census(self, pa):
@@ -391,9 +391,15 @@ class Hierarchy(SingleLevel):
     def census(self, pa):
         return self.hapr.census(pa)["n_particles_by_level"]
 
-    def summary(self, pa, counters) -> dict:
+    def summary(self, pa, counters, steps: int = 0) -> dict:
+        """Counts by level and role, the material mass of each level, each level's steps
+        (per-level steps: 2^l a coarse step), the refinement and interpolation counts."""
         c = counters
         out = dict(self.hapr.census(pa))
+        n = pa.n_real
+        mat = material_mask(pa, inlet=True)
+        out["mass_by_level"] = [float(pa.m[:n][mat & (pa.level[:n] == l)].sum()) for l in range(self.hapr.top + 1)]
+        out["steps_by_level"] = [int(steps) * (2 ** l if self.per_level else 1) for l in range(self.hapr.top + 1)]
         for key in ("refinements", "derefinements", "interpolation_misses", "interpolations",
                     "guard_wall_crossings", "dormant_wall_crossings", "daughters_off_walls"):
             out[key] = int(c.get(key, 0.0))
