@@ -13,9 +13,9 @@ from typing import Callable
 import numpy as np
 
 from .cases import case_names, describe, get_case_module, register_case  # noqa: F401
-from .cases.loading import load, load_case  # noqa: F401
+from .cases.loading import Config, load, load_case  # noqa: F401
 from .config.load import describe_config  # noqa: F401
-from .config.schema import Config, ConfigError  # noqa: F401
+from .config.schema import ConfigError  # noqa: F401
 from .simulation import BlowUp, Interrupted, Progress, Result, Simulation  # noqa: F401
 
 __all__ = ["load_case", "run", "resume", "cases", "show", "register_case", "Config", "ConfigError",

@@ -9,9 +9,10 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT, sphale
-from sphale.cases.loading import load, load_case
+from sphale.cases.loading import Config, load, load_case
+from sphale.config.docs import all_keys, defaults_toml, docs_table
 from sphale.config.load import DEFAULTS_PATH, describe_config, parse_value
-from sphale.config.schema import Config, ConfigError, all_keys, defaults_toml, docs_table
+from sphale.config.schema import ConfigError
 
 FAKE = ROOT / "tests" / "shell" / "fake.toml"
 

@@ -1,4 +1,5 @@
-"""Case registry: built-in cases (a module plus a TOML file of the same stem) and user cases.
+"""Case registry: built-in cases (a module plus a TOML file of the same stem), user cases,
+and the sections the built-in templates declare.
 
 ``BUILTIN`` maps a case name to its module under ``sphale.cases``; only cases whose module
 file exists are listed, so the registry works while cases are being written.
@@ -6,10 +7,11 @@ file exists are listed, so the registry works while cases are being written.
 from __future__ import annotations
 
 import difflib
+import functools
 import importlib
 import tomllib
 from pathlib import Path
-from types import ModuleType
+from types import MappingProxyType, ModuleType
 
 from ..config.schema import ConfigError
 
@@ -28,22 +30,10 @@ _ALL_BUILTIN = {
     "pelton-2d": "pelton_2d",
 }
 
-# the config section each built-in template reads (filled with defaults when absent)
-TEMPLATE_SECTIONS = {
-    "taylor_green": "taylor_green",
-    "taylor_green_3d": "taylor_green",
-    "gresho": "gresho",
-    "riemann_tube": "riemann_problem",
-    "jet_plate": "jet",
-    "hydrostatic": "hydrostatic",
-    "dam_break": "dam_break",
-    "curved_tank": "curved_tank",
-    "jet_vane": "vane",
-    "pelton_2d": "runner",
-}
-
-# the other templates' sections a built-in template reads too (its module's EXTRA_SECTIONS)
-EXTRA_TEMPLATE_SECTIONS = {"jet_vane": ("jet",), "pelton_2d": ("jet",)}
+# the built-in templates in the order of their sections in the configuration (sphale show,
+# defaults.toml): jet-plate's [jet], which jet-vane and pelton-2d read too, first
+_SECTION_ORDER = ("jet_plate", "taylor_green", "taylor_green_3d", "gresho", "riemann_tube", "hydrostatic",
+                  "dam_break", "curved_tank", "jet_vane", "pelton_2d")
 
 BUILTIN = {name: mod for name, mod in _ALL_BUILTIN.items() if (_HERE / f"{mod}.py").exists()}
 
@@ -104,6 +94,35 @@ def _unknown(what: str, name: str, known: list[str]) -> str:
     near = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
     hint = f"; did you mean '{near[0]}'?" if near else ""
     return f"unknown {what} '{name}'{hint} (known: {', '.join(known) or 'none'})"
+
+
+def _builtin_modules() -> list[ModuleType]:
+    """The built-in template modules, in the order of their sections."""
+    stems = [m for m in _SECTION_ORDER if m in BUILTIN.values()]
+    stems += [m for m in BUILTIN.values() if m not in stems]  # one not listed there: last
+    return [importlib.import_module(f"{__name__}.{m}") for m in stems]
+
+
+@functools.cache
+def builtin_sections() -> MappingProxyType:
+    """Section name -> schema of every built-in template's own section (its module's
+    ``SECTION`` and ``SCHEMA``): the sections any case file may hold."""
+    out: dict[str, type] = {}
+    for module in _builtin_modules():
+        out.setdefault(module.SECTION, module.SCHEMA)
+    return MappingProxyType(out)
+
+
+@functools.cache
+def builtin_readers() -> MappingProxyType:
+    """Section name -> the built-in templates (module names) that read it: their own
+    ``SECTION`` and the ``EXTRA_SECTIONS`` they read too."""
+    out: dict[str, tuple[str, ...]] = {}
+    for module in _builtin_modules():
+        stem = module.__name__.rsplit(".", 1)[-1]
+        for sec in (module.SECTION, *getattr(module, "EXTRA_SECTIONS", ())):
+            out[sec] = out.get(sec, ()) + (stem,)
+    return MappingProxyType(out)
 
 
 def get_case_module(template: str) -> ModuleType:

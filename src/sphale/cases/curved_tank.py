@@ -15,11 +15,24 @@ import numpy as np
 
 from ..boundaries import Boundaries
 from ..boundaries.sampling import shepard_at
+from ..config.schema import F, Section
 from ..particles.arrays import FLUID, ParticleArrays
 from . import generic
 
 NAME = "curved-tank"
 DESCRIPTION = "still water in a half-circular basin (arc wall): hydrostatic pressure, spurious currents"
+SECTION = "curved_tank"
+
+
+class CurvedTankSection(Section):
+    """Template curved-tank: water at rest in a half-circular basin (an arc wall)."""
+
+    radius: float = F(0.5, "m", "radius R of the circular bottom (a half circle, centre R above its lowest "
+                      "point); the water fills it to the centre height: depth R", gt=0)
+
+
+SCHEMA = CurvedTankSection
+
 G = 9.81
 
 

@@ -13,11 +13,27 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config.schema import F, Section
 from ..particles.arrays import FLUID
 from . import generic
 
 NAME = "dam-break"
 DESCRIPTION = "water column collapsing in a tank: surge front vs Martin & Moyce (1952)"
+SECTION = "dam_break"
+
+
+class DamBreakSection(Section):
+    """Template dam-break: a water column collapsing in a tank."""
+
+    column_width: float = F(1.0, "m", "water column width a (the Martin & Moyce front is compared "
+                            "for height / width = 2 only)", gt=0)
+    column_height: float = F(2.0, "m", "water column height", gt=0)
+    tank_width: float = F(4.0, "m", "tank width", gt=0)
+    tank_height: float = F(4.0, "m", "tank height", gt=0)
+
+
+SCHEMA = DamBreakSection
+
 G = 9.81
 REFERENCE = Path(__file__).with_name("dam_break_front.csv")
 

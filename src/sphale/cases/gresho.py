@@ -58,16 +58,29 @@ https://doi.org/10.1137/S1064827502402120
 """
 import csv
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
 from ..boundaries import Boundaries, PeriodicBox
-from ..config.schema import ConfigError
+from ..config.schema import ConfigError, F, Section
 from .lattice import lattice, lattice_count, particles_from_pressure, read_profile_csv
 from .taylor_green import kinetic_energy
 
 NAME = "gresho"
 DESCRIPTION = "Gresho vortex in a periodic unit box: steady rotating flow, L1 error of u_theta"
+SECTION = "gresho"
+
+
+class GreshoSection(Section):
+    """Template gresho: the Gresho vortex."""
+
+    n: Optional[int] = F(None, "", "particles per side of the unit box; unset: 1 / "
+                         "discretisation.dx, or 50 when neither is given (both given: they must "
+                         "agree)", ge=2)
+
+
+SCHEMA = GreshoSection
 
 #: box [0, SIDE]^2 and vortex centre
 SIDE = 1.0

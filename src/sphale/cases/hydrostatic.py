@@ -10,11 +10,24 @@ import math
 import numpy as np
 
 from ..boundaries.sampling import shepard_at
+from ..config.schema import F, Section
 from ..particles.arrays import FLUID
 from . import generic
 
 NAME = "hydrostatic"
 DESCRIPTION = "still water in a closed tank under gravity: hydrostatic pressure, spurious currents"
+SECTION = "hydrostatic"
+
+
+class HydrostaticSection(Section):
+    """Template hydrostatic: water at rest in a tank."""
+
+    depth: float = F(1.0, "m", "water depth", gt=0)
+    width: float = F(1.0, "m", "tank width", gt=0)
+
+
+SCHEMA = HydrostaticSection
+
 G = 9.81
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+from typing import Literal, Optional
 
 import numpy as np
 
@@ -40,7 +41,7 @@ from ..boundaries import Boundaries, PeriodicBox, numbered_walls
 from ..boundaries.walls import MirrorWall, segment_wall
 from ..boundaries.inlet_outlet import InletBox
 from ..boundaries.sampling import shepard_at, shepard_over_ranks
-from ..config.schema import ConfigError
+from ..config.schema import ConfigError, F, Section
 from ..kernels import KAPPA
 from ..particles.arrays import INLET
 from ..refinement.hapr import material_mask
@@ -51,6 +52,38 @@ from .lattice import lattice, particles_from_pressure
 
 NAME = "jet-plate"
 DESCRIPTION = "2D jet impinging on a flat plate vs free-streamline theory (the thesis case)"
+SECTION = "jet"
+
+
+class JetSection(Section):
+    """Template jet-plate: a jet impinging on a flat plate (2D; 3D plane or round)."""
+
+    width: float = F(0.03, "m", "jet width", gt=0)
+    speed: float = F(10.0, "m/s", "jet speed", gt=0)
+    inlet_height: Optional[float] = F(None, "m", "inlet above the plate (unset: 3 width; round jet: 1.5 width)", gt=0)
+    plate_half_length: Optional[float] = F(None, "m", "plate half length (unset: 4 width; round jet: 2 width, the half side of its square plate)", gt=0)
+    angle: float = F(0.0, "deg", "jet angle from the plate normal", ge=0, lt=80)
+    start: Optional[Literal["theory", "soft", "impulsive"]] = F(
+        None, "", "initial flow: 'theory' (the free-streamline solution, steady from the first step), "
+                  "'soft' (column at rest, inlet ramped over ramp_time), 'impulsive' (a free jet at "
+                  "speed U hits the plate); unset: 'theory' for a normal jet, 'soft' for an oblique one")
+    ramp_time: Optional[float] = F(None, "s", "soft start: the jet, pre-filled down to the plate and "
+                                   "at rest, accelerates smoothly to its speed over this time (unset: "
+                                   "3 width/speed; 0 with start unset: impulsive start)", ge=0)
+    average_from: Optional[float] = F(None, "s", "time averaging starts here "
+                                      "(unset: 10 width/speed; 3D plane jet: 6 width/speed)", ge=0)
+    refine_below: Optional[float] = F(None, "m", "HAPR: refine the zone within this height above "
+                                      "the plate (the thesis interface H_a) to level 1; unset: no "
+                                      "zone from the jet", gt=0)
+    shape: Literal["plane", "round"] = F(
+        "plane", "", "jet cross-section: 'plane' (a plane jet of width B; in 3D periodic along z over "
+                     "span), 'round' (a round jet of diameter width on a square plate; case.dim = 3 only)")
+    span: Optional[float] = F(None, "m", "3D plane jet: the periodic extent along z (unset: the smallest "
+                              "whole number of dx above the ghost band, at least 6 dx); 2D and round jets: "
+                              "must be unset", gt=0)
+
+
+SCHEMA = JetSection
 
 #: impulsive start (ramp_time = 0): the pre-filled free jet stops this far above the plate (in B)
 PREFILL_GAP = 1.0

@@ -31,13 +31,14 @@ the incoming jet, which the plane must not cut), and far below and left of the v
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import numpy as np
 
 from ..boundaries import Boundaries
 from ..boundaries.curved import ARC, SEGMENT, CurvedWall, WallMotion, arc_wall
 from ..boundaries.inlet_outlet import InletBox
-from ..config.schema import ConfigError
+from ..config.schema import ConfigError, F, Section
 from ..kernels import KAPPA
 from ..loads import wall_groups, wall_loads
 from ..particles.arrays import INLET
@@ -48,6 +49,28 @@ NAME = "jet-vane"
 DESCRIPTION = "2D jet turned by a circular-arc vane (fixed or receding) vs the momentum theorem"
 SECTION = "vane"
 EXTRA_SECTIONS = ("jet",)
+
+
+class VaneSection(Section):
+    """Template jet-vane: the circular-arc vane that turns the [jet]."""
+
+    angle: float = F(165.0, "deg", "turning angle theta of the circular-arc vane (the jet leaves it at theta "
+                     "from its incoming direction)", gt=0, le=175)
+    radius: Optional[float] = F(None, "m", "vane radius (unset: 4 jet.width; the wall pressure of the turning "
+                                "jet is about rho U^2 B / R)", gt=0)
+    speed: float = F(0.0, "m/s", "vane speed V, receding along the jet axis (0: fixed; below jet.speed)", ge=0)
+    nozzle_height: Optional[float] = F(None, "m", "jet inlet above the vane's entry point at t = 0 (unset: "
+                                       "lead_in + 2 jet.width)", gt=0)
+    lead_in: Optional[float] = F(None, "m", "straight part of the vane along the jet above the arc, tangent to "
+                                 "it (unset: 2 jet.width, about how far up the jet the arc's pressure rise "
+                                 "reaches; 0: the bare arc, whose leading edge the jet's "
+                                 "upstream pressure spills over)", ge=0)
+    lead_out: Optional[float] = F(None, "m", "straight part of the vane beyond the arc's tip, tangent to it (unset: "
+                                  "2 jet.width; 0: the bare arc, which the jet leaves turned by less than angle: "
+                                  "docs/cases.md)", ge=0)
+
+
+SCHEMA = VaneSection
 
 #: the vane load is sampled every this many steps (each sample costs a gradient pass)
 LOAD_EVERY = 4

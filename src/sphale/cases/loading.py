@@ -3,12 +3,15 @@
 The layers, last wins (the template-free ones are in :mod:`sphale.config.load`)::
 
     config/defaults.toml  ->  case TOML  ->  overrides (--set KEY=VALUE)
-        ->  the template imported (its own section's schema registered)
+        ->  the template imported (its own section's schema known)
         ->  schema validation (before any compute)  ->  the template's resolve(cfg)  ->  finish
 
-A resolved configuration remembers what it was before the template's derivations: its
-:meth:`~sphale.config.schema.Config.with_updates` applies the updates there and derives again,
-so ``cfg.with_updates({"jet.speed": 20})`` gets the c0 and averaging window of a 20 m/s jet.
+A case file is validated with :class:`Config` (sphale's sections and every built-in
+template's), with a user template's own section added (:func:`template_model`). A resolved
+configuration remembers what it was before the template's derivations: its
+:meth:`~sphale.config.schema.Config.with_updates` applies the updates there and derives again
+(:func:`resolve_config`), so ``cfg.with_updates({"jet.speed": 20})`` gets the c0 and
+averaging window of a 20 m/s jet.
 """
 from __future__ import annotations
 
@@ -16,11 +19,17 @@ import difflib
 from pathlib import Path
 
 from ..config.load import Loaded, finish, layered, read_toml, source_lookup
-from ..config.schema import Config, ConfigError, register_section, set_resolver, validate
-from . import BUILTIN, EXTRA_TEMPLATE_SECTIONS, TEMPLATE_SECTIONS, builtin_toml_path, case_names, get_case_module
+from ..config.schema import ConfigError, config_model, section_type, validate
+from . import BUILTIN, builtin_readers, builtin_sections, builtin_toml_path, case_names, get_case_module
 
-#: sections read by templates outside the package: section -> template (load_template)
-_USER_SECTIONS: dict[str, str] = {}
+
+class Config(config_model(builtin_sections())):
+    """A case configuration: sphale's sections and every built-in template's own."""
+
+    @classmethod
+    def from_toml(cls, text: str) -> "Config":
+        """A configuration written by a run, with its template's section (:func:`config_from_toml`)."""
+        return config_from_toml(text)
 
 
 def find_case(name_or_path: str | Path) -> tuple[Path, str]:
@@ -40,20 +49,21 @@ def find_case(name_or_path: str | Path) -> tuple[Path, str]:
                       "or give the path of a .toml case file)")
 
 
-def load_template(template: str):
-    """Import the module of ``case.template`` and register the schema of its own section
-    (``SECTION = "pelton"``, ``SCHEMA = PeltonSection``), so that the case file may hold it."""
+def template_model(template: str) -> type[Config]:
+    """The model a case file of ``template`` is validated with: :class:`Config`, with the
+    template's own section added (``SECTION = "pelton"``, ``SCHEMA = PeltonSection``) when it
+    is none of those."""
     module = get_case_module(template)
     schema = getattr(module, "SCHEMA", None)
-    if schema is not None:
-        section = getattr(module, "SECTION", None)
-        if not section:
-            raise ConfigError(f"template '{template}' declares SCHEMA but no SECTION (the section's name)",
-                              "case.template")
-        if section not in Config.model_fields:
-            register_section(section, schema)
-            _USER_SECTIONS[section] = template
-    return module
+    if schema is None:
+        return Config
+    section = getattr(module, "SECTION", None)
+    if not section:
+        raise ConfigError(f"template '{template}' declares SCHEMA but no SECTION (the section's name)",
+                          "case.template")
+    if section in Config.model_fields:
+        return Config
+    return config_model({section: schema}, base=Config)
 
 
 def load(name_or_path: str | Path | None = None, overrides=None, *, data: dict | None = None,
@@ -81,13 +91,13 @@ def load(name_or_path: str | Path | None = None, overrides=None, *, data: dict |
         if builtin_module is not None:
             case.setdefault("template", builtin_module)
         layer["case"] = case
-    raw, sources = layered(layer, label, overrides)
+    raw, sources = layered(layer, label, overrides, Config)
     _resolve_files(raw, None if path is None else Path(path).parent)
     template = raw.get("case", {}).get("template") if isinstance(raw.get("case"), dict) else None
-    if isinstance(template, str):
-        load_template(template)  # before validation: the template may bring a section of its own
+    # before validation: the template may bring a section of its own
+    model = template_model(template) if isinstance(template, str) else Config
     source_of = source_lookup(sources)
-    validated = validate(raw, source_of)
+    validated = validate(raw, source_of, model=model)
     cfg = resolve_config(validated, source_of) if resolve else validated
     return Loaded(config=cfg, validated=validated, sources=sources, path=path)
 
@@ -107,33 +117,36 @@ def _resolve_files(raw: dict, base) -> None:
             w["file"] = str(p.resolve())
 
 
-def section_readers() -> dict[str, list[str]]:
-    """Each template section -> the templates that read it."""
-    out: dict[str, list[str]] = {}
-    for t, sec in TEMPLATE_SECTIONS.items():
-        out.setdefault(sec, []).append(t)
-    for t, secs in EXTRA_TEMPLATE_SECTIONS.items():
-        for sec in secs:
-            out.setdefault(sec, []).append(t)
-    for sec, t in _USER_SECTIONS.items():
-        out.setdefault(sec, []).append(t)
+def section_readers(model: type[Config]) -> dict[str, tuple[str, ...]]:
+    """Each template section of ``model`` -> the templates that read it (a user template's own
+    section: the module of its schema)."""
+    out = dict(builtin_readers())
+    for name, info in model.model_fields.items():
+        if name not in Config.model_fields:
+            out[name] = (section_type(info.annotation).__module__,)
     return out
 
 
 def resolve_config(cfg: Config, source_of=None) -> Config:
-    """The case module's ``resolve(cfg)`` (derived values), then :func:`finish`.
+    """The case module's ``resolve(cfg)`` (derived values), then :func:`finish`, on a
+    configuration of the template's model (:func:`template_model`).
 
-    The result remembers ``cfg`` (:meth:`Config.with_updates` derives again from there)."""
-    module = load_template(cfg.case.template)
+    The result remembers ``cfg`` and this function (:meth:`Config.with_updates` derives again
+    from there)."""
+    module = get_case_module(cfg.case.template)
+    model = template_model(cfg.case.template)
     section = template_section(module)
     # a template may read other templates' sections too (jet-vane: [vane] and [jet])
     extra = tuple(getattr(module, "EXTRA_SECTIONS", ()))
-    for other, readers in sorted(section_readers().items()):
+    for other, readers in sorted(section_readers(type(cfg)).items()):
         if other != section and other not in extra and getattr(cfg, other, None) is not None:
             raise ConfigError(f"section [{other}] is read by the template {' / '.join(sorted(readers))} only; this "
                               f"case's template is '{cfg.case.template}', which would ignore it: remove it (or "
                               "set case.template)", other)
     base = cfg
+    if type(cfg) is not model:  # case.template changed to or from a template with a section of its own
+        data = {k: v for k, v in cfg.model_dump().items() if v is not None or k in model.model_fields}
+        cfg = validate(data, source_of, model=model)
     for sec in (section,) + extra:
         if sec is not None and getattr(cfg, sec, None) is None:
             cfg = cfg.with_updates({sec: {}})  # the template's section, all defaults
@@ -145,33 +158,25 @@ def resolve_config(cfg: Config, source_of=None) -> Config:
                             f"{type(out).__name__}")
         cfg = out
     cfg = finish(cfg)
-    return cfg.derived_from(base)
+    return cfg.derived_from(base, resolve_config)
 
 
 def template_section(module) -> str | None:
-    """The config section a template module reads: its ``SECTION`` attribute, or by name."""
-    sec = getattr(module, "SECTION", None)
-    if sec is None:
-        sec = TEMPLATE_SECTIONS.get(module.__name__.rsplit(".", 1)[-1])
-    return sec
+    """The config section a template module reads: its ``SECTION`` attribute."""
+    return getattr(module, "SECTION", None)
 
 
 def config_from_toml(text: str) -> Config:
-    """A resolved configuration written by a run (config.toml, a checkpoint), its template
-    imported first (a user template's section is then known). Not derived again: it is what
-    the run used."""
+    """A resolved configuration written by a run (config.toml, a checkpoint), with its
+    template's section (:func:`template_model`). Not derived again: it is what the run used."""
     import tomllib
 
     data = tomllib.loads(text)  # parsed once: the template first, then the validation
     template = data.get("case", {}).get("template")
-    if isinstance(template, str):
-        load_template(template)
-    return validate(data)
+    model = template_model(template) if isinstance(template, str) else Config
+    return validate(data, model=model)
 
 
 def load_case(name_or_path: str | Path, overrides: dict | list[str] | None = None) -> Config:
     """The resolved configuration of a built-in case name or a case TOML path."""
     return load(name_or_path, overrides).config
-
-
-set_resolver(resolve_config)

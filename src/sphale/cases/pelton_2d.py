@@ -42,13 +42,14 @@ runner uncaught (the mass flux beyond the runner along the jet's line, moving at
 from __future__ import annotations
 
 import math
+from typing import Literal, Optional
 
 import numpy as np
 
 from ..boundaries import Boundaries
 from ..boundaries.curved import ARC, OPEN_END, SEGMENT, CurvedWall, WallMotion
 from ..boundaries.inlet_outlet import InletBox
-from ..config.schema import ConfigError
+from ..config.schema import ConfigError, F, Section
 from ..kernels import KAPPA
 from ..loads import wall_groups, wall_loads
 from ..particles.arrays import FLUID, INLET
@@ -59,6 +60,49 @@ NAME = "pelton-2d"
 DESCRIPTION = "2D Pelton-wheel analogue: a plane jet drives a runner of circular-arc buckets (torque, efficiency)"
 SECTION = "runner"
 EXTRA_SECTIONS = ("jet",)
+
+
+class RunnerSection(Section):
+    """Template pelton-2d: the wheel of circular-arc buckets that the [jet] drives."""
+
+    buckets: int = F(12, "", "number of buckets on the runner (evenly spaced)", ge=1)
+    pitch_radius: Optional[float] = F(None, "m", "pitch radius R of the runner: the jet's axis is tangent to the "
+                                      "circle of radius R about the runner's axis; V = omega R (unset: 10 "
+                                      "jet.width)", gt=0)
+    speed_ratio: Optional[float] = F(None, "", "V/U, the bucket speed at the pitch circle over the jet speed, in "
+                                     "(0, 1); omega = speed_ratio jet.speed / pitch_radius (unset: 0.5, or from "
+                                     "omega; not both)")
+    omega: Optional[float] = F(None, "rad/s", "angular speed of the runner, counter-clockwise, instead of "
+                               "speed_ratio (not both)", gt=0)
+    angle: float = F(165.0, "deg", "turning angle theta of each bucket's circular arc (relative to the bucket)",
+                     gt=90, le=175)
+    turn: Literal["inward", "outward"] = F("inward", "", "which way the buckets turn the jet: 'inward' (towards "
+                                           "the axis: the arc starts clearance outside the jet's outer edge and "
+                                           "the water leaves towards the axis) or 'outward' (away from the axis: "
+                                           "the buckets reach out to about R + 2 bucket_radius and their outer "
+                                           "arms enter the jet back first)")
+    bucket_radius: Optional[float] = F(None, "m", "radius of each bucket's arc (unset: 3 jet.width; it must "
+                                       "exceed jet.width)", gt=0)
+    thickness: Optional[float] = F(None, "m", "0: each bucket one wetted face, its back transparent to the water "
+                                   "(a 2D stand-in for a Pelton bucket's notch); > 0: a closed body this thick, "
+                                   "the water on both sides (not validated: the runs tried blew up, "
+                                   "docs/cases.md) (unset: 0)", ge=0)
+    clearance: Optional[float] = F(None, "m", "a bucket at the bottom has its lead-in this far beyond the jet's "
+                                   "edge (outside it for turn = 'inward'), parallel to the jet: the buckets before "
+                                   "and after the bottom still reach across the whole jet (unset: 1 jet.width)",
+                                   ge=0)
+    lead_in: Optional[float] = F(None, "m", "straight part of each bucket ahead of its arc, parallel to the jet "
+                                 "when the bucket is at the bottom (unset: 0, the bare arc: a lead-in lying below "
+                                 "the jet pulls it down onto itself; docs/cases.md)", ge=0)
+    lead_out: Optional[float] = F(None, "m", "straight part beyond each arc's tip, tangent to it (unset: "
+                                  "1 jet.width)", ge=0)
+    nozzle_gap: Optional[float] = F(None, "m", "the jet's inlet ends this far upstream of the circle the "
+                                    "buckets sweep (unset: 1 jet.width)", gt=0)
+    average_periods: int = F(2, "", "the torque is averaged over this many bucket periods 2 pi / (buckets "
+                             "omega), ending at time.t_end", ge=1)
+
+
+SCHEMA = RunnerSection
 
 #: the runner's torque is sampled every this many steps (each sample costs a gradient pass)
 LOAD_EVERY = 4

@@ -47,17 +47,34 @@ https://doi.org/10.1002/(SICI)1097-0363(19980915)28:3<395::AID-FLD718>3.0.CO;2-S
 import csv
 import math
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
 from ..boundaries import Boundaries, PeriodicBox
-from ..config.schema import ConfigError
+from ..config.schema import ConfigError, F, Section
 from ..kernels import KAPPA
 from ..riemann.exact import exact_solve, sample_exact_solution
 from .lattice import lattice, lattice_count, particles_from_pressure, read_profile_csv
 
 NAME = "riemann-tube"
 DESCRIPTION = "Tait Riemann problem in a periodic strip: L1 errors of rho and u against the exact solution"
+SECTION = "riemann_problem"
+
+
+class RiemannProblemSection(Section):
+    """Template riemann-tube: a 1D Riemann problem in a tube."""
+
+    rho_l: float = F(1010.0, "kg/m^3", "left density", gt=0)
+    u_l: float = F(0.0, "m/s", "left velocity")
+    rho_r: float = F(1000.0, "kg/m^3", "right density", gt=0)
+    u_r: float = F(0.0, "m/s", "right velocity")
+    length: float = F(1.0, "m", "tube length", gt=0)
+    n: Optional[int] = F(None, "", "particles along the tube; unset: length / discretisation.dx, "
+                         "or 200 when neither is given (both given: they must agree)", ge=2)
+
+
+SCHEMA = RiemannProblemSection
 
 #: sound speed when unset: max(C0_DEFAULT, 10 max|u|) [m/s]
 C0_DEFAULT = 100.0
@@ -276,7 +293,7 @@ def plot(out_dir):
     x_ex, rho_ex, u_ex = d["x"], d["rho_exact"], d["u_exact"]
     cfg_path = out_dir / "config.toml"
     if cfg_path.is_file() and t is not None:
-        from ..config.schema import Config
+        from .loading import Config
 
         cfg = Config.from_toml(cfg_path.read_text())
         x_ex = np.linspace(0.0, cfg.riemann_problem.length, 4001)

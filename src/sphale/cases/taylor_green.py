@@ -4,13 +4,29 @@ u = U sin(kx) cos(ky), v = -U cos(kx) sin(ky), p = rho0 U^2/4 (cos 2kx + cos 2ky
 k = 2 pi / L. It is an exact steady solution of the Euler equations: the loss of
 kinetic energy measures the numerical dissipation.
 """
+from typing import Optional
+
 import numpy as np
 
 from ..boundaries import Boundaries, PeriodicBox
+from ..config.schema import F, Section
 from .lattice import lattice, lattice_count, particles_from_pressure
 
 NAME = "taylor-green"
 DESCRIPTION = "2D periodic inviscid Taylor-Green vortex: numerical dissipation, conservation"
+SECTION = "taylor_green"
+
+
+class TaylorGreenSection(Section):
+    """Template taylor-green: decaying periodic vortices."""
+
+    speed: float = F(1.0, "m/s", "velocity amplitude", gt=0)
+    side: float = F(1.0, "m", "side of the periodic square", gt=0)
+    n: Optional[int] = F(None, "", "particles per side; unset: side / discretisation.dx, or 50 "
+                         "(16 in 3D) when neither is given (both given: they must agree)", ge=2)
+
+
+SCHEMA = TaylorGreenSection
 
 #: particles per side when neither taylor_green.n nor discretisation.dx is given
 N_DEFAULT = 50

@@ -33,10 +33,12 @@ import numpy as np
 from ..boundaries import Boundaries, PeriodicBox
 from ..config.schema import ConfigError
 from .lattice import lattice, lattice_count, particles_from_pressure
-from .taylor_green import kinetic_energy
+from .taylor_green import TaylorGreenSection, kinetic_energy
 
 NAME = "taylor-green-3d"
 DESCRIPTION = "3D periodic inviscid Taylor-Green vortex: early-time numerical dissipation, conservation"
+SECTION = "taylor_green"
+SCHEMA = TaylorGreenSection
 
 #: end time when neither the case file nor --set gives one [s]
 T_END_DEFAULT = 0.2

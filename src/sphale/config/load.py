@@ -65,8 +65,8 @@ def parse_value(text: str) -> Any:
         return text
 
 
-def _keys_with_literal(word: str) -> set[str]:
-    """Dotted keys whose allowed values include the string ``word`` (e.g. limiter = "none")."""
+def _keys_with_literal(word: str, model: type[Config]) -> set[str]:
+    """Dotted keys of ``model`` whose allowed values include the string ``word`` (e.g. limiter = "none")."""
     import typing
 
     out = set()
@@ -81,12 +81,13 @@ def _keys_with_literal(word: str) -> set[str]:
                 if isinstance(a, type) and hasattr(a, "model_fields"):
                     walk(a, prefix + name + ".")
 
-    walk(Config, "")
+    walk(model, "")
     return out
 
 
-def parse_overrides(overrides: dict | Iterable[str] | None) -> dict[str, Any]:
-    """``["time.t_end=0.1", ...]`` or ``{"time.t_end": 0.1}`` -> dotted dict."""
+def parse_overrides(overrides: dict | Iterable[str] | None, model: type[Config] = Config) -> dict[str, Any]:
+    """``["time.t_end=0.1", ...]`` or ``{"time.t_end": 0.1}`` -> dotted dict (a word such as
+    none kept where a key of the configuration ``model`` allows it)."""
     if overrides is None:
         return {}
     if isinstance(overrides, dict):
@@ -97,7 +98,7 @@ def parse_overrides(overrides: dict | Iterable[str] | None) -> dict[str, Any]:
         key = key.strip()
         if not sep or not key:
             raise ConfigError(f"bad override '{item}': expected KEY=VALUE, e.g. time.t_end=0.5")
-        if value.strip().lower() in _NONE_WORDS and key in _keys_with_literal(value.strip()):
+        if value.strip().lower() in _NONE_WORDS and key in _keys_with_literal(value.strip(), model):
             out[key] = value.strip()  # a real allowed value (scheme.limiter = "none"), not "unset"
         else:
             out[key] = parse_value(value)
@@ -142,9 +143,10 @@ def source_lookup(sources: dict[str, str]):
 # ---------------------------------------------------------------------------
 # Layering
 # ---------------------------------------------------------------------------
-def layered(layer: dict, label: str, overrides=None) -> tuple[dict, dict[str, str]]:
+def layered(layer: dict, label: str, overrides=None, model: type[Config] = Config) -> tuple[dict, dict[str, str]]:
     """``defaults.toml``, then a case file's ``layer`` (a nested dict, its keys remembered as
-    coming from ``label``), then the ``overrides``: (merged raw dict, dotted key -> layer label).
+    coming from ``label``), then the ``overrides`` read for the configuration ``model``:
+    (merged raw dict, dotted key -> layer label).
 
     Validation and the template's derivations come next (:func:`sphale.cases.loading.load`,
     which knows the templates)."""
@@ -155,7 +157,7 @@ def layered(layer: dict, label: str, overrides=None) -> tuple[dict, dict[str, st
     for k in _flat_keys(layer):
         sources[k] = label
     raw = deep_merge(raw, layer)
-    for key, value in parse_overrides(overrides).items():
+    for key, value in parse_overrides(overrides, model).items():
         set_dotted(raw, key, value)
         sources[key] = "from --set"
     return raw, sources
@@ -191,9 +193,9 @@ def finish(cfg: Config) -> Config:
         cfg = cfg.with_updates({"time.cfl": DTS_CFL if dts else RK_CFL})
     if cfg.scheme.corrections is None:
         # with refinement zones, none: HAPR was validated without it. With either integrator it
-        # helps the jet's half-space zone and hurts its box zone (B/15 -> B/30, Runge-Kutta: RH
-        # e_cp 0.0023 against 0.0059, box cp_fluct 0.074 against 0.024; dual time: box cp_fluct
-        # 0.067 against 0.015; docs/validation.md).
+        # helps the impinging flow's half-space zone and hurts its box zone (B/15 -> B/30,
+        # Runge-Kutta: RH e_cp 0.0023 against 0.0059, box cp_fluct 0.074 against 0.024; dual
+        # time: box cp_fluct 0.067 against 0.015; docs/validation.md).
         # Beyond K_CFL 2 (Newton-Krylov), none either: frozen over a K_CFL 5 step it took 7 % of
         # the plate's force (B/30: force ratio 0.927, e_cp 0.036; without it 1.005, 0.0035).
         from ..time.dual import AUTO_NEWTON_CFL
@@ -257,8 +259,9 @@ def describe_config(loaded: Loaded) -> str:
 
     The output is itself a valid case file. Unset keys are shown commented out, and so are the
     derived ones, with their value: loading the file derives them again from what it sets, so
-    that editing it (a new ``jet.width``) gives what ``--set`` gives on the original case. A
-    table whose every key is derived (a refinement zone the template adds) is commented whole.
+    that editing it (a new length in a template's section) gives what ``--set`` gives on the
+    original case. A table whose every key is derived (a refinement zone the template adds) is
+    commented whole.
     """
     from .schema import toml_value, allowed, unit_of, walk
 

@@ -2,11 +2,15 @@
 
 Every field carries a description and a unit (``json_schema_extra={"unit": ...}``);
 ``sphale show``, ``defaults.toml`` and the README table are generated from them
-(:func:`defaults_toml`, :func:`docs_table`).
+(:mod:`sphale.config.docs`).
+
+:class:`Config` has sphale's own sections. A template's section is declared by its module
+(``SECTION``, ``SCHEMA``) and added by :func:`config_model`, which the case loader calls
+with the templates' sections: this layer knows no template.
 
 Values a template may derive (``fluid.c0``, ``discretisation.dx``, ``time.t_end``,
-``output.snapshot_every``, the optional ``[jet]`` lengths) are ``Optional``: ``None``
-in the case file means "derived"; after the case module's ``resolve(cfg)`` the
+``output.snapshot_every``, the optional lengths of a template's section) are ``Optional``:
+``None`` in the case file means "derived"; after the case module's ``resolve(cfg)`` the
 loader requires the first three (:func:`sphale.config.load.finish`).
 """
 from __future__ import annotations
@@ -15,10 +19,10 @@ import json
 import math
 import re
 import typing
-from typing import Annotated, Any, Iterator, Literal, Optional, Union
+from typing import Annotated, Any, Iterator, Literal, Mapping, Optional, Union
 
 from annotated_types import Ge, Gt, Le, Lt
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, create_model, model_validator
 from pydantic.fields import FieldInfo
 
 
@@ -421,135 +425,10 @@ class RefinementSection(Section):
 
 
 # ---------------------------------------------------------------------------
-# Template sections (read by the case modules)
-# ---------------------------------------------------------------------------
-class JetSection(Section):
-    width: float = F(0.03, "m", "jet width", gt=0)
-    speed: float = F(10.0, "m/s", "jet speed", gt=0)
-    inlet_height: Optional[float] = F(None, "m", "inlet above the plate (unset: 3 width; round jet: 1.5 width)", gt=0)
-    plate_half_length: Optional[float] = F(None, "m", "plate half length (unset: 4 width; round jet: 2 width, the half side of its square plate)", gt=0)
-    angle: float = F(0.0, "deg", "jet angle from the plate normal", ge=0, lt=80)
-    start: Optional[Literal["theory", "soft", "impulsive"]] = F(
-        None, "", "initial flow: 'theory' (the free-streamline solution, steady from the first step), "
-                  "'soft' (column at rest, inlet ramped over ramp_time), 'impulsive' (a free jet at "
-                  "speed U hits the plate); unset: 'theory' for a normal jet, 'soft' for an oblique one")
-    ramp_time: Optional[float] = F(None, "s", "soft start: the jet, pre-filled down to the plate and "
-                                   "at rest, accelerates smoothly to its speed over this time (unset: "
-                                   "3 width/speed; 0 with start unset: impulsive start)", ge=0)
-    average_from: Optional[float] = F(None, "s", "time averaging starts here "
-                                      "(unset: 10 width/speed; 3D plane jet: 6 width/speed)", ge=0)
-    refine_below: Optional[float] = F(None, "m", "HAPR: refine the zone within this height above "
-                                      "the plate (the thesis interface H_a) to level 1; unset: no "
-                                      "zone from the jet", gt=0)
-    shape: Literal["plane", "round"] = F(
-        "plane", "", "jet cross-section: 'plane' (a plane jet of width B; in 3D periodic along z over "
-                     "span), 'round' (a round jet of diameter width on a square plate; case.dim = 3 only)")
-    span: Optional[float] = F(None, "m", "3D plane jet: the periodic extent along z (unset: the smallest "
-                              "whole number of dx above the ghost band, at least 6 dx); 2D and round jets: "
-                              "must be unset", gt=0)
-
-
-class TaylorGreenSection(Section):
-    speed: float = F(1.0, "m/s", "velocity amplitude", gt=0)
-    side: float = F(1.0, "m", "side of the periodic square", gt=0)
-    n: Optional[int] = F(None, "", "particles per side; unset: side / discretisation.dx, or 50 "
-                         "(16 in 3D) when neither is given (both given: they must agree)", ge=2)
-
-
-class GreshoSection(Section):
-    n: Optional[int] = F(None, "", "particles per side of the unit box; unset: 1 / "
-                         "discretisation.dx, or 50 when neither is given (both given: they must "
-                         "agree)", ge=2)
-
-
-class RiemannProblemSection(Section):
-    rho_l: float = F(1010.0, "kg/m^3", "left density", gt=0)
-    u_l: float = F(0.0, "m/s", "left velocity")
-    rho_r: float = F(1000.0, "kg/m^3", "right density", gt=0)
-    u_r: float = F(0.0, "m/s", "right velocity")
-    length: float = F(1.0, "m", "tube length", gt=0)
-    n: Optional[int] = F(None, "", "particles along the tube; unset: length / discretisation.dx, "
-                         "or 200 when neither is given (both given: they must agree)", ge=2)
-
-
-class HydrostaticSection(Section):
-    depth: float = F(1.0, "m", "water depth", gt=0)
-    width: float = F(1.0, "m", "tank width", gt=0)
-
-
-class CurvedTankSection(Section):
-    radius: float = F(0.5, "m", "radius R of the circular bottom (a half circle, centre R above its lowest "
-                      "point); the water fills it to the centre height: depth R", gt=0)
-
-
-class VaneSection(Section):
-    angle: float = F(165.0, "deg", "turning angle theta of the circular-arc vane (the jet leaves it at theta "
-                     "from its incoming direction)", gt=0, le=175)
-    radius: Optional[float] = F(None, "m", "vane radius (unset: 4 jet.width; the wall pressure of the turning "
-                                "jet is about rho U^2 B / R)", gt=0)
-    speed: float = F(0.0, "m/s", "vane speed V, receding along the jet axis (0: fixed; below jet.speed)", ge=0)
-    nozzle_height: Optional[float] = F(None, "m", "jet inlet above the vane's entry point at t = 0 (unset: "
-                                       "lead_in + 2 jet.width)", gt=0)
-    lead_in: Optional[float] = F(None, "m", "straight part of the vane along the jet above the arc, tangent to "
-                                 "it (unset: 2 jet.width, about how far up the jet the arc's pressure rise "
-                                 "reaches; 0: the bare arc, whose leading edge the jet's "
-                                 "upstream pressure spills over)", ge=0)
-    lead_out: Optional[float] = F(None, "m", "straight part of the vane beyond the arc's tip, tangent to it (unset: "
-                                  "2 jet.width; 0: the bare arc, which the jet leaves turned by less than angle: "
-                                  "docs/cases.md)", ge=0)
-
-
-class RunnerSection(Section):
-    buckets: int = F(12, "", "number of buckets on the runner (evenly spaced)", ge=1)
-    pitch_radius: Optional[float] = F(None, "m", "pitch radius R of the runner: the jet's axis is tangent to the "
-                                      "circle of radius R about the runner's axis; V = omega R (unset: 10 "
-                                      "jet.width)", gt=0)
-    speed_ratio: Optional[float] = F(None, "", "V/U, the bucket speed at the pitch circle over the jet speed, in "
-                                     "(0, 1); omega = speed_ratio jet.speed / pitch_radius (unset: 0.5, or from "
-                                     "omega; not both)")
-    omega: Optional[float] = F(None, "rad/s", "angular speed of the runner, counter-clockwise, instead of "
-                               "speed_ratio (not both)", gt=0)
-    angle: float = F(165.0, "deg", "turning angle theta of each bucket's circular arc (relative to the bucket)",
-                     gt=90, le=175)
-    turn: Literal["inward", "outward"] = F("inward", "", "which way the buckets turn the jet: 'inward' (towards "
-                                           "the axis: the arc starts clearance outside the jet's outer edge and "
-                                           "the water leaves towards the axis) or 'outward' (away from the axis: "
-                                           "the buckets reach out to about R + 2 bucket_radius and their outer "
-                                           "arms enter the jet back first)")
-    bucket_radius: Optional[float] = F(None, "m", "radius of each bucket's arc (unset: 3 jet.width; it must "
-                                       "exceed jet.width)", gt=0)
-    thickness: Optional[float] = F(None, "m", "0: each bucket one wetted face, its back transparent to the water "
-                                   "(a 2D stand-in for a Pelton bucket's notch); > 0: a closed body this thick, "
-                                   "the water on both sides (not validated: the runs tried blew up, "
-                                   "docs/cases.md) (unset: 0)", ge=0)
-    clearance: Optional[float] = F(None, "m", "a bucket at the bottom has its lead-in this far beyond the jet's "
-                                   "edge (outside it for turn = 'inward'), parallel to the jet: the buckets before "
-                                   "and after the bottom still reach across the whole jet (unset: 1 jet.width)",
-                                   ge=0)
-    lead_in: Optional[float] = F(None, "m", "straight part of each bucket ahead of its arc, parallel to the jet "
-                                 "when the bucket is at the bottom (unset: 0, the bare arc: a lead-in lying below "
-                                 "the jet pulls it down onto itself; docs/cases.md)", ge=0)
-    lead_out: Optional[float] = F(None, "m", "straight part beyond each arc's tip, tangent to it (unset: "
-                                  "1 jet.width)", ge=0)
-    nozzle_gap: Optional[float] = F(None, "m", "the jet's inlet ends this far upstream of the circle the "
-                                    "buckets sweep (unset: 1 jet.width)", gt=0)
-    average_periods: int = F(2, "", "the torque is averaged over this many bucket periods 2 pi / (buckets "
-                             "omega), ending at time.t_end", ge=1)
-
-
-class DamBreakSection(Section):
-    column_width: float = F(1.0, "m", "water column width a (the Martin & Moyce front is compared "
-                            "for height / width = 2 only)", gt=0)
-    column_height: float = F(2.0, "m", "water column height", gt=0)
-    tank_width: float = F(4.0, "m", "tank width", gt=0)
-    tank_height: float = F(4.0, "m", "tank height", gt=0)
-
-
-# ---------------------------------------------------------------------------
 # The whole configuration
 # ---------------------------------------------------------------------------
 class Config(Section):
-    """A validated, frozen case configuration (``cfg.fluid.rho0``, ``cfg.jet.speed``)."""
+    """A validated, frozen case configuration (``cfg.fluid.rho0``, ``cfg.time.t_end``)."""
 
     case: CaseSection = CaseSection()
     fluid: FluidSection = FluidSection()
@@ -570,15 +449,6 @@ class Config(Section):
     probes: tuple[Probe, ...] = F((), "", "[[probes]]: points where p and v are sampled (probes.csv)")
     gauges: tuple[Gauge, ...] = F((), "", "[[gauges]]: segments along which the free-surface level "
                                   "is measured (gauges.csv)")
-    jet: Optional[JetSection] = None
-    taylor_green: Optional[TaylorGreenSection] = None
-    gresho: Optional[GreshoSection] = None
-    riemann_problem: Optional[RiemannProblemSection] = None
-    hydrostatic: Optional[HydrostaticSection] = None
-    dam_break: Optional[DamBreakSection] = None
-    curved_tank: Optional[CurvedTankSection] = None
-    vane: Optional[VaneSection] = None
-    runner: Optional[RunnerSection] = None
 
     # -- defaults that depend on dim --------------------------------------
     @model_validator(mode="before")
@@ -856,8 +726,10 @@ class Config(Section):
         return self
 
     # -- API ---------------------------------------------------------------
-    # the configuration before the template's derivations (set by the loader on what it resolved)
+    # the configuration before the template's derivations, and the loader's function that derives
+    # them (both set by the loader on what it resolved)
     _base: Any = PrivateAttr(default=None)
+    _derive: Any = PrivateAttr(default=None)
 
     def __eq__(self, other):  # the values only, not what they were derived from
         if not isinstance(other, BaseModel):
@@ -870,22 +742,25 @@ class Config(Section):
     def with_updates(self, updates: dict) -> "Config":
         """A validated copy with dotted keys replaced: ``cfg.with_updates({"fluid.c0": 100.0})``.
 
-        On a configuration the loader resolved (``sphale.api.load_case``), the updates apply to
-        what the case file and overrides gave and the template derives again, as ``--set``
-        would: ``with_updates({"jet.speed": 20})`` also gets c0 = 10 U and the averaging window
-        of the new speed. Elsewhere (inside a template's ``resolve``, a configuration read back
-        from a run) the keys are replaced as they are."""
-        if self._base is not None and _RESOLVER is not None:
-            return _RESOLVER(self._base.with_updates(updates))
+        The copy has this configuration's sections (its model). On a configuration the loader
+        resolved (``sphale.api.load_case``), the updates apply to what the case file and
+        overrides gave and the template derives again, as ``--set`` would: a new speed also
+        gets the sound speed and the averaging window the template derives from it. Elsewhere
+        (inside a template's ``resolve``, a configuration read back from a run) the keys are
+        replaced as they are."""
+        if self._base is not None and self._derive is not None:
+            return self._derive(self._base.with_updates(updates))
         data = self.model_dump()
         for key, value in updates.items():
             set_dotted(data, key, value)
-        return validate(data)
+        return validate(data, model=type(self))
 
-    def derived_from(self, base: "Config") -> "Config":
-        """This configuration, remembering ``base`` as what it was derived from (the loader)."""
+    def derived_from(self, base: "Config", derive) -> "Config":
+        """This configuration, remembering ``base`` as what it was derived from and ``derive``
+        (``base -> configuration``) as how (the loader)."""
         out = self.model_copy()
         out._base = base
+        out._derive = derive
         return out
 
     def to_dict(self) -> dict:
@@ -898,9 +773,10 @@ class Config(Section):
 
     @classmethod
     def from_toml(cls, text: str) -> "Config":
+        """A configuration of this model's sections from TOML text."""
         import tomllib
 
-        return validate(tomllib.loads(text))
+        return validate(tomllib.loads(text), model=cls)
 
     def flat(self) -> dict[str, Any]:
         """Dotted key -> value for every field (``fluid_blocks.0.min`` for array tables)."""
@@ -923,7 +799,7 @@ def walk(model: BaseModel, prefix: str = "") -> Iterator[tuple[str, Any, FieldIn
         elif isinstance(value, tuple) and value and all(isinstance(v, BaseModel) for v in value):
             for i, v in enumerate(value):
                 yield from walk(v, f"{key}.{i}.")
-        elif (value is None or value == ()) and _section_type(info.annotation) is not None:
+        elif (value is None or value == ()) and section_type(info.annotation) is not None:
             continue  # absent optional section, empty array of tables
         else:
             yield key, value, info
@@ -987,47 +863,48 @@ def _literals(ann) -> tuple:
     return ()
 
 
-def _section_type(ann):
+def section_type(ann):
     """The BaseModel class of a (possibly Optional / tuple of / union of) section annotation."""
     origin = typing.get_origin(ann)
     if isinstance(ann, type) and issubclass(ann, BaseModel):
         return ann
     if origin is Annotated:
-        return _section_type(typing.get_args(ann)[0])
+        return section_type(typing.get_args(ann)[0])
     if origin in (Union, tuple):
         for a in typing.get_args(ann):
             if a is not type(None) and a is not Ellipsis:
-                t = _section_type(a)
+                t = section_type(a)
                 if t is not None:
                     return t
     return None
 
 
-def _variants(ann) -> list[type[BaseModel]]:
+def variants(ann) -> list[type[BaseModel]]:
     origin = typing.get_origin(ann)
     if isinstance(ann, type) and issubclass(ann, BaseModel):
         return [ann]
     if origin is Annotated:
-        return _variants(typing.get_args(ann)[0])
+        return variants(typing.get_args(ann)[0])
     if origin in (Union, tuple):
         out = []
         for a in typing.get_args(ann):
             if a is not type(None) and a is not Ellipsis:
-                out += _variants(a)
+                out += variants(a)
         return out
     return []
 
 
-def model_at(path: tuple, want: str | None = None) -> type[BaseModel] | None:
-    """The model class of the table at a loc path (``('walls', 0)`` -> the wall variant that
-    has field ``want``, or that the union tag in the path names)."""
-    model: type[BaseModel] | None = config_model()
+def model_at(path: tuple, want: str | None = None, model: type[BaseModel] | None = None) -> type[BaseModel] | None:
+    """The model class of the table at a loc path of configuration ``model`` (default:
+    :class:`Config`): ``('walls', 0)`` -> the wall variant that has field ``want``, or that the
+    union tag in the path names."""
+    model = model or Config
     parts = [p for p in path if not isinstance(p, int)]
     i = 0
     while i < len(parts):
         if model is None or parts[i] not in model.model_fields:
             return None
-        vs = _variants(model.model_fields[parts[i]].annotation)
+        vs = variants(model.model_fields[parts[i]].annotation)
         i += 1
         if not vs:
             return None
@@ -1043,26 +920,28 @@ def model_at(path: tuple, want: str | None = None) -> type[BaseModel] | None:
     return model
 
 
-def field_at(path: tuple) -> tuple[type[BaseModel] | None, FieldInfo | None]:
-    """(parent model class, FieldInfo) for a loc path such as ``('walls', 0, 'min')``."""
+def field_at(path: tuple, model: type[BaseModel] | None = None) -> tuple[type[BaseModel] | None, FieldInfo | None]:
+    """(parent model class, FieldInfo) for a loc path such as ``('walls', 0, 'min')`` of
+    configuration ``model`` (default: :class:`Config`)."""
     path = tuple(path)
     while path and isinstance(path[-1], int):
         path = path[:-1]
     if not path:
-        return Config, None
-    parent = model_at(path[:-1], want=str(path[-1]))
+        return model or Config, None
+    parent = model_at(path[:-1], want=str(path[-1]), model=model)
     if parent is None:
         return None, None
     return parent, parent.model_fields.get(path[-1])
 
 
 def all_keys(model: type[BaseModel] | None = None, prefix: str = "") -> list[str]:
-    """Every dotted key of the schema (array tables as ``walls.0.start``)."""
+    """Every dotted key of a configuration model (default: :class:`Config`), array tables as
+    ``walls.0.start``."""
     if model is None:
-        model = config_model()
+        model = Config
     out = []
     for name, info in model.model_fields.items():
-        vs = _variants(info.annotation)
+        vs = variants(info.annotation)
         if vs:
             sub = f"{prefix}{name}.0." if typing.get_origin(info.annotation) is tuple else f"{prefix}{name}."
             seen = set()
@@ -1091,14 +970,15 @@ def dotted(loc: tuple) -> str:
     return ".".join(str(p) for p in loc)
 
 
-def nearest_key(loc: tuple) -> str | None:
-    """Nearest valid key to an unknown one (difflib): siblings first, then the whole schema."""
+def nearest_key(loc: tuple, model: type[BaseModel] | None = None) -> str | None:
+    """Nearest valid key to an unknown one (difflib): siblings first, then the whole
+    configuration ``model`` (default: :class:`Config`)."""
     import difflib
 
     loc = clean_loc(loc)
     name = str(loc[-1])
     parent_path = loc[:-1]
-    parent = model_at(parent_path)
+    parent = model_at(parent_path, model=model)
     if parent is not None:
         names = list(parent.model_fields)
         if parent_path and parent_path[0] == "walls":
@@ -1106,7 +986,7 @@ def nearest_key(loc: tuple) -> str | None:
         m = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
         if m:
             return dotted(parent_path + (m[0],))
-    keys = all_keys()
+    keys = all_keys(model)
     leaves: dict[str, str] = {}
     for k in keys:
         leaves.setdefault(k.rsplit(".", 1)[-1], k)
@@ -1119,15 +999,15 @@ def nearest_key(loc: tuple) -> str | None:
     return leaves[m[0]] if m else None
 
 
-def format_error(err: dict, source_of=None) -> str:
-    """One line for one pydantic error dict."""
+def format_error(err: dict, source_of=None, model: type[BaseModel] | None = None) -> str:
+    """One line for one pydantic error dict of configuration ``model`` (default: :class:`Config`)."""
     loc = clean_loc(tuple(err["loc"]))
     key = dotted(loc)
     src = source_of(key) if source_of else ""
     src = f" ({src})" if src else ""
     typ = err["type"]
     if typ == "extra_forbidden":
-        near = nearest_key(loc)
+        near = nearest_key(loc, model)
         if len(loc) == 1:
             what = f"unknown section [{key}]"
             hint = f"; did you mean [{near}]?" if near and "." not in near else (
@@ -1142,7 +1022,7 @@ def format_error(err: dict, source_of=None) -> str:
         ctx = err.get("ctx") or {}
         return (f"bad value for {key}.shape{src}: allowed values: "
                 f"{ctx.get('expected_tags', ', '.join(map(repr, WALL_SHAPES)))}")
-    _, info = field_at(loc)  # an element of a list is reported against the list field
+    _, info = field_at(loc, model)  # an element of a list is reported against the list field
     value = err.get("input")
     msg = err.get("msg", "invalid")
     rule = allowed(info) if info is not None else ""
@@ -1154,60 +1034,38 @@ def format_error(err: dict, source_of=None) -> str:
 
 
 # ---------------------------------------------------------------------------
-# Sections of user templates
+# Templates' sections
 # ---------------------------------------------------------------------------
-#: sections declared by template modules outside the package: name -> model (register_section)
-_EXTRA_SECTIONS: dict[str, type[Section]] = {}
-_EXTENDED: dict[tuple, type[Config]] = {}
+_MODELS: dict[tuple, type[Config]] = {}
 
 
-#: the loader's resolve step (sphale.cases.loading installs it: this layer knows no template)
-_RESOLVER = None
-
-
-def set_resolver(fn) -> None:
-    """Install the function that derives a validated configuration (``resolve_config``)."""
-    global _RESOLVER
-    _RESOLVER = fn
-
-
-def register_section(name: str, model: type[Section]) -> None:
-    """Let the case file hold a section ``[name]`` validated by ``model`` (a :class:`Section`
-    subclass, its fields made with :func:`F`). A template module does this by defining
-    ``SECTION = "name"`` and ``SCHEMA = model``; the loader registers them when it imports the
-    template, before it validates the case file."""
-    if not (isinstance(model, type) and issubclass(model, Section)):
-        raise TypeError(f"the schema of section [{name}] must be a subclass of sphale.config.schema.Section")
-    if not name.isidentifier():
-        raise ConfigError(f"bad section name '{name}': must be a Python identifier")
-    if name in Config.model_fields:
-        raise ConfigError(f"section [{name}] is a section of sphale itself: a template cannot redeclare it")
-    old = _EXTRA_SECTIONS.get(name)
-    if old is not None and old is not model and old.model_json_schema() != model.model_json_schema():
-        raise ConfigError(f"section [{name}] is already declared by another schema ({old.__module__}.{old.__name__})")
-    _EXTRA_SECTIONS[name] = model
-
-
-def config_model() -> type[Config]:
-    """:class:`Config` with the registered template sections (optional, absent by default)."""
-    if not _EXTRA_SECTIONS:
-        return Config
-    key = tuple(sorted((n, id(m)) for n, m in _EXTRA_SECTIONS.items()))
-    model = _EXTENDED.get(key)
+def config_model(sections: Mapping[str, type[Section]], base: type[Config] = Config) -> type[Config]:
+    """``base`` with an optional section ``[name]`` validated by ``sections[name]`` (a
+    :class:`Section` subclass, its fields made with :func:`F`) after its own, in that order:
+    the model of the case files whose templates declare these sections (``SECTION``,
+    ``SCHEMA``). The same sections give the same model, whose configurations compare equal."""
+    key = (base, tuple(sections.items()))
+    model = _MODELS.get(key)
     if model is None:
-        from pydantic import create_model
-
-        fields = {n: (Optional[m], None) for n, m in _EXTRA_SECTIONS.items()}
-        model = _EXTENDED[key] = create_model("Config", __base__=Config, **fields)
+        for name, schema in sections.items():
+            if not (isinstance(schema, type) and issubclass(schema, Section)):
+                raise TypeError(f"the schema of section [{name}] must be a subclass of sphale.config.schema.Section")
+            if not name.isidentifier():
+                raise ConfigError(f"bad section name '{name}': must be a Python identifier")
+            if name in base.model_fields:
+                raise ConfigError(f"section [{name}] is a section of sphale itself: a template cannot redeclare it")
+        fields = {name: (Optional[schema], None) for name, schema in sections.items()}
+        model = _MODELS[key] = create_model("Config", __base__=base, **fields) if fields else base
     return model
 
 
-def validate(data: dict, source_of=None) -> Config:
-    """``Config.model_validate`` with every error turned into one :class:`ConfigError`."""
+def validate(data: dict, source_of=None, *, model: type[Config] = Config) -> Config:
+    """``model.model_validate`` with every error turned into one :class:`ConfigError`; ``model``
+    is :class:`Config` or one of :func:`config_model` (the sections the case file may hold)."""
     try:
-        return config_model().model_validate(data)
+        return model.model_validate(data)
     except ValidationError as e:
-        lines = [format_error(err, source_of) for err in e.errors()]
+        lines = [format_error(err, source_of, model) for err in e.errors()]
         first = e.errors()[0]
         raise ConfigError("\n".join(lines), dotted(clean_loc(tuple(first["loc"])))) from None
     except ConfigError as e:
@@ -1299,43 +1157,6 @@ def dump_toml(data: dict) -> str:
     return "\n".join(lines).lstrip("\n") + "\n"
 
 
-# ---------------------------------------------------------------------------
-# Generated documentation: defaults.toml and the README table
-# ---------------------------------------------------------------------------
-SECTION_DOCS = {
-    "case": "What the case is and which module builds it.",
-    "fluid": "Weakly compressible fluid (Tait equation of state).",
-    "discretisation": "Particle spacing and smoothing kernel.",
-    "scheme": "SPH-ALE numerics: Riemann solver, MUSCL limiter, particle motion.",
-    "time": "Time integration and stop criteria.",
-    "dual_time": "Dual-time stepping (time.integrator = 'dts').",
-    "neighbours": "Neighbour search.",
-    "output": "Snapshots and checkpoints.",
-    "fluid_blocks": "Generic template: boxes of fluid (array of tables, one [[fluid_blocks]] each).",
-    "walls": "Generic template: walls (array of tables; shape segment | box | plane (mirror walls; slip free | "
-             "no_slip) | arc | polyline (2D local-mirror walls, optionally moving); name: a load in forces.csv).",
-    "inlets": "Generic template: inflow buffers (array of tables).",
-    "outlets": "Generic template: particle sinks (array of tables).",
-    "domain": "Generic template: particles leaving this box are removed (optional).",
-    "periodic": "Generic template: periodic box (optional).",
-    "jet": "Template jet-plate: a jet impinging on a flat plate (2D; 3D plane or round).",
-    "taylor_green": "Template taylor-green: decaying periodic vortices.",
-    "gresho": "Template gresho: the Gresho vortex.",
-    "riemann_problem": "Template riemann-tube: a 1D Riemann problem in a tube.",
-    "hydrostatic": "Template hydrostatic: water at rest in a tank.",
-    "dam_break": "Template dam-break: a water column collapsing in a tank.",
-    "curved_tank": "Template curved-tank: water at rest in a half-circular basin (an arc wall).",
-    "vane": "Template jet-vane: the circular-arc vane that turns the [jet].",
-    "runner": "Template pelton-2d: the wheel of circular-arc buckets that the [jet] drives.",
-    "refinement": "HAPR adaptive particle refinement: refined zones and their guard and hybrid bands.",
-    "probes": "Any template: pressure and velocity probes, sampled into probes.csv (array of tables).",
-    "gauges": "Any template: free-surface level gauges, sampled into gauges.csv (array of tables).",
-}
-
-# sections present in defaults.toml as live tables (the rest are commented examples)
-_CORE = ("case", "fluid", "discretisation", "scheme", "time", "dual_time", "neighbours", "output")
-
-
 def toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -1346,116 +1167,3 @@ def toml_value(v) -> str:
     if isinstance(v, float):
         return repr(v)
     return str(v)
-
-
-def _field_comment(info: FieldInfo) -> str:
-    unit = unit_of(info)
-    parts = [info.description or ""]
-    if unit:
-        parts.append(f"[{unit}]")
-    rule = allowed(info)
-    if not rule.startswith("expected"):
-        parts.append(f"({rule})")
-    return " ".join(p for p in parts if p)
-
-
-_EXAMPLE = {
-    "fluid_blocks": {"min": (0.0, 0.0), "max": (0.5, 1.0), "velocity": (0.0, 0.0),
-                     "hydrostatic": True},
-    "walls": {"min": (0.0, 0.0), "max": (2.0, 1.5)},
-    "inlets": {"min": (-0.1, 0.0), "max": (0.0, 0.2), "velocity": (1.0, 0.0)},
-    "outlets": {"min": (3.0, 0.0), "max": (3.2, 1.0)},
-    "domain": {"min": (-1.0, -1.0), "max": (4.0, 2.0)},
-    "periodic": {"min": (0.0, 0.0), "max": (1.0, 1.0), "axes": (True, True)},
-    "refinement.zones": {"shape": "half_space", "level": 1, "point": (0.0, 0.05), "normal": (0.0, -1.0)},
-    "probes": {"name": "bed", "point": (0.5, 0.05)},
-    "gauges": {"name": "mid", "start": (0.5, 0.0), "end": (0.5, 1.5)},
-}
-
-
-def defaults_toml() -> str:
-    """The text of ``config/defaults.toml``, generated from the schema."""
-    out = ["# sphale defaults: the first configuration layer.",
-           "#",
-           "# Layers: this file -> the case TOML -> 'sphale run --set KEY=VALUE' -> schema",
-           "# validation -> the case module's resolve(cfg) (derived values). Every key of the",
-           "# schema appears here once with its unit and allowed values; keys shown commented",
-           "# out have no default (unset: derived by the template, or required).",
-           "# Generated from src/sphale/config/schema.py: `make docs` rewrites this file.", ""]
-    for name, info in Config.model_fields.items():
-        section = _section_type(info.annotation)
-        is_array = typing.get_origin(info.annotation) is tuple
-        live = name in _CORE
-        c = "" if live else "# "
-        out.append(f"# {'=' * 76}")
-        out.append(f"# {SECTION_DOCS.get(name, '')}")
-        header = f"[[{name}]]" if is_array else f"[{name}]"
-        out.append(f"{c}{header}")
-        variants = _variants(info.annotation) if name == "walls" else [section]
-        for vi, model in enumerate(variants):
-            if name == "walls":
-                if vi:
-                    out.append(f"# [[walls]]")
-            for fname, finfo in model.model_fields.items():
-                sub = _section_type(finfo.annotation)
-                if sub is not None and typing.get_origin(finfo.annotation) is tuple:
-                    # an array of tables inside the section: a commented example table
-                    out.append(f"# {fname}: {finfo.description}")
-                    out.append(f"# [[{name}.{fname}]]")
-                    example = _EXAMPLE.get(f"{name}.{fname}", {})
-                    for k, fi in sub.model_fields.items():
-                        out.append(f"# {k}: {_field_comment(fi)}")
-                        out.append(f"# {k} = {toml_value(example[k]) if k in example else '(unset)'}")
-                    continue
-                out.append(f"# {fname}: {_field_comment(finfo)}")
-                if finfo.is_required():
-                    example = _EXAMPLE.get(name, {}).get(fname)
-                    if example is None and name == "walls":
-                        example = {"start": (0.0, 0.0), "end": (1.0, 0.0),
-                                   "point": (0.0, 0.0), "normal": (0.0, 1.0), "center": (0.0, 0.5),
-                                   "radius": 0.5, "start_angle": 180.0, "end_angle": 360.0,
-                                   "points": ((0.0, 0.0), (1.0, 0.0))}.get(fname)
-                    val = toml_value(example) if example is not None else "..."
-                    out.append(f"# {fname} = {val}")
-                elif finfo.default is None:
-                    example = _EXAMPLE.get(name, {}).get(fname)
-                    out.append(f"# {fname} = {toml_value(example) if example else '(unset)'}")
-                else:
-                    out.append(f"{c}{fname} = {toml_value(finfo.default)}")
-        out.append("")
-    return "\n".join(out).rstrip() + "\n"
-
-
-def _leaf_fields(model, prefix):
-    """(dotted name, FieldInfo) of a section's fields, arrays of tables inside it expanded
-    (``refinement.zones[].shape``)."""
-    for fname, finfo in model.model_fields.items():
-        sub = _section_type(finfo.annotation)
-        if sub is not None and typing.get_origin(finfo.annotation) is tuple:
-            yield from _leaf_fields(sub, f"{prefix}{fname}[].")
-        else:
-            yield f"{prefix}{fname}", finfo
-
-
-def docs_table() -> str:
-    """A Markdown table of every key: key, default, unit, meaning."""
-    rows = ["| key | default | unit | meaning |", "|---|---|---|---|"]
-    for name, info in Config.model_fields.items():
-        is_array = typing.get_origin(info.annotation) is tuple
-        for model in _variants(info.annotation):
-            prefix = f"{name}[]." if is_array else f"{name}."
-            for fname, finfo in _leaf_fields(model, prefix):
-                if finfo.is_required():
-                    d = "required"
-                elif finfo.default is None:
-                    d = "unset"
-                else:
-                    d = "`" + toml_value(finfo.default) + "`"
-                if name == "walls" and fname == "shape":
-                    d = f"`\"{finfo.default}\"`"
-                rule = allowed(finfo)
-                meaning = (finfo.description or "") + ("" if rule.startswith("expected")
-                                                      else f" ({rule})")
-                rows.append(f"| `{fname}` | {d} | {unit_of(finfo)} | "
-                            f"{meaning.replace('|', '/')} |")
-    return "\n".join(rows) + "\n"
