@@ -43,7 +43,7 @@ RUNSET = {
        for k in (10, 12, 16, 20)},
 }
 
-KEYS = ("e_cp", "cp0", "cp_fluct", "force_ratio", "plate_force_n", "normal_force_N", "normal_force_theory_N",
+KEYS = ("e_cp", "cp0", "cp_fluct", "probe_force_ratio", "plate_force_n", "normal_force_N", "normal_force_theory_N",
         "mass_balance", "disorder", "wall_crossings", "n_particles", "steps", "wall_seconds", "status")
 
 

@@ -462,6 +462,12 @@ def main(args) -> int:
         png = plot(records, out_dir / "bench_cost_vs_n.png")
         if png is not None:
             print(f"plot: {png}")
+    if not args.smoke:  # the RK3 rates, for the wall-time estimates of sphale run (sphale.estimate)
+        from .estimate import write_calibration
+
+        cal = write_calibration(records)
+        if cal is not None:
+            print(f"rates for the estimates of sphale run: {cal}")
     return 0
 
 

@@ -2,7 +2,7 @@
 
 ::
 
-    sphale run CASE [--out DIR] [--set KEY=VALUE ...] [--quiet] [--threads N]
+    sphale run CASE [--out DIR] [--set KEY=VALUE ...] [--quiet] [--threads N] [--yes]
     sphale resume DIR [--set KEY=VALUE ...] [--quiet] [--threads N]
     sphale cases
     sphale show CASE [--set KEY=VALUE ...]
@@ -10,7 +10,8 @@
     sphale bench [--quick] [--json FILE]
 
 Exit codes: 0 success, 1 nothing to do (plot: no figure could be drawn), 2 a bad case file,
-override or missing file, 3 blow-up (last good checkpoint kept), 130/143 interrupted by
+override or missing file, a run that cannot fit in memory or (in a batch job, without --yes) would
+take more than a day, 3 blow-up (last good checkpoint kept), 130/143 interrupted by
 SIGINT/SIGTERM (checkpoint written).
 """
 from __future__ import annotations
@@ -44,9 +45,14 @@ def _parser() -> argparse.ArgumentParser:
         q.add_argument("--quiet", action="store_true", help="no progress bar or messages")
         q.add_argument("--threads", type=int, metavar="N", help="Numba threads (default: all)")
 
-    q = sub.add_parser("run", help="run a case", description="Run a case to time.t_end.")
+    q = sub.add_parser("run", help="run a case", description="Run a case to time.t_end. Before "
+                       "anything is allocated the run's size and cost are estimated (particles, memory, steps, "
+                       "wall time): a run that cannot fit in memory is refused, one that would take more than a "
+                       "day asks for --yes (in a batch job: refused without it).")
     q.add_argument("case", metavar="CASE")
     q.add_argument("--out", metavar="DIR", help="output folder (default runs/<case name>)")
+    q.add_argument("--yes", action="store_true", help="start a run estimated to take more than a day without "
+                   "asking (as time.accept_long_runs = true)")
     overrides(q)
     running(q)
 
@@ -86,9 +92,39 @@ def _cmd_run(args, solver_cls) -> int:
     from . import api
 
     cfg = api.load_case(args.case, args.overrides)
+    _check_cost(cfg, args)
     out = Path(args.out) if args.out else Path("runs") / cfg.case.name
     api.run(cfg, out_dir=out, quiet=args.quiet, threads=args.threads, solver_cls=solver_cls)
     return EXIT_OK
+
+
+def _check_cost(cfg, args) -> None:
+    """The size and cost estimate before anything is allocated (sphale.estimate): a run that cannot
+    fit in memory refused; one that would take more than a day asked about in a terminal (stdin a
+    tty, one process), refused in a batch job, unless --yes or time.accept_long_runs."""
+    from .config.schema import ConfigError
+    from .estimate import LONG_RUN_S, check, wall_text
+    from .parallel import comm as mpi
+
+    ranks = mpi._WORLD.size if mpi._WORLD is not None else 1
+    est = check(cfg, ranks=ranks, threads=args.threads)
+    if not est.long() or args.yes or cfg.time.accept_long_runs:
+        return
+    what = (f"this run would take {wall_text(est.wall_s)} on this machine (more than {LONG_RUN_S / 3600:.0f} h): "
+            f"{est.line()}")
+    fix = ("a larger discretisation.dx or a shorter time.t_end makes it shorter; --yes (or time.accept_long_runs = "
+           "true) starts it as it is")
+    batch = ranks > 1 or not (sys.stdin is not None and sys.stdin.isatty())
+    if batch:
+        raise ConfigError(f"not started: {what}; a batch job (stdin is not a terminal) does not ask: {fix}",
+                          "time.accept_long_runs")
+    print(f"{what}\n{fix}", file=sys.stderr)
+    try:
+        answer = input("start it? [y/N] ")
+    except EOFError:
+        answer = ""
+    if answer.strip().lower() not in ("y", "yes"):
+        raise ConfigError("not started (answered no): " + fix, "time.accept_long_runs")
 
 
 def _cmd_resume(args, solver_cls) -> int:
@@ -115,8 +151,10 @@ def _cmd_cases(args, solver_cls) -> int:
 def _cmd_show(args, solver_cls) -> int:
     from .cases.loading import load
     from .config.load import describe_config
+    from .estimate import describe_estimate
 
-    sys.stdout.write(describe_config(load(args.case, args.overrides)))
+    loaded = load(args.case, args.overrides)
+    sys.stdout.write(describe_config(loaded) + describe_estimate(loaded.config))
     return EXIT_OK
 
 

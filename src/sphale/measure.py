@@ -337,7 +337,10 @@ class Measurements:
         """What the samples say a user must know (summary.json ``warnings``)."""
         out = []
         for name, dry in zip(self.probe_names, self.probe_dry):
-            if dry:
+            if dry and dry == self.samples:
+                out.append(f"probe '{name}' was never wet: no fluid in reach in any of its {self.samples} samples "
+                           "(its columns of probes.csv are all NaN): move it into the flow")
+            elif dry:
                 out.append(f"probe '{name}' had no fluid in reach in {dry} of {self.samples} samples "
                            f"(NaN in probes.csv there)")
         for name, dry, full in zip(self.gauge_names, self.gauge_dry, self.gauge_full):

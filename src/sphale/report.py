@@ -117,11 +117,29 @@ def run_warnings(out) -> list:
     if out.get("wall_crossings", 0) or out.get("guard_wall_crossings", 0):
         warn.append(f"{out.get('wall_crossings', 0)} fluid particles and {out.get('guard_wall_crossings', 0)} "
                     "guards were put back from behind a wall (where and when: wall_crossings.csv)")
+    warn += nan_warnings(out)
     bad = out.get("dts_steps_not_converged", 0)
     if bad > DTS_UNCONVERGED_SHARE * max(out.get("steps", 0), 1):
         warn.append(f"{bad} of {out.get('steps', 0)} dual-time steps ended without reaching "
                     f"dual_time.tol (more than {DTS_UNCONVERGED_SHARE:.0%}): their states are not the "
                     "implicit step's solution (lower time.cfl, or raise dual_time.max_iter)")
+    return warn
+
+
+def nan_warnings(out, prefix: str = "") -> list:
+    """A warning for every figure of the summary that is NaN (or inf), naming its key (``a.0`` inside
+    a list, ``a.b`` inside a table): a figure that means nothing is not reported as a success."""
+    warn = []
+    items = out.items() if isinstance(out, dict) else enumerate(out)
+    for k, v in items:
+        key = f"{prefix}{k}"
+        if k == "warnings" and not prefix:
+            continue
+        if isinstance(v, (dict, list, tuple)):
+            warn += nan_warnings(v, key + ".")
+        elif isinstance(v, (float, np.floating)) and not np.isfinite(v):
+            warn.append(f"{key} = {float(v)}: the run gave no value for this figure (a division by nothing: no "
+                        "sample, no fluid where it is measured, or a blow-up of that quantity)")
     return warn
 
 

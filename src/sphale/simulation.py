@@ -170,6 +170,7 @@ class Simulation:
         self.particle_steps = 0.0
         self.last_checkpoint: tuple[int, float] | None = None  # (step, t)
         self.meas = None  # Measurements (history, probes, gauges) of a run with an output folder
+        self.estimate = None  # the size and cost estimate of a fresh run (sphale.estimate)
 
     # -- construction from a checkpoint -------------------------------------
     @classmethod
@@ -336,12 +337,15 @@ class Simulation:
                 out["warnings"] = list(out.get("warnings", [])) + self.meas.warnings()
         if self.resume_warnings:
             out["warnings"] = list(out.get("warnings", [])) + self.resume_warnings
+        if self.estimate is not None:
+            out["estimate"] = self.estimate.as_dict()
         out.update({
             "t": float(state.t),
             "steps": int(state.step),
             "n_particles": int(out.get("n_particles", state.particles.n_real)),
             "wall_seconds": wall,
             "particle_steps_per_s": psteps / wall if wall > 0 else float("nan"),
+            "peak_rss_mb": _peak_rss_mb(),
             "threads": int(numba.get_num_threads()),
             "threading_layer": layer,
             "cpu_model": cpu_model(),
@@ -395,6 +399,13 @@ class Simulation:
         max_steps = cfg.time.max_steps
         ck_steps = int(cfg.output.checkpoint_every_steps)
         ck_secs = float(cfg.output.checkpoint_every_seconds)
+
+        # Size and cost, before anything is allocated (a run that cannot fit: ConfigError)
+        if self._ck is None:
+            from .estimate import check
+
+            self.estimate = check(cfg, ranks=1 if self.comm is None else self.comm.size, threads=self.threads)
+            self._say(f"[bold]sphale[/bold] {cfg.case.name}: estimate: {self.estimate.line()}")
 
         # Solver and initial state
         if self.comm is None:
@@ -701,6 +712,18 @@ def _set_threads(n: int) -> None:
         raise ConfigError(f"bad value for --threads {n}: allowed range [1, {top}] "
                           "(NUMBA_NUM_THREADS)")
     numba.set_num_threads(int(n))
+
+
+def _peak_rss_mb() -> float:
+    """This process's peak resident memory [MB] (ru_maxrss; a distributed run: the writing rank's)."""
+    try:
+        import resource
+        import sys
+
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return float(peak) / (2.0**20 if sys.platform == "darwin" else 1024.0)
+    except (ImportError, OSError):  # pragma: no cover (not on Linux)
+        return None
 
 
 def _versions() -> dict:

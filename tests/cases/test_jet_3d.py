@@ -118,7 +118,7 @@ def test_show_3d_jet_is_a_valid_case_file(tmp_path, shape):
                                                                              if shape == "plane" else None)
 
 
-KEYS_3D = {"cp0", "cp_fluct", "force_ratio", "force_fluct", "mass_balance", "disorder", "plate_force_n",
+KEYS_3D = {"cp0", "cp_fluct", "probe_force_ratio", "probe_force_fluct", "mass_balance", "disorder", "plate_force_n",
            "plate_force_t", "normal_force_N", "normal_force_theory_N", "cp0_theory", "jet_area_m2",
            "wall_crossings", "n_samples"}
 
@@ -137,6 +137,8 @@ def test_3d_jet_steps_with_exact_mass_balance(tmp_path, shape):
     s = res.summary
     assert s["steps"] == steps and s["status"] == "max_steps"
     assert KEYS_3D <= s.keys()
+    # the probes' integral is not the load on a 3D plate: not under the name a reader looks for (issue 44)
+    assert "force_ratio" not in s and "force_fluct" not in s
     assert abs(s["mass_balance"]) < 1e-12
     assert s["wall_crossings"] == 0
     area = B * 6 * B / 4 if shape == "plane" else math.pi * B * B / 4

@@ -50,7 +50,8 @@ def test_probe_in_the_air_is_nan_and_warned(tank):
     assert np.isnan(run.probes["air_p"]).all() and np.isnan(run.probes["air_vy"]).all()
     n = run.probes["t"].size
     warn = [w for w in res.summary["warnings"] if "'air'" in w]
-    assert warn == [f"probe 'air' had no fluid in reach in {n} of {n} samples (NaN in probes.csv there)"]
+    assert warn == [f"probe 'air' was never wet: no fluid in reach in any of its {n} samples (its columns of "
+                    "probes.csv are all NaN): move it into the flow"]
     assert not any("'mid'" in w for w in res.summary["warnings"])
     assert res.summary["status"] == run.summary["status"] == "completed_with_warnings"
 

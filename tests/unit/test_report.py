@@ -34,3 +34,17 @@ def test_a_refined_run_reports_mass_and_steps_by_level():
         assert s["mass_by_level"] == pytest.approx(by, rel=1e-15) and by[1] > 0.0
         assert np.isclose(sum(s["mass_by_level"]), float(f["m"][mat].sum()), rtol=1e-14)
         assert s["steps_by_level"] == [3 * k for k in factor]
+
+
+def test_a_nan_figure_is_a_warning_naming_its_key():
+    """Any figure of a summary that is NaN (or inf), at any depth, is a warning naming its key
+    (issue 44: a metric that means nothing is no plain success)."""
+    from sphale.report import nan_warnings, run_warnings
+
+    out = {"steps": 10, "cp0": float("nan"), "ok": 1.0, "window": [0.0, float("inf")],
+           "by": {"wall": float("nan")}, "none": None, "warnings": [float("nan")]}
+    warn = nan_warnings(out)
+    assert len(warn) == 3
+    assert warn[0].startswith("cp0 = nan:") and warn[1].startswith("window.1 = inf:") and warn[2].startswith("by.wall = nan")
+    assert any(w.startswith("cp0 = nan") for w in run_warnings(out))
+    assert not nan_warnings({"a": 1.0, "b": [1, 2.0], "c": None, "d": "nan"})

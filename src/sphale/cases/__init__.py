@@ -137,11 +137,16 @@ def get_case_module(template: str) -> ModuleType:
         return importlib.import_module(f"{__name__}.{stem}")
     if "." in template:
         try:
-            return importlib.import_module(template)
+            module = importlib.import_module(template)
         except ModuleNotFoundError as e:
             if e.name is None or not template.startswith(e.name):
                 raise
             raise ConfigError(f"bad value for case.template = '{template}': module not found",
                               "case.template") from None
+        missing = [f for f in ("make_particles", "boundaries") if not callable(getattr(module, f, None))]
+        if missing:
+            raise ConfigError(f"bad value for case.template = '{template}': the module is no case template (it "
+                              f"defines no {' and no '.join(missing)}; sphale.cases.base)", "case.template")
+        return module
     raise ConfigError("bad value for case.template: " + _unknown("template", template,
                                                                  _templates()), "case.template")

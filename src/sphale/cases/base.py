@@ -8,6 +8,9 @@ A case module ``sphale.cases.<module>`` defines:
                                           section (e.g. c0 = 10 U), return a new config
 ``make_particles(cfg) -> ParticleArrays`` the initial real particles
 ``boundaries(cfg) -> Boundaries``         walls, periodic box, inlets, outlets
+``estimate(cfg) -> Count``                optional: the particles counted before any is made
+                                          (sphale.estimate; default: count_generic, from the
+                                          case file's fluid blocks and inlets)
 ``init_case_state(state, solver) -> dict`` optional: named NumPy arrays the case
                                           accumulates (saved in every checkpoint)
 ``on_step(state, solver)``                optional: sampling after each step

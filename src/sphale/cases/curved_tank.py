@@ -15,7 +15,7 @@ import numpy as np
 
 from ..boundaries import Boundaries
 from ..boundaries.sampling import shepard_at
-from ..config.schema import F, Section
+from ..config.schema import ConfigError, F, Section
 from ..particles.arrays import FLUID, ParticleArrays
 from . import generic
 
@@ -37,6 +37,9 @@ G = 9.81
 
 
 def resolve(cfg):
+    if cfg.case.dim != 2:
+        raise ConfigError(f"bad value for case.dim = {cfg.case.dim}: template 'curved-tank' is 2D (an arc wall; "
+                          "set case.dim = 2)", "case.dim")
     r = cfg.curved_tank.radius
     upd = {}
     if cfg.fluid.c0 is None:
@@ -50,7 +53,24 @@ def resolve(cfg):
     if not cfg.walls:
         upd["walls"] = [{"shape": "arc", "center": [0.0, r], "radius": r, "start_angle": 180.0,
                          "end_angle": 360.0, "side": "inside", "name": "bottom"}]
+    dx = float(upd.get("discretisation.dx", cfg.discretisation.dx))
+    if dx > 0.5 * r:
+        raise ConfigError(f"bad value for discretisation.dx = {dx!r}: the basin of curved_tank.radius = {r!r} needs at "
+                          "least 2 rings of particles across its depth (dx <= radius/2)", "discretisation.dx")
     return cfg.with_updates(upd) if upd else cfg
+
+
+def estimate(cfg):
+    """The half disc's particles (its area over dx^2), the arc's mirrors of those within the ghost
+    band (sphale.estimate)."""
+    from .. import estimate as est
+
+    r = float(cfg.curved_tank.radius)
+    dx = float(cfg.discretisation.dx)
+    n = 0.5 * math.pi * (r / dx) * (r / dx)
+    ghosts = math.pi * (r / dx) * (min(est.ghost_band(cfg), r) / dx)
+    return est.Count(material=n, ghosts=ghosts, initial=n, capacity=n + 256,
+                     keys=("discretisation.dx", "curved_tank.radius"), loads=True, speed=0.0)
 
 
 def ring_particles(radius, dx):

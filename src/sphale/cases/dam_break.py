@@ -61,6 +61,7 @@ def resolve(cfg):
 
 
 make_particles = generic.make_particles
+estimate = generic.estimate
 boundaries = generic.boundaries
 
 

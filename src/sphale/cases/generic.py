@@ -38,6 +38,13 @@ def resolve(cfg):
     return cfg
 
 
+def estimate(cfg):
+    """The blocks' and inlets' particles, their ghosts and HAPR's levels (:func:`sphale.estimate.count_generic`)."""
+    from ..estimate import count_generic
+
+    return count_generic(cfg)
+
+
 def check_geometry(cfg) -> None:
     """Refuse, before any computation, fluid blocks that cannot be what the user meant: thinner
     than dx (their one row would lie outside them), overlapping another block (coincident

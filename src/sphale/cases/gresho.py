@@ -116,6 +116,14 @@ def resolve(cfg):
     return cfg.with_updates(upd)
 
 
+def estimate(cfg):
+    """n^2 particles in the periodic unit box, its images within the ghost band (sphale.estimate)."""
+    from ..estimate import count_lattice
+
+    n = int(cfg.gresho.n)
+    return count_lattice(cfg, (n, n), ("gresho.n", "discretisation.dx"), speed=1.0)
+
+
 def u_theta_exact(r):
     r"""Azimuthal velocity :math:`u_\theta(r)` of the Gresho vortex (array in, array out)."""
     r = np.asarray(r, float)

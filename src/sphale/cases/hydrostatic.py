@@ -54,6 +54,7 @@ def resolve(cfg):
 
 
 make_particles = generic.make_particles
+estimate = generic.estimate
 boundaries = generic.boundaries
 
 

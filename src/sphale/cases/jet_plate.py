@@ -7,8 +7,8 @@ the plate (kernel-Shepard of the fluid pressure), binned and time-averaged from
 ``jet.average_from``; the time-mean Cp is compared with the free-streamline
 theory of :mod:`sphale.cases.jet_theory` (Michell 1890, Milne-Thomson).
 
-Metrics (docs/cases.md): e_cp, cp_fluct, force_ratio, cp0, mass_balance, disorder; and the
-plate's load itself, over rho U^2 B: ``plate_force_n`` (into the plate; the momentum balance
+Metrics (docs/cases.md): e_cp, cp_fluct, force_ratio (3D: probe_force_ratio), cp0, mass_balance,
+disorder; and the plate's load itself, over rho U^2 B: ``plate_force_n`` (into the plate; the momentum balance
 gives cos(angle)) and ``plate_force_t`` (along the plate's tangent (cos, sin)(angle); zero on
 a free-slip wall), the momentum that the wall pairs take from the fluid (:func:`plate_load`).
 ``force_ratio`` integrates instead the pressure of the fluid particles sampled at the probes;
@@ -163,6 +163,19 @@ def _check_3d(cfg, dx):
     return upd
 
 
+#: the fewest particles across the jet's width a run may have
+MIN_ACROSS = 2
+
+
+def check_jet_dx(cfg, dx):
+    """The spacing against the jet's width (shared by the templates that read [jet]): at least
+    MIN_ACROSS particles across it."""
+    b = float(cfg.jet.width)
+    if not dx * MIN_ACROSS <= b * (1.0 + 1e-9):
+        raise ConfigError(f"bad value for discretisation.dx = {dx!r}: the jet needs at least {MIN_ACROSS} particles "
+                          f"across jet.width = {b!r} (dx <= width/{MIN_ACROSS})", "discretisation.dx")
+
+
 def resolve(cfg):
     j = cfg.jet
     b, u = j.width, j.speed
@@ -183,7 +196,9 @@ def resolve(cfg):
         upd["jet.plate_half_length"] = plate * b
     if j.average_from is None:
         upd["jet.average_from"] = average_from * b / u
-    upd.update(_check_3d(cfg, float(upd.get("discretisation.dx", cfg.discretisation.dx))))
+    dx = float(upd.get("discretisation.dx", cfg.discretisation.dx))
+    check_jet_dx(cfg, dx)
+    upd.update(_check_3d(cfg, dx))
     start = j.start
     if start is None:
         start = "impulsive" if j.ramp_time == 0.0 else ("theory" if j.angle == 0.0 and not round_jet else "soft")
@@ -251,6 +266,86 @@ def _inlet(cfg):
         return InletBox(np.array([-0.5 * b, height, 0.0]), np.array([0.5 * b, top, float(cfg.jet.span)]),
                         np.array([0.0, -u, 0.0]), ramp_t)
     return InletBox(np.array([-0.5 * b, height]), np.array([0.5 * b, top]), np.array([0.0, -u]), ramp_t)
+
+
+def estimate(cfg):
+    """The run's particles before any is made (:mod:`sphale.estimate`): the jet's column and its
+    wall jets at the steady state, B (H + L) per unit span (the free-streamline flow's area over
+    [-L, L] x [0, H], within 1 % at B/10 and B/120), A (H + L) for the round jet's volume (A its
+    cross-section); a soft or impulsive start from its column, filled by the inflow U A over
+    time.t_end; the inlet buffer's rows; the plate's mirrors of the fluid within the ghost band
+    (the wall jet's thickness B/2, D^2 / (8 r) for the round jet) and the 3D plane jet's periodic
+    images; make_particles allocates 8 times its particles; HAPR's level below jet.refine_below."""
+    from .. import estimate as est
+
+    b, u, height, half, tangent, normal, dx, _, n_rows = _geometry(cfg)
+    dim = int(cfg.case.dim)
+    band = est.ghost_band(cfg)
+    start = cfg.jet.start
+    keys = ("discretisation.dx", "jet.width", "jet.inlet_height", "jet.plate_half_length")
+    if start != "theory":
+        keys += ("time.t_end", "jet.speed")
+    # particles per row of the jet's cross-section (ratios to dx: a scale-free count)
+    if dim == 3 and cfg.jet.shape == "round":
+        row = 0.25 * math.pi * (b / dx) * (b / dx)
+        depth = 1.0
+    else:
+        depth = float(cfg.jet.span) / dx if dim == 3 else 1.0
+        row = b / dx * depth
+        if dim == 3:
+            keys += ("jet.span",)
+    steady = row * (height + half) / dx
+    column = height if start != "impulsive" else max(height - PREFILL_GAP * b, 0.0)
+    initial = steady if start == "theory" else row * column / dx
+    inflow = row * u / dx
+    t_end = est.run_time(cfg)
+    ramp = float(cfg.jet.ramp_time or 0.0) if start == "soft" else 0.0
+    peak, mean = est.growth(initial, inflow, t_end, steady, ramp)
+    inlet = n_rows * row
+    # the plate's mirrors: the fluid within the ghost band of the plate, the column's foot and the
+    # share of the wall jets formed by the end (none before the inflow has filled the column)
+    column_n = row * height / dx
+    formed = min(max((peak - column_n) / (steady - column_n), 0.0), 1.0) if steady > column_n else 1.0
+    foot = row * min(band, height) / dx
+    if dim == 3 and cfg.jet.shape == "round":
+        m = 200
+        s = (np.arange(m) + 0.5) / m * 2.0 * half - half
+        gx, gz = np.meshgrid(s, s, indexing="ij")
+        r = np.maximum(np.hypot(gx, gz), 0.5 * b)
+        thick = np.minimum(b * b / (8.0 * r), height)
+        cell = 2.0 * half / m / dx
+        wall_jet = float((np.minimum(thick, band) / dx).sum()) * cell * cell
+    else:
+        wall_jet = 2.0 * half / dx * min(band, 0.5 * b) / dx * depth
+    ghosts = max(foot, formed * wall_jet) if peak > row * (height - min(band, height)) / dx \
+        or start != "impulsive" else 0.0
+    if dim == 3 and cfg.jet.shape == "plane":  # the periodic images along z, and their mirrors
+        share = min(2.0 * band / float(cfg.jet.span), 2.0)
+        ghosts = share * (peak + inlet) + (1.0 + share) * ghosts
+    # the share of a support the jet fills (its pairs: the cost): a column of width B (the round
+    # jet's of diameter D) and the wall jets with their mirrors (B thick; the round jet's 2 D^2/(8 r))
+    support = KAPPA * float(cfg.discretisation.h_over_dx) * dx
+    if dim == 3 and cfg.jet.shape == "round":
+        col = column_n
+        table_t = np.geomspace(1e-3, 1e3, 49)
+        table_f = np.array([est.slab_fill(t, 1.0, 3) for t in table_t])
+        jet_fill = np.interp(np.log(np.maximum(2.0 * thick / support, 1e-3)), np.log(table_t), table_f)
+        wj_fill = float((jet_fill * thick).sum() / max(float(thick.sum()), 1e-300))
+        fill = (col * est.rod_fill(b, support) + max(peak - col, 0.0) * wj_fill) / max(peak, 1e-300)
+    else:
+        fill = est.slab_fill(b, support, dim)
+    count = est.Count(material=peak, inlet=inlet, ghosts=ghosts, mean=mean, initial=initial + inlet,
+                      capacity=8.0 * (initial + inlet), keys=keys, loads=True, fill=fill, speed=u)
+    if cfg.refinement is not None and cfg.refinement.zones:
+        frame = np.stack([tangent, normal], axis=1)
+        pieces = [((-0.5 * b, 0.5 * b), (0.5 * b, height)), ((-half, 0.0), (half, 0.5 * b))]
+        finest = dx / 2 ** int(cfg.refinement.levels)
+        x, w = est.sample_pieces(pieces, finest, 2, frame=frame)
+        count = est.refine_count(cfg, count, x, w, float(w.sum()))
+        fills = [est.slab_fill(b, support / 2**lv, dim) for lv in range(len(count.by_level))]
+        total = sum(count.by_level)
+        count.fill = sum(f * n for f, n in zip(fills, count.by_level)) / total if total > 0 else fill
+    return count
 
 
 def jet_area(cfg):
@@ -578,7 +673,8 @@ def _radial_profile(state, solver):
 
 def _summary_round(state, solver, out):
     """The round jet's metrics (module docstring): cp0 at the centre probe, cp_fluct over the
-    probes within r <= D, force_ratio from the probes' pressure integral over rho U^2 pi D^2/4."""
+    probes within r <= D, probe_force_ratio from the probes' pressure integral over rho U^2 pi D^2/4
+    (not the plate's load, which is plate_force_n: summary)."""
     cs = state.case_state
     ns = cs["n_samples"][0]
     _, (rb, mean, std) = _radial_profile(state, solver)
@@ -586,8 +682,8 @@ def _summary_round(state, solver, out):
     out.update({
         "cp0": float(mean[np.argmin(rb)]),
         "cp_fluct": float(std[rb <= 1.0 + 1e-9].mean()),
-        "force_ratio": float(fmean),
-        "force_fluct": float(np.sqrt(max(cs["force"][1] / ns - fmean**2, 0.0))),
+        "probe_force_ratio": float(fmean),
+        "probe_force_fluct": float(np.sqrt(max(cs["force"][1] / ns - fmean**2, 0.0))),
     })
 
 
@@ -599,7 +695,12 @@ def summary(state, solver):
     out = {"n_samples": int(ns), "wall_crossings": int(c.get("wall_crossings", 0)),
            "particles_removed": int(c.get("n_removed", 0))}
     if ns == 0:
+        out["warnings"] = [window_warning(state, cfg)]
         return out
+    plate = cs.get("plate")
+    if plate is None or plate[0] == 0:
+        out["warnings"] = [f"no plate-load sample in the averaging window (it is sampled every {PLATE_LOAD_EVERY} "
+                           f"steps; {int(ns)} steps averaged): plate_force_n is left out"]
     if cfg.case.dim == 3:
         return _summary_3d(state, solver, out)
     xb, mean, std, theory = _profile(state, solver)
@@ -625,11 +726,25 @@ def summary(state, solver):
     return out
 
 
+def window_warning(state, cfg) -> str:
+    """The warning of a run whose averaging window never opened (the jet templates'): no metric."""
+    t0 = float(cfg.jet.average_from)
+    if float(state.t) < t0:
+        return (f"the averaging window never opened: the run ended at t = {float(state.t):.4g} s, before "
+                f"jet.average_from = {t0:.4g} s; no averaged metric (n_samples = 0): set time.t_end above "
+                "jet.average_from, or jet.average_from earlier")
+    return (f"no sample in the averaging window [{t0:.4g}, {float(state.t):.4g}] s (n_samples = 0): no averaged "
+            "metric; set time.t_end later")
+
+
 def _summary_3d(state, solver, out):
     """3D: the 2D metrics (the plane jet's from its span-averaged profile; the round jet's from
     :func:`_summary_round`) and the plate's normal force in N with its momentum-theorem value
     rho U^2 A (``normal_force_N``, ``normal_force_theory_N``; ``plate_force_n`` is their ratio),
-    ``cp0_theory`` = 1 and ``jet_area_m2`` = A."""
+    ``cp0_theory`` = 1 and ``jet_area_m2`` = A. The probes' pressure integral is
+    ``probe_force_ratio`` (``force_ratio`` in 2D): on a 3D plate it is no measure of the load (the
+    round jet's measured -1.24 beside plate_force_n = 1.02: the probes' Shepard pressure of the
+    wall jet, one particle thick at its edge), so it does not take the name a reader looks for."""
     cfg = solver.cfg
     cs = state.case_state
     ns = cs["n_samples"][0]
@@ -643,8 +758,8 @@ def _summary_3d(state, solver, out):
             "e_cp": float(np.sqrt(np.mean((mean[near] - theory[near]) ** 2))),
             "cp0": float(mean[np.argmin(np.abs(xb))]),
             "cp_fluct": float(std[near].mean()),
-            "force_ratio": float(fmean),
-            "force_fluct": float(np.sqrt(max(cs["force"][1] / ns - fmean**2, 0.0))),
+            "probe_force_ratio": float(fmean),
+            "probe_force_fluct": float(np.sqrt(max(cs["force"][1] / ns - fmean**2, 0.0))),
         })
     t0 = cs["window"][0]
     area = jet_area(cfg)
@@ -669,7 +784,7 @@ def _summary_3d(state, solver, out):
 def live_metric(state, solver):
     cs = state.case_state
     ns = cs["n_samples"][0]
-    if ns == 0:
+    if ns == 0:  # before the window: the instantaneous stagnation pressure
         return ("Cp(0)", float(sample_cp(state, solver)[len(cs["cp_sum"]) // 2]))
     return ("mean Cp(0)", float(cs["cp_sum"][len(cs["cp_sum"]) // 2] / ns))
 

@@ -43,6 +43,7 @@ from ..kernels import KAPPA
 from ..loads import wall_groups, wall_loads
 from ..particles.arrays import INLET
 from .averaging import mass_balance, window_start
+from .jet_plate import check_jet_dx, window_warning
 from .lattice import lattice, particles_from_pressure
 
 NAME = "jet-vane"
@@ -106,6 +107,11 @@ def resolve(cfg):
     elif vn.radius <= b:
         raise ConfigError(f"bad value for vane.radius = {vn.radius!r}: must exceed jet.width = {b!r} (the jet "
                           "lies inside the arc)", "vane.radius")
+    for key in ("lead_in", "lead_out"):
+        v = getattr(vn, key)
+        if v is not None and 0.0 < v < 1e-3 * b:
+            raise ConfigError(f"bad value for vane.{key} = {v!r}: a wall part shorter than 0.001 jet.width = {b!r} "
+                              "(0 leaves it out)", f"vane.{key}")
     lead = _lead_in(cfg)
     if vn.lead_in is None:
         upd["vane.lead_in"] = lead
@@ -120,6 +126,7 @@ def resolve(cfg):
         upd["fluid.c0"] = 10.0 * u
     if cfg.discretisation.dx is None:
         upd["discretisation.dx"] = b / 15.0
+    check_jet_dx(cfg, float(upd.get("discretisation.dx", cfg.discretisation.dx)))
     # the flow is steady in the vane's frame, where the jet comes at U - V: its start-up lasts
     # a time in B / (U - V). With the fixed vane's [15, 35] B/U a vane receding at U/3 was still
     # loading up through the window (B/10: the force along 0.87, 0.91, 0.93, 0.94 of the theory
@@ -185,6 +192,29 @@ def _tip(cfg):
     """The arc's tip at t = 0 and its tangent (the direction the jet leaves along, vane frame)."""
     r, theta = float(cfg.vane.radius), math.radians(cfg.vane.angle)
     return np.array([r - r * math.cos(theta), -r * math.sin(theta)]), np.array([math.sin(theta), -math.cos(theta)])
+
+
+def estimate(cfg):
+    """The run's particles before any is made (:mod:`sphale.estimate`): the free jet from the inlet
+    down to the vane's entry and the inlet buffer, filled at U B over time.t_end up to the steady
+    jet, B wide along its whole path (the inlet height, the vane's travel, the lead-in, the arc, the
+    lead-out and the exit length); the vane's mirrors of the fluid within the ghost band of it;
+    make_particles allocates 16 times its particles."""
+    from .. import estimate as est
+
+    b, u, height, r, theta, v, dx, n_rows = _geometry(cfg)
+    t_end = est.run_time(cfg)
+    row = b / dx  # particles across the jet
+    initial = row * height / dx
+    inlet = n_rows * row
+    wetted = _lead_in(cfg) + r * theta + _lead_out(cfg)
+    path = height + v * t_end + wetted + EXIT_LENGTH * b
+    peak, mean = est.growth(initial, row * u / dx, t_end, row * path / dx)
+    ghosts = wetted / dx * min(est.ghost_band(cfg), b) / dx
+    return est.Count(material=peak, inlet=inlet, ghosts=ghosts, mean=mean, initial=initial + inlet,
+                     capacity=16.0 * (initial + inlet), loads=True, speed=u,
+                     keys=("discretisation.dx", "jet.width", "time.t_end", "jet.speed", "vane.radius",
+                           "vane.nozzle_height"))
 
 
 def make_particles(cfg):
@@ -265,6 +295,7 @@ def summary(state, solver):
     out = {"n_samples": int(ld[0]), "wall_crossings": int(c.get("wall_crossings", 0)),
            "particles_removed": int(c.get("n_removed", 0))}
     if ld[0] == 0:
+        out["warnings"] = [window_warning(state, cfg)]
         return out
     theta = math.radians(cfg.vane.angle)
     ref = _reference(cfg)
@@ -288,8 +319,8 @@ def summary(state, solver):
 def live_metric(state, solver):
     cs = state.case_state
     ld = cs["load"]
-    if ld[0] == 0:
-        return ("F_along", float("nan"))
+    if ld[0] == 0:  # no load sample yet: when the averaging starts
+        return ("averaging from t =", float(solver.cfg.jet.average_from))
     cfg = solver.cfg
     theta = math.radians(cfg.vane.angle)
     return ("F_along/theory", float(-ld[2] / ld[0] / (_reference(cfg) * (1.0 - math.cos(theta)))))

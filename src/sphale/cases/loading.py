@@ -18,7 +18,7 @@ from __future__ import annotations
 import difflib
 from pathlib import Path
 
-from ..config.load import Loaded, finish, layered, read_toml, source_lookup
+from ..config.load import Loaded, finish, layered, parse_overrides, read_toml, source_lookup
 from ..config.schema import ConfigError, config_model, section_type, validate
 from . import BUILTIN, builtin_readers, builtin_sections, builtin_toml_path, case_names, get_case_module
 
@@ -98,8 +98,40 @@ def load(name_or_path: str | Path | None = None, overrides=None, *, data: dict |
     model = template_model(template) if isinstance(template, str) else Config
     source_of = source_lookup(sources)
     validated = validate(raw, source_of, model=model)
-    cfg = resolve_config(validated, source_of) if resolve else validated
+    try:
+        cfg = resolve_config(validated, source_of) if resolve else validated
+    except ConfigError as e:
+        raise _derived_error(e, overrides, template) from None
+    except (ArithmeticError, ValueError) as e:  # a derivation past the float range (1e300 m, ...)
+        given = _given(overrides)
+        raise ConfigError(f"bad value: template '{template}' cannot derive the case from these values "
+                          f"({type(e).__name__}: {e}); check {given or 'the case file'}",
+                          next(iter(parse_overrides(overrides, Config)), None) if given else None) from None
     return Loaded(config=cfg, validated=validated, sources=sources, path=path)
+
+
+def _given(overrides) -> str:
+    """The --set values as ``key = value`` (the values a user typed)."""
+    try:
+        upd = parse_overrides(overrides, Config)
+    except ConfigError:
+        return ""
+    return ", ".join(f"{k} = {v!r}" for k, v in upd.items())
+
+
+def _derived_error(e: ConfigError, overrides, template) -> ConfigError:
+    """A refusal of a key the template derived (not one the user set): the values set with --set
+    named beside it, which the template derived it from."""
+    try:
+        upd = parse_overrides(overrides, Config)
+    except ConfigError:
+        return e
+    key = e.key or ""
+    if not upd or any(key == k or key.startswith(k + ".") or k.startswith(key + ".") for k in upd) \
+            or all(k in e.message for k in upd):
+        return e
+    return ConfigError(f"{e.message}\n  ({key or 'this'} is derived by template '{template}' from the case's values; "
+                       f"set here: {_given(overrides)})", e.key)
 
 
 def _resolve_files(raw: dict, base) -> None:

@@ -54,6 +54,7 @@ from ..kernels import KAPPA
 from ..loads import wall_groups, wall_loads
 from ..particles.arrays import FLUID, INLET
 from .averaging import mass_balance, window_start
+from .jet_plate import check_jet_dx, window_warning
 from .lattice import lattice, particles_from_pressure
 
 NAME = "pelton-2d"
@@ -62,10 +63,20 @@ SECTION = "runner"
 EXTRA_SECTIONS = ("jet",)
 
 
+#: the shortest wall part (lead-in, lead-out, thickness) other than none, in jet widths: shorter ones
+#: are a point (their segments divide by their length)
+MIN_LENGTH_OVER_B = 1e-3
+#: the most buckets a runner may have (their walls are built one by one)
+MAX_BUCKETS = 360
+#: a bucket's lengths (radius, thickness, clearance, lead-in, lead-out, nozzle gap) at most this many
+#: pitch radii: beyond, the buckets would reach past the runner's axis
+MAX_LENGTH_OVER_R = 10.0
+
+
 class RunnerSection(Section):
     """Template pelton-2d: the wheel of circular-arc buckets that the [jet] drives."""
 
-    buckets: int = F(12, "", "number of buckets on the runner (evenly spaced)", ge=1)
+    buckets: int = F(12, "", "number of buckets on the runner (evenly spaced)", ge=1, le=MAX_BUCKETS)
     pitch_radius: Optional[float] = F(None, "m", "pitch radius R of the runner: the jet's axis is tangent to the "
                                       "circle of radius R about the runner's axis; V = omega R (unset: 10 "
                                       "jet.width)", gt=0)
@@ -165,6 +176,15 @@ def resolve(cfg):
                               "slower than the jet)", "runner.speed_ratio")
         upd["runner.speed_ratio"] = ratio
         upd["runner.omega"] = ratio * u / radius
+    for key in ("bucket_radius", "thickness", "clearance", "lead_in", "lead_out", "nozzle_gap"):
+        v = getattr(rn, key)
+        if v is not None and v > MAX_LENGTH_OVER_R * radius:
+            raise ConfigError(f"bad value for runner.{key} = {v!r}: more than {MAX_LENGTH_OVER_R:g} pitch radii "
+                              f"(runner.pitch_radius = {radius!r}): the buckets would reach past the runner's axis",
+                              f"runner.{key}")
+        if key in ("thickness", "lead_in", "lead_out") and v is not None and 0.0 < v < MIN_LENGTH_OVER_B * b:
+            raise ConfigError(f"bad value for runner.{key} = {v!r}: a wall part shorter than {MIN_LENGTH_OVER_B:g} "
+                              f"jet.width = {b!r} (0 leaves it out)", f"runner.{key}")
     r = 3.0 * b if rn.bucket_radius is None else float(rn.bucket_radius)
     if rn.bucket_radius is None:
         upd["runner.bucket_radius"] = r
@@ -179,10 +199,12 @@ def resolve(cfg):
     dx = b / 10.0 if cfg.discretisation.dx is None else float(cfg.discretisation.dx)
     if cfg.discretisation.dx is None:
         upd["discretisation.dx"] = dx
+    check_jet_dx(cfg, dx)
     if rn.thickness is None:
         upd["runner.thickness"] = 0.0
     out = cfg.with_updates(upd)
-    out = _check_geometry(out)
+    with np.errstate(all="ignore"):  # an overflow is refused by the loader (sphale.cases.loading)
+        out = _check_geometry(out)
     return out
 
 
@@ -395,6 +417,26 @@ def _inlet(cfg):
                     np.array([u, 0.0]), 0.0)
 
 
+def estimate(cfg):
+    """The run's particles before any is made (:mod:`sphale.estimate`): the free jet from the inlet
+    to the swept circle and the inlet buffer, plus the inflow U B over time.t_end (the water the
+    buckets turn stays in the removal box for most of a run: the default run ends with 0.85 of it);
+    the buckets' mirrors of the water within the ghost band of their faces (about half of it within
+    a jet width); make_particles allocates 40 times its particles."""
+    from .. import estimate as est
+
+    b, u, big_r, dx, n_rows, r_out, x_s, x_n = _jet_geometry(cfg)
+    t_end = est.run_time(cfg)
+    row = b / dx  # particles across the jet
+    initial = row * max(x_s - x_n, 0.0) / dx
+    inlet = n_rows * row
+    peak, mean = est.growth(initial, row * u / dx, t_end, math.inf)
+    ghosts = 0.5 * peak * min(est.ghost_band(cfg) / b, 1.0)
+    return est.Count(material=peak, inlet=inlet, ghosts=ghosts, mean=mean, initial=initial + inlet,
+                     capacity=40.0 * (initial + inlet), loads=True, speed=u,
+                     keys=("discretisation.dx", "jet.width", "time.t_end", "jet.speed"))
+
+
 def make_particles(cfg):
     """The inlet buffer and the free jet at U from the inlet to the swept circle."""
     b, u, big_r, dx, _, _, x_s, x_n = _jet_geometry(cfg)
@@ -544,7 +586,8 @@ def summary(state, solver):
            "efficiency_theory": theory, "efficiency_bound": bound, "efficiency_ideal": ideal_efficiency(cfg)}
     warnings = []
     if ld[3] <= 0.0:
-        warnings.append("no torque sample in the averaging window (time.t_end too close to jet.average_from)")
+        warnings.append("no torque sample in the averaging window (time.t_end too close to jet.average_from): "
+                        + window_warning(state, cfg))
         out["warnings"] = warnings
         return out
     span = ld[3]
@@ -582,8 +625,8 @@ def summary(state, solver):
 
 def live_metric(state, solver):
     ld = state.case_state["load"]
-    if ld[3] <= 0.0:
-        return ("efficiency", float("nan"))
+    if ld[3] <= 0.0:  # no torque sample yet: when the averaging starts
+        return ("averaging from t =", float(solver.cfg.jet.average_from))
     cfg = solver.cfg
     eff = ld[1] / ld[3] * float(cfg.runner.omega) / (0.5 * cfg.fluid.rho0 * cfg.jet.speed**3 * cfg.jet.width)
     return ("efficiency", float(eff))

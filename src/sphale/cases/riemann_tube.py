@@ -127,6 +127,15 @@ def strip(cfg):
     return rp.length, strip_layers(cfg) * dx
 
 
+def estimate(cfg):
+    """n x layers particles in the periodic strip, its images within the ghost band (sphale.estimate)."""
+    from ..estimate import count_lattice
+
+    return count_lattice(cfg, (int(cfg.riemann_problem.n), strip_layers(cfg)),
+                         ("riemann_problem.n", "discretisation.dx", "discretisation.h_over_dx"),
+                         speed=max(abs(cfg.riemann_problem.u_l), abs(cfg.riemann_problem.u_r)))
+
+
 def _tait_p(rho, fl):
     return fl.rho0 * fl.c0**2 / fl.gamma * ((np.asarray(rho, float) / fl.rho0) ** fl.gamma - 1.0) + fl.p0
 

@@ -54,6 +54,14 @@ def resolve(cfg):
     return cfg.with_updates(upd)
 
 
+def estimate(cfg):
+    """n^2 particles in the periodic square, its images within the ghost band (sphale.estimate)."""
+    from ..estimate import count_lattice
+
+    n = int(cfg.taylor_green.n)
+    return count_lattice(cfg, (n, n), ("taylor_green.n", "discretisation.dx"), speed=cfg.taylor_green.speed)
+
+
 def exact_velocity(x, cfg):
     tg = cfg.taylor_green
     k = 2.0 * np.pi / tg.side

@@ -62,6 +62,14 @@ def resolve(cfg):
     return cfg.with_updates(upd)
 
 
+def estimate(cfg):
+    """n^3 particles in the periodic cube, its images within the ghost band (sphale.estimate)."""
+    from ..estimate import count_lattice
+
+    n = int(cfg.taylor_green.n)
+    return count_lattice(cfg, (n, n, n), ("taylor_green.n", "discretisation.dx"), speed=cfg.taylor_green.speed)
+
+
 def exact_initial(x, cfg):
     r"""The initial velocity and pressure at positions ``x``.
 

@@ -22,7 +22,8 @@ import typing
 from typing import Annotated, Any, Iterator, Literal, Mapping, Optional, Union
 
 from annotated_types import Ge, Gt, Le, Lt
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, create_model, model_validator
+from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, create_model, field_validator,
+                      model_validator)
 from pydantic.fields import FieldInfo
 
 
@@ -47,8 +48,39 @@ def F(default: Any = ..., unit: str = "", desc: str = "", **kw) -> Any:
     return Field(default, description=desc, json_schema_extra={"unit": unit}, **kw)
 
 
+#: the magnitudes a number of a case file may have (or 0): far beyond any physical scale sphale
+#: computes with in SI units, and such that its squares and cubes stay floats (issue 44: 5e-324 as a
+#: sound speed made every pressure infinite)
+NUMBER_RANGE = (1e-100, 1e100)
+
+
+def _magnitude(v) -> bool:
+    if isinstance(v, float):
+        return v == 0.0 or NUMBER_RANGE[0] <= abs(v) <= NUMBER_RANGE[1]
+    if isinstance(v, tuple):
+        return all(_magnitude(c) for c in v)
+    return True
+
+
+def _close(a, b) -> bool:
+    """Two points that are one as far as a wall's geometry goes (closer than 1e-9 of their size:
+    a segment that short divides by its length's round-off)."""
+    size = max(max((abs(c) for c in tuple(a) + tuple(b)), default=0.0), 1e-300)
+    return math.dist(a, b) <= 1e-9 * size if len(a) == len(b) else False
+
+
 class Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # every number of a case file finite, and within NUMBER_RANGE: no key means anything at nan,
+    # inf, 1e-300 or 1e300 (issue 44)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _in_range(cls, v):
+        if not _magnitude(v):
+            raise ValueError(f"a number of magnitude between {NUMBER_RANGE[0]:g} and {NUMBER_RANGE[1]:g} (or 0) "
+                             "is expected")
+        return v
 
 
 Vec = tuple[float, ...]
@@ -113,6 +145,9 @@ class TimeSection(Section):
     t_end: Optional[float] = F(None, "s", "end time (a template may derive it)", gt=0)
     max_steps: Optional[int] = F(None, "", "stop after this many steps in total (unset: no limit)",
                                  ge=0)
+    accept_long_runs: bool = F(False, "", "start a run that the size and cost estimate says takes more than "
+                               "a day of wall time without asking (sphale run asks for --yes in a terminal "
+                               "and refuses in a batch job otherwise)")
 
 
 class DualTimeSection(Section):
@@ -458,8 +493,9 @@ class Config(Section):
             return data
         case = data.get("case")
         dim = case.get("dim", 2) if isinstance(case, dict) else getattr(case, "dim", 2)
-        if dim not in (2, 3):
+        if isinstance(dim, bool) or not isinstance(dim, (int, float)) or dim not in (2, 3):
             return data  # field validation reports it
+        dim = int(dim)  # (2.0: the field's validation says whether it takes it)
         data = dict(data)
         fluid = data.get("fluid", {})
         if isinstance(fluid, dict) and fluid.get("gravity") is None:
@@ -503,7 +539,7 @@ class Config(Section):
                                       "2D only; use 'plane' or 'box' in 3D", f"{key}.shape")
                 vec(f"{key}.start", w.start)
                 vec(f"{key}.end", w.end)
-                if tuple(w.start) == tuple(w.end):
+                if _close(w.start, w.end):
                     raise ConfigError(f"bad value for {key}: start and end coincide", f"{key}.end")
             elif isinstance(w, BoxWall):
                 box(key, w.min, w.max)
@@ -566,7 +602,7 @@ class Config(Section):
             for j, p in enumerate(w.points):
                 vec(f"{key}.points.{j}", p)
             for j in range(1, len(w.points)):
-                if tuple(w.points[j]) == tuple(w.points[j - 1]):
+                if _close(w.points[j], w.points[j - 1]):
                     raise ConfigError(f"bad value for {key}.points: points {j - 1} and {j} coincide",
                                       f"{key}.points")
         if w.velocity is not None:
@@ -1030,6 +1066,8 @@ def format_error(err: dict, source_of=None, model: type[BaseModel] | None = None
         return (f"bad value for {key} = {value!r}{src}: allowed values: "
                 + err["ctx"]["expected"].replace(" or ", ", "))
     rule = f"; {rule}" if rule else ""
+    if msg.startswith("Value error, "):  # a field validator's own words
+        msg = msg[len("Value error, "):]
     return f"bad value for {key} = {value!r}{src}: {msg[0].lower() + msg[1:]}{rule}"
 
 
