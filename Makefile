@@ -1,13 +1,15 @@
 # sphale: set-up, default run, tests. On a fresh machine:
-#     make run     # creates .venv, installs sphale (pinned deps), runs the default job
-#     make test    # same set-up, then the test suite
+#     make run       # creates .venv, installs sphale (pinned deps), runs the default job
+#     make test      # same set-up, then the test suite
+#     make docs      # the documentation site into build/docs/ (warnings are errors)
+#     make validate  # the validation tier: the slow tests and the tutorials' commands
 #
 # Variables (make VAR=value ...):
 PYTHON   ?= python3.11
 VENV     ?= .venv
 CASE     ?= jet-plate
 # particle spacing of the jet (m), B/20 of its 0.03 m width: e_cp 0.0084, Cp(0) 0.987 in
-# about 4 minutes on one core. Passed only to jet-plate (the other cases take their resolution
+# a few minutes on one core. Passed only to jet-plate (the other cases take their resolution
 # from their case file, e.g. taylor_green.n), or to any case when given on the command line
 DX       ?= 0.0015
 RUN_ARGS ?=
@@ -22,12 +24,18 @@ TEST_CACHE ?= $(CURDIR)/build/numba-cache-test
 
 # the developer's edit-test loop reuses this cache (make test-fast); `make clean` when in doubt
 DEV_CACHE ?= $(CURDIR)/build/numba-cache-dev
+# `make validate` reuses the cache `make test` has just filled afresh (as .ci/run calls them);
+# on its own after edits elsewhere, `make clean` first
+VALIDATE_CACHE ?= $(TEST_CACHE)
+VALIDATE_ARGS ?=
+DOCS_OUT ?= build/docs
 
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.sphale-installed
+DOCS_STAMP := $(VENV)/.sphale-docs-installed
 SET_DX := $(if $(or $(filter jet-plate,$(CASE)),$(filter command line,$(origin DX))),--set discretisation.dx=$(DX))
 
-.PHONY: all venv run test test-fast docs clean
+.PHONY: all venv run test test-fast validate docs clean
 
 all: test
 
@@ -52,9 +60,21 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	NUMBA_CACHE_DIR=$(DEV_CACHE) $(BIN)/python -m pytest $(PYTEST_ARGS)
 
-# regenerate src/sphale/config/defaults.toml and the README key table from the schema
-docs: $(STAMP)
+# the validation tier: the tests marked slow (long validation runs) and every tutorial's
+# commands (tests/tutorials/), about 25 minutes on 2 cores; --durations=0 lists each test's time
+validate: $(STAMP)
+	NUMBA_CACHE_DIR=$(VALIDATE_CACHE) $(BIN)/python -m pytest -m slow -n $(TEST_JOBS) --dist loadfile \
+		--durations=0 $(VALIDATE_ARGS)
+
+$(DOCS_STAMP): $(STAMP) pyproject.toml
+	$(BIN)/python -m pip install --quiet -e '.[test,mpi,docs]'
+	touch $(DOCS_STAMP)
+
+# regenerate src/sphale/config/defaults.toml from the schema, then build the documentation site
+# (its configuration reference is generated from the same schema), every warning an error
+docs: $(DOCS_STAMP)
 	$(BIN)/python -m sphale.config.docs
+	$(BIN)/python -m sphinx -W --keep-going -b html docs $(DOCS_OUT)
 
 clean:
 	rm -rf build $(TEST_CACHE) $(DEV_CACHE) .pytest_cache

@@ -63,8 +63,8 @@ def serial_below(threads=None) -> int:
     (default: the current count).
 
     Measured once per process and thread count: the median cost of an empty parallel region
-    on those threads less that on one (waking the sleeping threads; 10-34 us on the 2-core AMD
-    EPYC Zen 3, ~70 us on the 2-core Intel VM), over :data:`SAVED_PER_ELEMENT`, within
+    on those threads less that on one (waking the sleeping threads: 10 to 70 us on the 2-core
+    machines measured), over :data:`SAVED_PER_ELEMENT`, within
     :data:`SERIAL_RANGE`. ``SPHALE_SERIAL_BELOW`` fixes it instead. One thread: no threshold
     (0). Which loops run serial never changes a result (every loop is bitwise the same on
     any thread count).

@@ -10,7 +10,7 @@ import pytest
 
 from conftest import ROOT, sphale
 from sphale.cases.loading import Config, load, load_case
-from sphale.config.docs import all_keys, defaults_toml, docs_table
+from sphale.config.docs import all_keys, defaults_toml
 from sphale.config.load import DEFAULTS_PATH, describe_config, parse_value
 from sphale.config.schema import ConfigError
 
@@ -33,13 +33,6 @@ def test_defaults_toml_mentions_every_key():
     for key in all_keys():
         leaf = key.rsplit(".", 1)[-1]
         assert f"{leaf} =" in text, key
-
-
-def test_readme_table_is_generated_from_the_schema():
-    readme = (ROOT / "README.md").read_text()
-    begin, end = "<!-- keys:begin -->\n", "<!-- keys:end -->"
-    table = readme[readme.index(begin) + len(begin): readme.index(end)]
-    assert table == docs_table(), "run `make docs`"
 
 
 # ---------------------------------------------------------------- layering

@@ -18,7 +18,7 @@ Two loops compute the same thing:
   (the test reference);
 * :func:`interact_gradients_pairs` + :func:`update_gradients`, the pair-symmetric form
   (the solver calls :func:`interact_gradients_batched`, the same sums bit for bit, 8-9 % faster
-  on one thread of the Zen 3 machine: its kernel evaluations vectorised): each unordered pair of a *half* list (``neighbours.cell_list``) is
+  on one thread: its kernel evaluations vectorised): each unordered pair of a *half* list (``neighbours.cell_list``) is
   evaluated once; both particles' sums are accumulated into per-block buffers
   (``neighbours.plan_blocks``: no atomics, no races, a fixed summation order whatever the
   thread count), then summed and finished per particle. With :math:`d = x_i - x_j` and
