@@ -50,5 +50,10 @@ autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_default_options = {"members": True, "show-inheritance": False}
 autodoc_mock_imports = ["mpi4py"]
+# two classes are named Config (the schema's base and the built-in cases' one, which users get
+# from sphale.api.load_case): a bare "Config" in a signature or a docstring is the latter
+autodoc_type_aliases = {"Config": "sphale.cases.loading.Config"}
+napoleon_preprocess_types = True
+napoleon_type_aliases = {"Config": "sphale.cases.loading.Config"}
 napoleon_numpy_docstring = True
 napoleon_google_docstring = False

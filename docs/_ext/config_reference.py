@@ -1,7 +1,7 @@
 """Sphinx extension: writes ``reference/configuration.md`` from the schema at each build.
 
-The page is made from the functions that ``python -m sphale.config.docs`` uses for
-``src/sphale/config/defaults.toml`` (``sphale.config.schema.docs_table``), so the reference cannot
+The page is made from the module that ``python -m sphale.config.docs`` runs to write
+``src/sphale/config/defaults.toml`` (``sphale.config.docs.docs_table``), so the reference cannot
 drift from the code: one table per section of the case file (one per wall shape for
 ``[[walls]]``), then ``defaults.toml`` itself. The file is generated (not in git); it is only
 rewritten when its text changes, so an unchanged schema does not trigger a rebuild.
@@ -14,8 +14,9 @@ from pathlib import Path
 HEADER = """\
 # Configuration reference
 
-Every key of a case file, generated from the schema (`src/sphale/config/schema.py`) when the
-documentation is built. `[]` marks an array of tables (`[[walls]]`, `[[probes]]`, ...);
+Every key of a case file, generated from the schema when the documentation is built: sphale's
+own sections (`src/sphale/config/schema.py`), then each built-in template's, declared by its
+case module (`src/sphale/cases/`). `[]` marks an array of tables (`[[walls]]`, `[[probes]]`, ...);
 *unset* means derived by the case module (its `resolve`) or optional; *required* keys have no
 default. `sphale show CASE` prints the resolved value of every key of one case, with its origin;
 how the layers combine (defaults, case file, `--set`, validation, derived values) is in
@@ -25,26 +26,25 @@ how the layers combine (defaults, case file, `--set`, validation, derived values
 
 
 def _sections():
-    """[(section name, is_array, [(variant label, [rows])])], split from docs_table()."""
-    from sphale.config import schema
+    """[(section name, is_array, heading line, [(variant label, [rows])])], split from docs_table()."""
+    from sphale.config import docs, schema
 
-    rows = schema.docs_table().strip().splitlines()
+    rows = docs.docs_table().strip().splitlines()
     head, body = rows[:2], rows[2:]
-    docs = getattr(schema, "SECTION_DOCS", {})
-    model = schema.config_model() if hasattr(schema, "config_model") else schema.Config
     try:
+        model = docs.Config
         out, i = [], 0
         for name, info in model.model_fields.items():
             is_array = typing.get_origin(info.annotation) is tuple
             prefix = f"{name}[]." if is_array else f"{name}."
-            variants = []
-            for variant in schema._variants(info.annotation):
-                n = len(list(schema._leaf_fields(variant, prefix)))
+            shapes = []
+            for variant in schema.variants(info.annotation):
+                n = len(list(docs._leaf_fields(variant, prefix)))
                 shape = variant.model_fields.get("shape")
                 label = f'shape = "{shape.default}"' if (shape is not None and name == "walls") else ""
-                variants.append((label, body[i:i + n]))
+                shapes.append((label, body[i:i + n]))
                 i += n
-            out.append((name, is_array, docs.get(name, "") or (info.description or ""), variants))
+            out.append((name, is_array, docs.section_doc(name, info), shapes))
         if i != len(body):
             raise ValueError("row count")
     except Exception:  # the schema's helpers changed: one table, still complete

@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 
 from conftest import ROOT
-from sphale.config.schema import docs_table
+from sphale.config.docs import docs_table
 
 DOCS = ROOT / "docs"
 

@@ -1,7 +1,8 @@
 """Regenerate the files derived from the schema: ``python -m sphale.config.docs``.
 
 * ``src/sphale/config/defaults.toml`` (every key, commented)
-* the key table of ``README.md`` (between ``<!-- keys:begin -->`` and ``<!-- keys:end -->``)
+* the key table of the documentation site's configuration reference (:func:`docs_table`, read
+  by ``docs/_ext/config_reference.py`` when the site is built)
 
 Both document the configuration of the built-in cases (:class:`sphale.cases.loading.Config`):
 sphale's own sections, then each template's, headed by its schema's docstring.
@@ -10,7 +11,6 @@ from __future__ import annotations
 
 import sys
 import typing
-from pathlib import Path
 
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
@@ -19,8 +19,6 @@ from ..cases.loading import Config
 from . import schema
 from .load import DEFAULTS_PATH
 from .schema import allowed, section_type, toml_value, unit_of, variants
-
-BEGIN, END = "<!-- keys:begin -->\n", "<!-- keys:end -->"
 
 SECTION_DOCS = {
     "case": "What the case is and which module builds it.",
@@ -173,18 +171,9 @@ def all_keys(config: type[BaseModel] = Config) -> list[str]:
     return schema.all_keys(config)
 
 
-def main(root: Path | None = None) -> int:
+def main() -> int:
     DEFAULTS_PATH.write_text(defaults_toml())
     print(f"wrote {DEFAULTS_PATH}")
-    root = root or Path(__file__).resolve().parents[3]
-    readme = root / "README.md"
-    if readme.is_file():
-        text = readme.read_text()
-        if BEGIN in text and END in text:
-            head, rest = text.split(BEGIN, 1)
-            _, tail = rest.split(END, 1)
-            readme.write_text(head + BEGIN + docs_table() + END + tail)
-            print(f"wrote the key table of {readme}")
     return 0
 
 
