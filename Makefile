@@ -2,7 +2,7 @@
 #     make run       # creates .venv, installs sphale (pinned deps), runs the default job
 #     make test      # same set-up, then the test suite
 #     make docs      # the documentation site into build/docs/ (warnings are errors)
-#     make validate  # the validation tier: the slow tests and the tutorials' commands
+#     make validate  # the validation tier: the slow tests and the tutorials' commands (CI)
 #
 # Variables (make VAR=value ...):
 PYTHON   ?= python3.11
@@ -35,7 +35,7 @@ STAMP := $(VENV)/.sphale-installed
 DOCS_STAMP := $(VENV)/.sphale-docs-installed
 SET_DX := $(if $(or $(filter jet-plate,$(CASE)),$(filter command line,$(origin DX))),--set discretisation.dx=$(DX))
 
-.PHONY: all venv run test test-fast validate docs clean
+.PHONY: all venv run test test-fast validate validate-full docs clean
 
 all: test
 
@@ -60,11 +60,17 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	NUMBA_CACHE_DIR=$(DEV_CACHE) $(BIN)/python -m pytest $(PYTEST_ARGS)
 
-# the validation tier: the tests marked slow (long validation runs) and every tutorial's
-# commands (tests/tutorials/), about 25 minutes on 2 cores; --durations=0 lists each test's time
+# the validation tier (CI): the tests marked slow (long validation runs) but not long, and every
+# tutorial's commands (tests/tutorials/), about 25 minutes on 2 cores; tests that read one run
+# share an xdist group (one worker makes it); --durations=0 lists each test's time
+VALIDATE_MARK ?= slow and not long
 validate: $(STAMP)
-	NUMBA_CACHE_DIR=$(VALIDATE_CACHE) $(BIN)/python -m pytest -m slow -n $(TEST_JOBS) --dist loadfile \
-		--durations=0 $(VALIDATE_ARGS)
+	NUMBA_CACHE_DIR=$(VALIDATE_CACHE) $(BIN)/python -m pytest -m "$(VALIDATE_MARK)" -n $(TEST_JOBS) \
+		--dist loadgroup --durations=0 $(VALIDATE_ARGS)
+
+# every slow test, the long ones too (3D jets, the Pelton sweep): about 70 minutes on 2 cores
+validate-full:
+	$(MAKE) validate VALIDATE_MARK=slow
 
 $(DOCS_STAMP): $(STAMP) pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test,mpi,docs]'

@@ -159,6 +159,7 @@ def test_3d_jet_steps_with_exact_mass_balance(tmp_path, shape):
 
 
 @pytest.mark.slow
+@pytest.mark.long
 def test_3d_plane_jet_e_cp_within_1_5_of_2d():
     """Issue 14: the 3D plane jet (span 6 dx) at dx = B/8 against the 2D run at the same dx, the
     configuration of validation/jet_3d.py (about 12 minutes on one thread of the 2-core VM;
@@ -173,6 +174,7 @@ def test_3d_plane_jet_e_cp_within_1_5_of_2d():
 
 
 @pytest.mark.slow
+@pytest.mark.long
 def test_round_jet_stagnation_pressure_and_normal_force_d12():
     """Issue 14: the round jet from its defaults, dx = D/12 (inlet at 1.5 D, plate 4 D x 4 D, averaged
     over [10, 18] D/U: validation/jet_3d.py's round_d12, about 10 minutes on two threads): cp0 >= 0.97

@@ -117,16 +117,22 @@ def _run(angle, v):
     return _RUNS[angle, v]
 
 
-def _tolerance(name, ratio, tol):
+def _group(angle, v):
+    """The xdist group of the tests that read one run (`make validate` distributes by group, so
+    that each run is made once, on one worker)."""
+    return pytest.mark.xdist_group(f"vane-{angle:g}-{v:.2g}")
+
+
+def _tolerance(name, ratio, tol, angle, v):
     """Pass where the measured figure is within the issue's tolerance, a strict xfail where not."""
-    marks = [pytest.mark.slow]
+    marks = [pytest.mark.slow, _group(angle, v)]
     if abs(ratio - 1.0) > tol:
         marks.append(pytest.mark.xfail(strict=True, reason=f"measured {ratio:.4f} (docs/validation.md): the jet "
                                        "leaves the vane slower than it came"))
     return marks
 
 
-CASES = [pytest.param(a, v, k, tol, marks=_tolerance(k, MEASURED[a, v][k == "across"], tol),
+CASES = [pytest.param(a, v, k, tol, marks=_tolerance(k, MEASURED[a, v][k == "across"], tol, a, v),
                       id=f"theta{a:g}-v{v:.2g}-{k}")
          for (a, v) in MEASURED for k, tol in (("along", 0.02 if v == 0.0 else 0.03),
                                                ("across", 0.03))]
@@ -140,7 +146,7 @@ def test_vane_force_against_the_momentum_theorem(angle, v, which, tol):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("angle", [90.0, 150.0, 165.0])
+@pytest.mark.parametrize("angle", [pytest.param(a, marks=_group(a, 0.0)) for a in (90.0, 150.0, 165.0)])
 def test_fixed_vane_mass_balance_and_no_leak(angle):
     s = _run(angle, 0.0)
     assert abs(s["mass_balance"]) < 1e-12
@@ -148,12 +154,17 @@ def test_fixed_vane_mass_balance_and_no_leak(angle):
 
 
 @pytest.mark.slow
+@_group(165.0, 0.0)
 def test_vane_165_force_converges_in_dx():
-    """theta = 165 at B/10, B/15, B/20 (about 13 min): the force along the jet approaches the momentum
-    theorem as dx falls (measured 0.9587, 0.9702, 0.9758; 0.9812 at B/30)."""
-    err = [abs(_run_dx(B / k)["force_along_ratio"] - 1.0) for k in (10, 15, 20)]
+    """theta = 165 at B/8, B/10, B/15 (the B/15 run is the default one above; about 3 min more): the
+    force along the jet approaches the momentum theorem as dx falls (measured 0.9498, 0.9587,
+    0.9702; 0.9758 at B/20, 0.9812 at B/30)."""
+    err = [abs(_run_dx(k)["force_along_ratio"] - 1.0) for k in (8, 10, 15)]
     assert err[0] > err[1] > err[2]
 
 
-def _run_dx(dx):
-    return sph.run(sph.load_case("jet-vane", {"discretisation.dx": dx, "output.vtk": False})).summary
+def _run_dx(k):
+    """theta = 165 at dx = B/k; B/15 is the case's default dx, the run of (165, 0) above."""
+    if k == 15:
+        return _run(165.0, 0.0)
+    return sph.run(sph.load_case("jet-vane", {"discretisation.dx": B / k, "output.vtk": False})).summary

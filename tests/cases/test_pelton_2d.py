@@ -179,6 +179,7 @@ MEASURED_PEAK = (0.428, 0.654)
 
 
 @pytest.mark.slow
+@pytest.mark.long
 def test_sweep_peak_lies_where_a_pelton_wheel_peaks():
     import importlib.util
     from pathlib import Path
