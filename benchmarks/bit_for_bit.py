@@ -74,7 +74,7 @@ def compare(a, b):
         run_b = Path(b) / run_a.name
         diffs, notes = [], []
         for fa in sorted(run_a.rglob("*")):
-            if fa.is_dir() or fa.suffix in (".log", ".png", ".vtu", ".pvd", ".vtk"):
+            if fa.is_dir() or fa.suffix in (".log", ".png", ".vtu", ".pvd", ".vtk") or fa.name == "ranks.json":
                 continue
             fb = run_b / fa.relative_to(run_a)
             if not fb.exists():

@@ -9,9 +9,9 @@
     sphale plot DIR
     sphale bench [--quick] [--json FILE]
 
-Exit codes: 0 success, 1 nothing to do (plot: no figure could be drawn), 2 a bad case file,
-override or missing file, 3 blow-up (last good checkpoint kept), 130/143 interrupted by
-SIGINT/SIGTERM (checkpoint written).
+Exit codes: 0 success, 1 nothing to do (plot: no figure could be drawn) or an error of the code's
+(a traceback; under mpiexec the rank named), 2 a bad case file, override or missing file, 3 blow-up
+(last good checkpoint kept), 130/143 interrupted by SIGINT/SIGTERM (checkpoint written).
 """
 from __future__ import annotations
 
@@ -24,6 +24,10 @@ EXIT_OK = 0
 EXIT_NOTHING = 1
 EXIT_CONFIG = 2
 EXIT_BLOWUP = 3
+EXIT_ERROR = 1  # a distributed run's rank failed on an error of the code's (its traceback printed)
+
+#: seconds a distributed run's rank > 0 leaves rank 0 to say why the run stops and stop every rank
+ABORT_WAIT = 10.0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -182,8 +186,14 @@ def main(argv: list[str] | None = None, *, solver_cls=None) -> int:
 
     if code and mpi._WORLD is not None and mpi._WORLD.size > 1:
         # a distributed run: a rank that stops must stop all (the others may wait for it in a
-        # collective call); a refusal or blow-up is the same on every rank, said by rank 0
+        # collective call). A refusal, blow-up or interrupt is the same on every rank, said (and its
+        # summary.json, blowup.vtu written) by rank 0, whose Abort then stops the others: they wait
+        # for it (an Abort of theirs cut rank 0's message short, measured), at most ABORT_WAIT seconds
         sys.stderr.flush()
+        if mpi._WORLD.rank > 0 and code != EXIT_ERROR:
+            import time
+
+            time.sleep(ABORT_WAIT)
         mpi._WORLD.c.Abort(code)
     return code
 
@@ -193,19 +203,22 @@ def _main(args, solver_cls) -> int:
     from .parallel import comm as mpi
     from .simulation import BlowUp, Interrupted
 
-    quiet_rank = mpi._WORLD is not None and mpi._WORLD.rank > 0
+    def quiet_rank():  # rank 0 speaks (the communicator exists once a run has started; the launcher's rank before)
+        return (mpi._WORLD.rank if mpi._WORLD is not None else mpi.launched_rank()) > 0
+
     try:
         return _COMMANDS[args.command](args, solver_cls)
     except ConfigError as e:
-        if not quiet_rank:
+        if not quiet_rank():
             _error(e)
         return EXIT_CONFIG
     except BlowUp as e:
-        if not quiet_rank:
+        if not quiet_rank():
             _error(e)
         return EXIT_BLOWUP
     except Interrupted as e:
-        print(str(e), file=sys.stderr)
+        if not quiet_rank():  # (every rank stops at the same step: rank 0 says it)
+            print(str(e), file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt:
         print("interrupted: stopped without writing a checkpoint for the current step "
@@ -217,13 +230,28 @@ def _main(args, solver_cls) -> int:
         except Exception:
             pass
         return EXIT_OK
-    except Exception:
+    except Exception as e:
         if mpi._WORLD is None:
             raise
-        import traceback  # a distributed run: say which rank failed, then stop every rank (above)
+        import traceback  # a distributed run: say which rank failed and why, then stop every rank (above)
 
-        print(f"rank {mpi._WORLD.rank}: " + traceback.format_exc(), file=sys.stderr)
-        return 1
+        from .parallel import watchdog
+
+        notes = [n for n in getattr(e, "__notes__", ()) if n.startswith(("the last checkpoint", "no checkpoint"))]
+        resume = f"; {notes[-1]}" if notes else ""
+        rank = mpi._WORLD.rank
+        if watchdog.is_mpi_error(e):  # most often a peer gone: name it (the watchdog then stays silent)
+            lost = watchdog.lost_peers()
+            watchdog.over()
+            if lost:
+                _error(f"{watchdog.lost_text(lost)}: rank {rank} lost it in an MPI call ({e})\n"
+                       f"stopping every rank{resume}")
+                return EXIT_ERROR
+            _error(f"rank {rank} stopped: MPI error: {e}\nstopping every rank{resume}")
+        else:
+            _error(f"rank {rank} stopped: {type(e).__name__}: {e}\nstopping every rank{resume}")
+        print(f"rank {rank}: " + traceback.format_exc(), file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":

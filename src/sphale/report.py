@@ -133,10 +133,17 @@ MACH_MARGIN = 1.1
 
 def blowup_causes(state, rho0: float, c0: float, p0: float = 0.0) -> list[str]:
     """The likely causes of a blow-up that the state shows, each with what to change: a flow
-    faster than Mach 0.1, or pressures above 1 % of rho0 c0^2 (hydrostatic or dynamic; the speed
-    scale sqrt(2 |p - p0| / rho0) counts as a flow speed), taken over 95 % of the fluid particles
-    so that the few that blew up do not count; particles that had crossed a wall. Empty when
-    neither shows."""
+    faster than Mach 0.1, or pressures above 1 % of rho0 c0^2 (:func:`sound_speed_cause`);
+    particles that had crossed a wall (:func:`wall_crossing_cause`). Empty when neither shows."""
+    return sound_speed_cause(state, rho0, c0, p0) + wall_crossing_cause(state)
+
+
+def sound_speed_cause(state, rho0: float, c0: float, p0: float = 0.0) -> list[str]:
+    """[the cause] when the flow is faster than Mach 0.1, or its pressures above 1 % of rho0 c0^2
+    (hydrostatic or dynamic; the speed scale sqrt(2 |p - p0| / rho0) counts as a flow speed), taken
+    over 95 % of the fluid particles so that the few that blew up do not count; else []. The run
+    loop asks it of the last good checkpoint's state, where there is one: a step too long for the
+    scheme wrecks the pressures of the whole flow, which would read as too low a sound speed."""
     pa = state.particles
     n = pa.n_real
     fluid = pa.kind[:n] == FLUID
@@ -144,21 +151,24 @@ def blowup_causes(state, rho0: float, c0: float, p0: float = 0.0) -> list[str]:
     speed = speed[np.isfinite(speed)]
     dp = np.abs(pa.p[:n][fluid] - p0) if fluid.any() else np.zeros(0)
     dp = dp[np.isfinite(dp)]
-    causes = []
     u_flow = max(float(np.percentile(speed, 95)) if speed.size else 0.0, float(state.counters.get("speed0", 0.0)))
     u_head = float(np.sqrt(2.0 * np.percentile(dp, 95) / rho0)) if dp.size and rho0 > 0.0 else 0.0
     u = max(u_flow, u_head)
-    if c0 > 0.0 and u > MACH_MARGIN * MACH_MAX * c0:
-        what = (f"the flow reaches Mach {u / c0:.2g} (95 % of the fluid particles at up to {u_flow:.3g} m/s"
-                if u_flow >= u_head else
-                f"the pressure reaches {u_head ** 2 / c0 ** 2 * 50:.2g} % of rho0 c0^2 (95 % of the fluid "
-                f"particles within |p - p0| = {0.5 * rho0 * u_head ** 2:.3g} Pa, a head of {u_head:.3g} m/s")
-        causes.append(f"{what}, against fluid.c0 = {c0:g} m/s): the weakly compressible scheme needs Mach "
-                      f"<= {MACH_MAX:g}; set fluid.c0 >= {10.0 * u:.3g} (a smaller time step does not help)")
-    crossed = int(state.counters.get("wall_crossings", 0.0))
-    if crossed:
-        causes.append(f"{crossed} fluid particles had crossed a wall before the blow-up (where and when: "
-                      "wall_crossings.csv): a wall too thin or a joint too open for this dx; a finer "
-                      "discretisation.dx, or closed walls (a box or a polygon)")
-    return causes
+    if not (c0 > 0.0 and u > MACH_MARGIN * MACH_MAX * c0):
+        return []
+    what = (f"the flow reaches Mach {u / c0:.2g} (95 % of the fluid particles at up to {u_flow:.3g} m/s"
+            if u_flow >= u_head else
+            f"the pressure reaches {u_head ** 2 / c0 ** 2 * 50:.2g} % of rho0 c0^2 (95 % of the fluid "
+            f"particles within |p - p0| = {0.5 * rho0 * u_head ** 2:.3g} Pa, a head of {u_head:.3g} m/s")
+    return [f"{what}, against fluid.c0 = {c0:g} m/s): the weakly compressible scheme needs Mach "
+            f"<= {MACH_MAX:g}; set fluid.c0 >= {10.0 * u:.3g} (a smaller time step does not help)"]
 
+
+def wall_crossing_cause(state) -> list[str]:
+    """[the cause] when fluid particles had crossed a wall (the safety net's count), else []."""
+    crossed = int(state.counters.get("wall_crossings", 0.0))
+    if not crossed:
+        return []
+    return [f"{crossed} fluid particles had crossed a wall before the blow-up (where and when: "
+            "wall_crossings.csv): a wall too thin or a joint too open for this dx; a finer "
+            "discretisation.dx, or closed walls (a box or a polygon)"]

@@ -53,6 +53,7 @@ SUMMARY_FILE = "summary.json"
 CHECKPOINT_FILE = "checkpoint.h5"
 PREV_CHECKPOINT_FILE = "checkpoint.prev.h5"  # the one before (io/hdf5.py keeps it)
 DAMAGED_CHECKPOINT_FILE = "checkpoint.damaged.h5"  # a damaged checkpoint set aside by a resume
+RANKS_FILE = "ranks.json"  # a distributed run's ranks: pid and host of each (parallel/watchdog.py)
 from .io.snapshots import PVD_FILE, SNAPSHOT_DIR, WALLS_FILE, Snapshots  # noqa: F401 (WALLS_FILE: api)
 
 # sections that may change when resuming (numerics and output, never the geometry)
@@ -170,6 +171,8 @@ class Simulation:
         self.particle_steps = 0.0
         self.last_checkpoint: tuple[int, float] | None = None  # (step, t)
         self.meas = None  # Measurements (history, probes, gauges) of a run with an output folder
+        self.ranks: list[dict] = []  # a distributed run's ranks: rank, pid, host (ranks.json)
+        self._ck_pending: tuple[int, float] | None = None  # (a rank that does not write: see _checkpoint)
 
     # -- construction from a checkpoint -------------------------------------
     @classmethod
@@ -236,6 +239,8 @@ class Simulation:
                          CONFIG_FILE, *FILES, *case_files):
                 self._p(name).unlink(missing_ok=True)
             shutil.rmtree(self._p(SNAPSHOT_DIR), ignore_errors=True)
+        if self.comm is None:  # a distributed run's table of processes is not this run's (parallel/watchdog.py)
+            self._p(RANKS_FILE).unlink(missing_ok=True)
         if self.cfg.output.vtk:
             self._p(SNAPSHOT_DIR).mkdir(exist_ok=True)
         tmp = self._p(CONFIG_FILE + ".tmp")
@@ -277,8 +282,8 @@ class Simulation:
 
         self._flush_measurements()  # first: the row counts the checkpoint stores are on disk
         full = self._out(state)
-        if full is None:  # another rank writes it
-            self.last_checkpoint = (int(state.step), float(state.t))
+        if full is None:  # another rank writes it: on disk once the ranks meet again (the next step's start)
+            self._ck_pending = (int(state.step), float(state.t))
             self._last_ck_wall = time.monotonic()
             return
         state = full
@@ -385,8 +390,32 @@ class Simulation:
         old = self._install_signals()
         try:
             return self._run()
+        except Exception as e:
+            if not isinstance(e, (ConfigError, BlowUp, Interrupted)) and self.out_dir is not None:
+                e.add_note(self._resume_note())  # an error of the code's: what is left to resume from
+            raise
         finally:
+            if self.comm is not None:
+                import sys
+
+                from .parallel import watchdog
+
+                if not watchdog.is_mpi_error(sys.exc_info()[1]):  # (an MPI error: a peer lost, the CLI looks)
+                    watchdog.over()  # this rank's run is over: it says why itself, if it failed
             self._restore_signals(old)
+
+    def _resume_note(self) -> str:
+        if self.last_checkpoint is None:
+            return "no checkpoint was written yet"
+        s, t = self.last_checkpoint
+        return f"the last checkpoint (step {s}, t = {t:.6g} s) is intact: sphale resume {self.out_dir}"
+
+    def _watch_ranks(self) -> None:
+        """A distributed run: every rank's pid and host in ranks.json, and the watchdog that names a
+        rank stopping without a word (parallel/watchdog.py). Collective."""
+        from .parallel import watchdog
+
+        self.ranks = watchdog.start(self.comm, self.out_dir if self.writer else None)
 
     def _run(self) -> Result:
         cfg = self.cfg
@@ -411,6 +440,8 @@ class Simulation:
         if self._ck is None:
             if self.writer:
                 self._prepare_out_dir(fresh=True)
+            if self.comm is not None:
+                self._watch_ranks()
             state = solver.initial_state()
             self._check_state(solver, state, "initial state")
             self._write_walls(solver, state)
@@ -423,6 +454,8 @@ class Simulation:
                 self.meas.sample(state)
             self._checkpoint(state)
         else:
+            if self.comm is not None:
+                self._watch_ranks()
             state = self._restore(solver)
             if self.writer:
                 self._prepare_out_dir(fresh=False)
@@ -431,7 +464,7 @@ class Simulation:
                 if self.writer:
                     self.meas.start(self.out_dir, fresh=False)
         n_all = state.particles.n_real if self.comm is None else solver.n_global
-        ranks = "" if self.comm is None else f" on {self.comm.size} MPI ranks"
+        ranks = "" if self.comm is None else f" on {self.comm.size} MPI ranks ({_ranks_line(self.ranks)})"
         self._say(f"[bold]sphale[/bold] {cfg.case.name}: {n_all} particles{ranks}, "
                   f"dim {cfg.case.dim}, t = {state.t:.6g} -> {t_end:.6g} s"
                   + (f", output {self.out_dir}" if self.out_dir else ""))
@@ -456,6 +489,8 @@ class Simulation:
                 if self.comm is not None:  # one decision: every rank stops at the same step
                     sig = int(self.comm.max(float(self._signal or 0)))
                     self._signal = sig or None
+                    if self._ck_pending is not None:  # the writing rank has written it
+                        self.last_checkpoint, self._ck_pending = self._ck_pending, None
                 if self._signal is not None:
                     self._interrupt(solver, state)
 
@@ -573,8 +608,9 @@ class Simulation:
             bad = [(r, m) for r, m in enumerate(msgs) if m is not None]
             msg = None if not bad else bad[0][1] + (f" (on rank {bad[0][0]})" if bad[0][0] else "")
         if msg is not None:
-            if when:
-                msg = f"{when}: {msg}"
+            if when:  # (after the message's own "blow-up at step S, t = T s:", said once)
+                head, sep, rest = msg.partition(": ")
+                msg = f"{head}: {when}: {rest}" if sep and head.lower().startswith("blow-up") else f"{when}: {msg}"
             self._blowup(solver, state, msg)
 
     def _blowup(self, solver, state, msg: str):
@@ -583,7 +619,9 @@ class Simulation:
         ck_path = None
         lines = [msg]
         fl = self.cfg.fluid
-        causes = _blowup_causes(state, float(fl.rho0), float(fl.c0), float(fl.p0))
+        whole = self._out(state)  # the whole flow's causes, not a rank's share (collective; None off rank 0)
+        causes = [] if whole is None else _blowup_causes(whole, self._last_good_state(), float(fl.rho0),
+                                                         float(fl.c0), float(fl.p0))
         lines += [f"  likely cause: {c}" for c in causes]
         self._flush_measurements(collective=False)  # the rows up to the blow-up (a resume cuts them back)
         if self.out_dir is not None:
@@ -591,9 +629,8 @@ class Simulation:
                 try:  # the bad state, for inspection; not part of the series
                     from .io.vtk import write_vtu
 
-                    full = self._out(state)
-                    if full is not None:
-                        write_vtu(self._p(f"{SNAPSHOT_DIR}/blowup.vtu"), full.particles)
+                    if whole is not None:
+                        write_vtu(self._p(f"{SNAPSHOT_DIR}/blowup.vtu"), whole.particles)
                     lines.append(f"  bad state written to {self._p(SNAPSHOT_DIR + '/blowup.vtu')}")
                 except Exception:
                     pass
@@ -610,6 +647,21 @@ class Simulation:
                                  f"--set time.cfl={self.cfg.time.cfl / 2:g}")
         raise BlowUp("\n".join(lines), int(state.step), float(state.t), ck_path)
 
+    def _last_good_state(self):
+        """The state of the last checkpoint (read back; the writing rank), None without one."""
+        if self.out_dir is None or self.last_checkpoint is None or not self.writer:
+            return None
+        try:
+            from types import SimpleNamespace
+
+            from .io.hdf5 import read_checkpoint
+            from .particles.arrays import ParticleArrays
+
+            ck = read_checkpoint(self._p(CHECKPOINT_FILE))
+            return SimpleNamespace(particles=ParticleArrays.from_dict(ck.particles), counters=ck.counters)
+        except Exception:  # unreadable: the blown-up state speaks
+            return None
+
     def _interrupt(self, solver, state):
         signum = int(self._signal)
         name = signal.Signals(signum).name
@@ -623,11 +675,25 @@ class Simulation:
 # ---------------------------------------------------------------------------
 # Helpers
 # ---------------------------------------------------------------------------
-def _blowup_causes(state, rho0, c0, p0):
-    from .report import blowup_causes
+def _ranks_line(ranks) -> str:
+    """The ranks' processes for the start message: their pids in rank order on one host, or where
+    to find them (ranks.json)."""
+    hosts = sorted({r["host"] for r in ranks})
+    if len(hosts) != 1:
+        return f"on {len(hosts)} hosts; each rank's pid and host: ranks.json"
+    pids = [str(r["pid"]) for r in ranks]
+    shown = ", ".join(pids[:8]) + (", ..." if len(pids) > 8 else "")
+    return f"pids {shown} in rank order on {hosts[0]}: ranks.json"
+
+
+def _blowup_causes(state, good, rho0, c0, p0):
+    """The likely causes (report.py): the sound speed judged on ``good``, the last good checkpoint's
+    state where there is one (a step too long wrecks the pressures everywhere: they would read as
+    too low a c0), else on the blown-up ``state``; the wall crossings up to the blow-up."""
+    from .report import sound_speed_cause, wall_crossing_cause
 
     try:
-        return blowup_causes(state, rho0, c0, p0)
+        return sound_speed_cause(good if good is not None else state, rho0, c0, p0) + wall_crossing_cause(state)
     except Exception:  # a state too broken to read must not hide the blow-up's own message
         return []
 

@@ -27,6 +27,20 @@ def launched_size() -> int:
     return 1
 
 
+#: and its rank (MPICH / Intel MPI hydra, Open MPI, PMIx launchers)
+_RANK_VARS = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK")
+
+
+def launched_rank() -> int:
+    """This process's rank as the launcher announced it (0 without a launcher): known before
+    mpi4py is imported, e.g. for a refusal of the case that every rank makes alike."""
+    for name in _RANK_VARS:
+        v = os.environ.get(name)
+        if v and v.isdigit():
+            return int(v)
+    return 0
+
+
 class Comm:
     """The few collective and point-to-point operations a distributed step needs.
 
