@@ -10,8 +10,8 @@ collective):
 * rank 0 writes ``ranks.json`` into the run folder: each rank's ``pid`` and ``host`` (and the
   watchdog's pid), which turns the launcher's PID into a rank;
 * on Linux, when every rank runs on rank 0's machine, rank 0 starts a watchdog: a small process
-  in a session of its own (this file run as a script; the launcher's clean-up does not reach
-  it) that holds a pidfd of every rank. Each rank tells it when its run is over (:func:`over`:
+  detached from the launcher's process group (this file run as a script; the launcher's clean-up
+  does not reach it) that holds a pidfd of every rank. Each rank tells it when its run is over (:func:`over`:
   it returned, or raised and says why itself). A rank that exits before any rank's run is over
   stopped without a word: the watchdog waits up to ``GRACE`` seconds for the launcher to stop
   the others, kills those left (so that none waits forever for the lost one), then prints on
@@ -105,7 +105,7 @@ def _spawn(pids, host, out_dir) -> tuple[str, int]:
                 "fd": sock.fileno()}
         proc = subprocess.Popen([sys.executable, os.path.abspath(__file__), json.dumps(spec)],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, pass_fds=[sock.fileno()],
-                                start_new_session=True)  # (its own session: the launcher's clean-up spares it)
+                                start_new_session=True)  # (detached: the launcher's clean-up spares it)
     finally:
         sock.close()
     return address, proc.pid
