@@ -61,14 +61,14 @@ test-fast: $(STAMP)
 	NUMBA_CACHE_DIR=$(DEV_CACHE) $(BIN)/python -m pytest $(PYTEST_ARGS)
 
 # the validation tier (CI): the tests marked slow (long validation runs) but not long, and every
-# tutorial's commands (tests/tutorials/), about 25 minutes on 2 cores; tests that read one run
+# tutorial's commands (tests/tutorials/), about 20 minutes on 2 cores; tests that read one run
 # share an xdist group (one worker makes it); --durations=0 lists each test's time
 VALIDATE_MARK ?= slow and not long
 validate: $(STAMP)
 	NUMBA_CACHE_DIR=$(VALIDATE_CACHE) $(BIN)/python -m pytest -m "$(VALIDATE_MARK)" -n $(TEST_JOBS) \
 		--dist loadgroup --durations=0 $(VALIDATE_ARGS)
 
-# every slow test, the long ones too (3D jets, the Pelton sweep): about 70 minutes on 2 cores
+# every slow test, the long ones too (3D jets, the Pelton sweep): about 25 minutes more on 2 cores
 validate-full:
 	$(MAKE) validate VALIDATE_MARK=slow
 
