@@ -143,10 +143,11 @@ def test_show_prints_the_estimate():
     assert "more than a day" in r.stdout
 
 
-def _warm(tmp_path, *over):
-    """One step in its own process first: Numba's cache filled (a compiling run's peak is the
-    compiler's, which the estimate leaves out: COMPILE_BYTES)."""
-    r = sphale("run", "jet-plate", "--threads", "1", "--set", *over, "time.max_steps=1", "output.vtk=false",
+def _warm(tmp_path, *over, steps=1):
+    """The run in its own process first: Numba's cache filled (a compiling run's peak is the
+    compiler's, which the estimate leaves out: COMPILE_BYTES). ``steps``: the measured run's, so
+    that every loop it calls (its last step's too) is compiled."""
+    r = sphale("run", "jet-plate", "--threads", "1", "--set", *over, f"time.max_steps={steps}", "output.vtk=false",
                "--out", tmp_path / "warm")
     assert r.returncode == 0, r.stderr
 
@@ -154,7 +155,7 @@ def _warm(tmp_path, *over):
 def test_summary_has_the_estimate_and_the_measured_peak(tmp_path):
     """A short jet: summary.json holds the estimate beside what was measured, and the start of the
     run prints it; its memory within 20 %, its count within 2 %."""
-    _warm(tmp_path, "discretisation.dx=0.003")
+    _warm(tmp_path, "discretisation.dx=0.003", steps=20)
     r = sphale("run", "jet-plate", "--threads", "1", "--set", "discretisation.dx=0.003", "time.max_steps=20",
                "output.vtk=false", "--out", tmp_path / "r")
     assert r.returncode == 0, r.stderr
@@ -170,7 +171,7 @@ def test_memory_estimate_where_the_particles_weigh(tmp_path):
     """The 2D jet at B/120 (100,000 particles, 8 times as many slots: about half the peak), three
     steps: the estimated peak memory within 20 % of the measured RSS (measured 1.08 x:
     benchmarks/results/2026-12-25_estimate_accuracy.json)."""
-    _warm(tmp_path, "discretisation.dx=0.003")
+    _warm(tmp_path, "discretisation.dx=0.003", steps=3)
     r = sphale("run", "jet-plate", "--threads", "1", "--set", "discretisation.dx=0.00025", "time.max_steps=3",
                "output.vtk=false", "--out", tmp_path / "r")
     assert r.returncode == 0, r.stderr
