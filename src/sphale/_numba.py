@@ -1,16 +1,15 @@
 """The one place compiled loops get their decorators and threading settings.
 
 Threading layer: **OpenMP with a passive wait policy** where the machine has it
-(GNU libgomp), ``workqueue`` otherwise. Measured on the shared 2-core VM, jet-plate at
+(GNU libgomp), ``workqueue`` otherwise. On a 2-core machine, jet-plate at
 dx = B/30 (6,462 particles, 2 threads), median step: OpenMP passive 20.3-20.8 ms,
 workqueue 29.4-30.0 ms (idle machine); with another process holding a core, OpenMP
 passive 37.0 ms, workqueue 40.0 ms, OpenMP with its default spinning wait 50.1 ms
-(mean 68.7 ms: the spinning threads take the core the other process needs, which is
-the collapse measured earlier). Workqueue wakes its threads for every parallel loop,
+(mean 68.7 ms: the spinning threads take the core the other process needs). Workqueue wakes its threads for every parallel loop,
 which at this size costs about a third of the step. ``OMP_WAIT_POLICY`` only acts if
 set before libgomp loads (the first parallel loop), so it is set here.
 
-Short loops: a parallel region wakes the other threads, ~70 us on the 2-core Intel VM
+Short loops: a parallel region wakes the other threads, ~70 us on a 2-core machine
 (an empty ``prange`` loop: 75 us on 2 threads, 7 us on one), more than a per-particle pass
 over a few thousand particles takes; :class:`SizedLoop` runs those on the calling thread,
 below a length measured from that cost on the machine at hand (:func:`serial_below`).
@@ -48,7 +47,7 @@ _SERIAL_ENV = os.environ.get("SPHALE_SERIAL_BELOW")
 
 #: per element of a per-particle pass, the time one thread of two saves (s): a pass of n
 #: elements is worth its threads when n times this exceeds the cost of a parallel region.
-#: Set from the Intel VM, where a region cost ~70 us and 10,000 was the measured best (the jet
+#: Set where a region cost ~70 us and 10,000 was the measured best (the jet
 #: at B/30, 6,462 particles, ran faster with its passes serial than at a threshold of 4,000)
 SAVED_PER_ELEMENT = 7e-9
 
@@ -110,7 +109,7 @@ def region_cost(threads, calls=101) -> float:
 class SizedLoop:
     """A short parallel loop runs on one thread: waking the others costs more than it saves.
 
-    Measured on the 2-core Intel VM (OpenMP, passive wait: the default here), dam break of
+    On a 2-core machine (OpenMP, passive wait: the default here), dam break of
     2,211 particles, per call on 1 / 2 threads: ghost update (~500 ghosts) 24 / 94 us,
     gradient finish 61 / 129 us, stage combination 66 / 136 us: a parallel region costs
     about 70 us of thread wake-up on this machine, and a small RK3 step has about 28 of them.

@@ -26,8 +26,8 @@ in milliseconds.
   0.125 h^2 / nu where it is smaller, ``time.max_steps`` where it comes first;
 * **wall time**: a start-up time, then per step a fixed cost and the particle-steps (a thin
   jet's at the share of a support it fills, :func:`slab_fill`, :func:`rod_fill`; ghosts at
-  :data:`GHOST_COST`) at the rate of this machine: the calibration constants below (measured on
-  the shared 2-core AMD EPYC machine, one thread, load average about 5), or those of a calibration
+  :data:`GHOST_COST`) at the rate of this machine: the calibration constants below (one thread of
+  a loaded 2-core machine: benchmarks/results/), or those of a calibration
   file (:func:`calibration_path`): ``sphale bench``'s RK3 rates, or :func:`calibrate`'s, measured
   at the machine's load of the moment;
 * the machine's memory (``/proc/meminfo``, ``os.sysconf`` elsewhere, a cgroup limit when lower).
@@ -52,8 +52,8 @@ from .kernels import KAPPA
 MB = 2.0**20
 
 #: peak RSS of a run of a few hundred particles with the compiled loops in Numba's cache: the
-#: interpreter, NumPy, SciPy, Numba, h5py, meshio and the loaded machine code (measured 215 to 245 MB
-#: over taylor-green, dam-break, the 2D and the 3D round jet, 2026-12-25)
+#: interpreter, NumPy, SciPy, Numba, h5py, meshio and the loaded machine code (215 to 245 MB over
+#: taylor-green, dam-break, the 2D and the 3D round jet)
 BASE_BYTES = 210.0 * MB
 #: matplotlib, imported by the cases whose outputs draw a figure (their ``plot``)
 PLOT_BYTES = 25.0 * MB
@@ -79,18 +79,17 @@ STARTUP_S = 2.0
 STARTUP_STEPS = 1.0
 PLOT_S = 1.5
 #: a step's fixed cost (the Python between the compiled loops, the case's sampling) [s], and the
-#: particle-steps per second of an explicit RK3 step, by dimension: Taylor-Green on one thread of
-#: the shared 2-core AMD EPYC machine at a load average of about 5 (2D 1.6e5 at n = 25 and 100; 3D
-#: 1.8e4 at n = 12 and 30, load 6.3; two threads were no faster there). A calibration file replaces
-#: them (:func:`rates`)
+#: particle-steps per second of an explicit RK3 step, by dimension: Taylor-Green on one thread of a
+#: loaded 2-core machine (2D 1.6e5 at n = 25 and 100; 3D 1.8e4 at n = 12 and 30). A calibration
+#: file replaces them (:func:`rates`)
 STEP_S = 0.0015
 RATE = {2: 1.5e5, 3: 1.8e4}
 #: the particle-steps of a run without the motion correction cost this share of Taylor-Green's, which
 #: has it (docs/validation.md: the jet's N-RK3 at 712 s, with the correction 853 s)
 NO_MOTION_COST = 1.0 / 1.2
 #: an open case's own fixed cost a step: its inlets' conversions and new rows, the walls' put-back
-#: test, its sampling (the jets: measured about 6 ms a step beyond the model at B/10 on one thread of
-#: the shared machine, load 4.5), at the speed of the constants (scaled with a calibration's rate)
+#: test, its sampling (the jets: about 6 ms a step beyond the model at B/10 on one thread), at the
+#: speed of the constants (scaled with a calibration's rate)
 OPEN_STEP_S = 0.006
 #: a neighbour rebuild (the cell sort, the ghosts, the list), in RK3 steps of the same particles;
 #: one comes every skin / (2 U dt) steps, U the flow's speed (measured 0.24 of the jet's steps at B/10)

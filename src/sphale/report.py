@@ -11,6 +11,10 @@ import numpy as np
 from .particles.arrays import FLUID
 from .refinement.levels import material_mask
 
+#: summary.json entries that describe the machine and the launch, not the flow: a resumed run and
+#: the uninterrupted one differ there only (the start's estimate is the one of the run as launched)
+MACHINE_FIELDS = frozenset({"wall_seconds", "particle_steps_per_s", "threads", "threading_layer", "versions",
+                            "cpu_model", "peak_rss_mb", "estimate"})
 #: a refined run whose material mass balance or drift exceeds this reports a warning
 REFINED_MASS_TOL = 1e-2
 
@@ -152,7 +156,8 @@ MACH_MARGIN = 1.1
 def blowup_causes(state, rho0: float, c0: float, p0: float = 0.0) -> list[str]:
     """The likely causes of a blow-up that the state shows, each with what to change: a flow
     faster than Mach 0.1, or pressures above 1 % of rho0 c0^2 (:func:`sound_speed_cause`);
-    particles that had crossed a wall (:func:`wall_crossing_cause`). Empty when neither shows."""
+    particles that had crossed a wall (:func:`wall_crossing_cause`). Empty when neither shows.
+    The run adds :func:`time_step_cause` (a time.cfl above the validated one)."""
     return sound_speed_cause(state, rho0, c0, p0) + wall_crossing_cause(state)
 
 
@@ -180,6 +185,29 @@ def sound_speed_cause(state, rho0: float, c0: float, p0: float = 0.0) -> list[st
             f"particles within |p - p0| = {0.5 * rho0 * u_head ** 2:.3g} Pa, a head of {u_head:.3g} m/s")
     return [f"{what}, against fluid.c0 = {c0:g} m/s): the weakly compressible scheme needs Mach "
             f"<= {MACH_MAX:g}; set fluid.c0 >= {10.0 * u:.3g} (a smaller time step does not help)"]
+
+
+def time_step_cause(integrator: str, cfl: float) -> list[str]:
+    """[the cause] when ``time.cfl`` is above the validated K_CFL of its integrator (explicit
+    Runge-Kutta 0.3, dual time 1; on the dam break, RK3 blew up within 14 steps at 1.5 and ran at
+    1.0), else []: the step, not the flow, is then the first thing to change."""
+    from .config.load import DTS_CFL, RK_CFL
+
+    validated = DTS_CFL if integrator == "dts" else RK_CFL
+    if not cfl > validated:
+        return []
+    kind = "dual time" if integrator == "dts" else f"the explicit {integrator}"
+    return [f"time.cfl = {cfl:g} is above the validated K_CFL = {validated:g} of {kind}: "
+            f"set time.cfl = {validated:g}"]
+
+
+def retry_cfl(integrator: str, cfl: float) -> float:
+    """The time.cfl a retry after a blow-up should take: the validated one when ``cfl`` is above
+    it, else half of ``cfl``."""
+    from .config.load import DTS_CFL, RK_CFL
+
+    validated = DTS_CFL if integrator == "dts" else RK_CFL
+    return validated if cfl > validated else cfl / 2
 
 
 def wall_crossing_cause(state) -> list[str]:

@@ -632,7 +632,7 @@ class Simulation:
         fl = self.cfg.fluid
         whole = self._out(state)  # the whole flow's causes, not a rank's share (collective; None off rank 0)
         causes = [] if whole is None else _blowup_causes(whole, self._last_good_state(), float(fl.rho0),
-                                                         float(fl.c0), float(fl.p0))
+                                                         float(fl.c0), float(fl.p0), self.cfg.time)
         lines += [f"  likely cause: {c}" for c in causes]
         self._flush_measurements(collective=False)  # the rows up to the blow-up (a resume cuts them back)
         if self.out_dir is not None:
@@ -653,9 +653,13 @@ class Simulation:
                 ck_path = self._p(CHECKPOINT_FILE)
                 s, t = self.last_checkpoint
                 lines.append(f"  last good checkpoint kept: {ck_path} (step {s}, t = {t:.6g} s)")
-                if not causes:
+                step_only = all(c.startswith("time.cfl") for c in causes)  # no cause, or the step's
+                if step_only:
+                    from .report import retry_cfl
+
+                    cfl = retry_cfl(self.cfg.time.integrator, float(self.cfg.time.cfl))
                     lines.append(f"  to retry with a smaller time step: sphale resume {self.out_dir} "
-                                 f"--set time.cfl={self.cfg.time.cfl / 2:g}")
+                                 f"--set time.cfl={cfl:g}")
         raise BlowUp("\n".join(lines), int(state.step), float(state.t), ck_path)
 
     def _last_good_state(self):
@@ -697,14 +701,16 @@ def _ranks_line(ranks) -> str:
     return f"pids {shown} in rank order on {hosts[0]}: ranks.json"
 
 
-def _blowup_causes(state, good, rho0, c0, p0):
-    """The likely causes (report.py): the sound speed judged on ``good``, the last good checkpoint's
-    state where there is one (a step too long wrecks the pressures everywhere: they would read as
-    too low a c0), else on the blown-up ``state``; the wall crossings up to the blow-up."""
-    from .report import sound_speed_cause, wall_crossing_cause
+def _blowup_causes(state, good, rho0, c0, p0, time_cfg):
+    """The likely causes (report.py): a time.cfl above the validated one; the sound speed judged on
+    ``good``, the last good checkpoint's state where there is one (a step too long wrecks the
+    pressures everywhere: they would read as too low a c0), else on the blown-up ``state``; the
+    wall crossings up to the blow-up."""
+    from .report import sound_speed_cause, time_step_cause, wall_crossing_cause
 
     try:
-        return sound_speed_cause(good if good is not None else state, rho0, c0, p0) + wall_crossing_cause(state)
+        return (time_step_cause(time_cfg.integrator, float(time_cfg.cfl))
+                + sound_speed_cause(good if good is not None else state, rho0, c0, p0) + wall_crossing_cause(state))
     except Exception:  # a state too broken to read must not hide the blow-up's own message
         return []
 

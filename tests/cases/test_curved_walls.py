@@ -9,6 +9,7 @@ import pytest
 import sphale.api as sph
 from sphale.io.hdf5 import read_checkpoint
 from sphale.io.tables import read_table
+from sphale.report import MACHINE_FIELDS as MACHINE  # summary entries of the machine, not the flow
 
 G = 9.81
 #: a moving bowl: translation and rotation, ramped (R/10, 0.3 s)
@@ -125,7 +126,6 @@ def test_load_sampling_leaves_the_run_unchanged():
         np.testing.assert_array_equal(a.fields[k], b.fields[k])
 
 
-MACHINE = {"wall_seconds", "particle_steps_per_s", "threads", "threading_layer", "versions"}
 
 
 def test_moving_wall_resume_is_bit_for_bit(tmp_path):

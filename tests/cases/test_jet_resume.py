@@ -13,6 +13,7 @@ import pytest
 
 import sphale.api as sph
 from sphale.io.hdf5 import read_checkpoint
+from sphale.report import MACHINE_FIELDS as MACHINE  # summary entries of the machine, not the flow
 
 B, U = 0.03, 10.0
 #: B/10, 3 B/U (500 RK3 steps), averaging from B/U: the probes sample before the checkpoint
@@ -21,8 +22,6 @@ BASE = {"discretisation.dx": B / 10, "time.t_end": 3 * B / U, "jet.average_from"
 #: N-DTS as validated (BDF2, frozen motion correction) at K_CFL 1
 DTS = {"time.integrator": "dts", "dual_time.physical": "bdf2", "time.cfl": 1.0,
        "scheme.corrections": ["motion"]}
-#: summary entries that measure the machine, not the flow
-MACHINE = {"wall_seconds", "particle_steps_per_s", "threads", "threading_layer", "versions"}
 
 
 def _summary(out):

@@ -152,13 +152,24 @@ def _warm(tmp_path, *over, steps=1):
     assert r.returncode == 0, r.stderr
 
 
+def _run_compiled_nothing(out, *over, tries=3):
+    """``sphale run jet-plate`` into ``out`` until a run compiles nothing (Numba's cache log: no
+    'data saved'): under a parallel suite another worker may rewrite a cache index the warm-up
+    filled, and a run that compiles measures the compiler's peak, which the estimate leaves out."""
+    for _ in range(tries):
+        r = sphale("run", "jet-plate", "--threads", "1", "--set", *over, "output.vtk=false", "--out", out,
+                   extra_env={"NUMBA_DEBUG_CACHE": "1"})
+        assert r.returncode == 0, r.stderr
+        if "data saved" not in r.stdout:
+            return r
+    pytest.fail(f"every one of {tries} runs compiled some loop")
+
+
 def test_summary_has_the_estimate_and_the_measured_peak(tmp_path):
     """A short jet: summary.json holds the estimate beside what was measured, and the start of the
     run prints it; its memory within 20 %, its count within 2 %."""
     _warm(tmp_path, "discretisation.dx=0.003", steps=20)
-    r = sphale("run", "jet-plate", "--threads", "1", "--set", "discretisation.dx=0.003", "time.max_steps=20",
-               "output.vtk=false", "--out", tmp_path / "r")
-    assert r.returncode == 0, r.stderr
+    r = _run_compiled_nothing(tmp_path / "r", "discretisation.dx=0.003", "time.max_steps=20")
     assert "estimate: about" in r.stderr
     s = json.loads((tmp_path / "r" / "summary.json").read_text())
     e = s["estimate"]
@@ -172,9 +183,7 @@ def test_memory_estimate_where_the_particles_weigh(tmp_path):
     steps: the estimated peak memory within 20 % of the measured RSS (measured 1.08 x:
     benchmarks/results/2026-12-25_estimate_accuracy.json)."""
     _warm(tmp_path, "discretisation.dx=0.003", steps=3)
-    r = sphale("run", "jet-plate", "--threads", "1", "--set", "discretisation.dx=0.00025", "time.max_steps=3",
-               "output.vtk=false", "--out", tmp_path / "r")
-    assert r.returncode == 0, r.stderr
+    r = _run_compiled_nothing(tmp_path / "r", "discretisation.dx=0.00025", "time.max_steps=3")
     s = json.loads((tmp_path / "r" / "summary.json").read_text())
     data = s["peak_rss_mb"] - est.BASE_BYTES / est.MB
     assert data > 0.35 * s["peak_rss_mb"], s["peak_rss_mb"]  # the particles weigh

@@ -24,6 +24,7 @@ import sphale.api as sph
 import sphale.io.hdf5 as hdf5
 from conftest import sphale
 from sphale.io.hdf5 import read_checkpoint
+from sphale.report import MACHINE_FIELDS as MACHINE  # summary entries of the machine, not the flow
 
 B = 0.03
 #: checkpoint cadence of the killed runs (steps); kills land after checkpoints at random steps
@@ -39,8 +40,6 @@ CASES = {
                                  "output.snapshot_every": 0.0005}),
 }
 SEEDS = {"refined-jet": 44, "moving-vane": 4401}
-#: summary.json entries that measure the machine, not the flow
-MACHINE = {"wall_seconds", "particle_steps_per_s", "threads", "threading_layer", "versions"}
 #: files compared otherwise than byte for byte (the checkpoints: arrays; the figure: not at all)
 NOT_BYTES = {"summary.json", "checkpoint.h5", "checkpoint.prev.h5", "cp.png"}
 
