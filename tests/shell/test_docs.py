@@ -48,8 +48,7 @@ def test_readme_is_short():
 
 def test_no_session_counts_or_cpu_models_in_the_users_text():
     """What was measured when, and on which CPU, stays in validation/results/ and benchmarks/results/."""
-    # (Python's subprocess argument start_new_session is the POSIX process session, not a work session)
-    banned = re.compile(r"(?<!start_new_)session|zen 3|xeon", re.I)
+    banned = re.compile(r"session|zen 3|xeon", re.I)
     files = [ROOT / "README.md", *DOCS.rglob("*.md"), *(ROOT / "src").rglob("*.py")]
     generated = {DOCS / "reference" / "configuration.md"}
     hits = [f"{p.relative_to(ROOT)}:{i}" for p in files if p not in generated and "generated" not in p.parts

@@ -105,7 +105,7 @@ def _spawn(pids, host, out_dir) -> tuple[str, int]:
                 "fd": sock.fileno()}
         proc = subprocess.Popen([sys.executable, os.path.abspath(__file__), json.dumps(spec)],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, pass_fds=[sock.fileno()],
-                                start_new_session=True)  # (detached: the launcher's clean-up spares it)
+                                process_group=0)  # its own process group: the launcher's clean-up spares it
     finally:
         sock.close()
     return address, proc.pid
