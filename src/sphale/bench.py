@@ -88,9 +88,9 @@ def add_arguments(q) -> None:
 # Workers (one subprocess per size)
 # ---------------------------------------------------------------------------
 def _rss_mb() -> float:
-    import resource
+    from .machine import peak_rss_mb
 
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
+    return peak_rss_mb()
 
 
 def _load() -> float:

@@ -44,7 +44,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .machine import cpu_model
+from .machine import cpu_model, peak_rss_mb
 from . import __version__
 from .config.schema import Config, ConfigError
 
@@ -350,7 +350,7 @@ class Simulation:
             "n_particles": int(out.get("n_particles", state.particles.n_real)),
             "wall_seconds": wall,
             "particle_steps_per_s": psteps / wall if wall > 0 else float("nan"),
-            "peak_rss_mb": _peak_rss_mb(),
+            "peak_rss_mb": peak_rss_mb(),
             "threads": int(numba.get_num_threads()),
             "threading_layer": layer,
             "cpu_model": cpu_model(),
@@ -784,18 +784,6 @@ def _set_threads(n: int) -> None:
         raise ConfigError(f"bad value for --threads {n}: allowed range [1, {top}] "
                           "(NUMBA_NUM_THREADS)")
     numba.set_num_threads(int(n))
-
-
-def _peak_rss_mb() -> float:
-    """This process's peak resident memory [MB] (ru_maxrss; a distributed run: the writing rank's)."""
-    try:
-        import resource
-        import sys
-
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        return float(peak) / (2.0**20 if sys.platform == "darwin" else 1024.0)
-    except (ImportError, OSError):  # pragma: no cover (not on Linux)
-        return None
 
 
 def _versions() -> dict:
