@@ -87,10 +87,6 @@ RATE = {2: 1.5e5, 3: 1.8e4}
 #: the particle-steps of a run without the motion correction cost this share of Taylor-Green's, which
 #: has it (docs/validation.md: the jet's N-RK3 at 712 s, with the correction 853 s)
 NO_MOTION_COST = 1.0 / 1.2
-#: an open case's own fixed cost a step: its inlets' conversions and new rows, the walls' put-back
-#: test, its sampling (the jets: about 6 ms a step beyond the model at B/10 on one thread), at the
-#: speed of the constants (scaled with a calibration's rate)
-OPEN_STEP_S = 0.006
 #: a neighbour rebuild (the cell sort, the ghosts, the list), in RK3 steps of the same particles;
 #: one comes every skin / (2 U dt) steps, U the flow's speed (measured 0.24 of the jet's steps at B/10)
 REBUILD_COST = 1.0
@@ -130,7 +126,6 @@ class Count:
     fill: float = 1.0  # the mean share of a support the flow fills (a thin jet's fewer pairs: its cost)
     speed: float | None = None  # the flow's largest speed (how often the neighbour list is rebuilt);
     # None: fluid.c0 / 10
-    step_s: float = 0.0  # the case's own seconds a step (inlets, put-backs, sampling) at the constants' speed
 
     @property
     def real(self) -> float:
@@ -329,7 +324,7 @@ def refine_count(cfg, count: Count, x, w, volume: float) -> Count:
                  capacity=count.capacity, by_level=tuple(count.material / uniform * b for b in r["by_level"])
                  if uniform > 0 else r["by_level"], level_steps=steps,
                  keys=tuple(dict.fromkeys(count.keys + ("refinement.zones",))), loads=count.loads, fill=count.fill,
-                 speed=count.speed, step_s=count.step_s)
+                 speed=count.speed)
 
 
 def within(x, w, distances, band: float) -> float:
@@ -469,8 +464,7 @@ def count_generic(cfg) -> Count:
             speeds.append(float(np.linalg.norm(v)))
     count = Count(material=peak, inlet=inlet, ghosts=ghosts, mean=mean, initial=n_blocks + inlet,
                   capacity=1.5 * (n_blocks + inlet) + 256, keys=tuple(keys),
-                  loads=any(getattr(w, "name", None) for w in cfg.walls), speed=max(speeds),
-                  step_s=OPEN_STEP_S if cfg.inlets or cfg.outlets else 0.0)
+                  loads=any(getattr(w, "name", None) for w in cfg.walls), speed=max(speeds))
     if cfg.refinement is not None and cfg.refinement.zones and pieces:
         x, w = sample_pieces(pieces, dx / 2**int(cfg.refinement.levels), dim)
         count = refine_count(cfg, count, x, w, float(w.sum()))
@@ -826,8 +820,7 @@ def estimate(cfg, ranks: int = 1, threads: int | None = None) -> Estimate:
     skin = float(cfg.neighbours.skin) * KAPPA * float(cfg.discretisation.h_over_dx) * float(cfg.discretisation.dx)
     share = min(1.0, 2.0 * speed * dt / skin) if skin > 0 and math.isfinite(dt) else 1.0
     work += share * REBUILD_COST * (per_step * count.fill + GHOST_COST * count.ghosts)
-    slower = RATE[2] / table[2] if table.get(2, 0) > 0 else 1.0  # this machine now against the constants'
-    fixed = step_s * calls * max(cost, 1.0 / 3.0) + count.step_s * slower
+    fixed = step_s * calls * max(cost, 1.0 / 3.0)
     wall = (STARTUP_S + (PLOT_S if hasattr(module, "plot") else 0.0) + STARTUP_STEPS * work / rate
             + (steps * (fixed + work / rate) if steps > 0 else 0.0))
     if math.isnan(wall):  # a count past the float range

@@ -335,8 +335,7 @@ def estimate(cfg):
     else:
         fill = est.slab_fill(b, support, dim)
     count = est.Count(material=peak, inlet=inlet, ghosts=ghosts, mean=mean, initial=initial + inlet,
-                      capacity=8.0 * (initial + inlet), keys=keys, loads=True, fill=fill, speed=u,
-                      step_s=est.OPEN_STEP_S)
+                      capacity=8.0 * (initial + inlet), keys=keys, loads=True, fill=fill, speed=u)
     if cfg.refinement is not None and cfg.refinement.zones:
         frame = np.stack([tangent, normal], axis=1)
         pieces = [((-0.5 * b, 0.5 * b), (0.5 * b, height)), ((-half, 0.0), (half, 0.5 * b))]

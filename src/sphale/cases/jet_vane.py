@@ -212,7 +212,7 @@ def estimate(cfg):
     peak, mean = est.growth(initial, row * u / dx, t_end, row * path / dx)
     ghosts = wetted / dx * min(est.ghost_band(cfg), b) / dx
     return est.Count(material=peak, inlet=inlet, ghosts=ghosts, mean=mean, initial=initial + inlet,
-                     capacity=16.0 * (initial + inlet), loads=True, speed=u, step_s=est.OPEN_STEP_S,
+                     capacity=16.0 * (initial + inlet), loads=True, speed=u,
                      keys=("discretisation.dx", "jet.width", "time.t_end", "jet.speed", "vane.radius",
                            "vane.nozzle_height"))
 

@@ -433,7 +433,7 @@ def estimate(cfg):
     peak, mean = est.growth(initial, row * u / dx, t_end, math.inf)
     ghosts = 0.5 * peak * min(est.ghost_band(cfg) / b, 1.0)
     return est.Count(material=peak, inlet=inlet, ghosts=ghosts, mean=mean, initial=initial + inlet,
-                     capacity=40.0 * (initial + inlet), loads=True, speed=u, step_s=est.OPEN_STEP_S,
+                     capacity=40.0 * (initial + inlet), loads=True, speed=u,
                      keys=("discretisation.dx", "jet.width", "time.t_end", "jet.speed"))
 
 

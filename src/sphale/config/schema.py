@@ -632,7 +632,7 @@ class Config(Section):
         refused with its reason, when the case is built)."""
         if self.case.dim != 3:
             raise ConfigError(f"bad value for {key}.shape = '{w.shape}': sphere, cylinder and mesh walls are 3D only "
-                              "(in 2D: 'arc' and 'polyline')", f"{key}.shape")
+                              f"and case.dim = {self.case.dim} (in 2D: 'arc' and 'polyline')", f"{key}.shape")
         if isinstance(w, SphereWall):
             vec(f"{key}.center", w.center)
         elif isinstance(w, CylinderWall):
