@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 
 import numba
@@ -40,6 +42,9 @@ def main(argv=None):
     from sphale.kernels import KAPPA
     from sphale.reconstruction import gradients as gr
     from sphale.solver import Solver
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
+    from reference import interact_gradients_pairs  # the plain gradient pair loop
 
     over = {}
     for item in args.set:
@@ -63,8 +68,8 @@ def main(argv=None):
                     fbuf=np.zeros((bl.n_rows, fx.flux_columns(s.dim)), dt))
 
     def grad(a):
-        gr.interact_gradients_pairs(pa.n_real, s.kid, KAPPA, a["x"], a["h"], a["w"], a["rho"], a["v"],
-                                     s.pairs.ptr, s.pairs.idx, bl.start, bl.off, a["gbuf"])
+        interact_gradients_pairs(pa.n_real, s.kid, KAPPA, a["x"], a["h"], a["w"], a["rho"], a["v"],
+                                 s.pairs.ptr, s.pairs.idx, bl.start, bl.off, a["gbuf"])
 
     def flux(a):
         fx.interact_sph_ale_pairs(pa.n_real, s.kid, s.rs_id, s.lim_id, s.grad_corr, KAPPA, a["x"], a["h"], a["w"],

@@ -1,7 +1,7 @@
 """Gradient and flux passes: the reference gather loops against the pair-symmetric loops.
 
-Both forms live in the code base (``_interact_gradients`` / ``_interact_sph_ale_reference``
-on a full list, ``interact_gradients_pairs`` / ``interact_sph_ale_pairs`` on the solver's
+Both forms are at hand (``_interact_gradients`` / ``_interact_sph_ale_reference`` of
+tests/reference.py on a full list, the solver's gradient pass / ``interact_sph_ale_pairs`` on its
 half list), so one process times them on the same state, round by round and thread count by
 thread count, under the same machine load::
 

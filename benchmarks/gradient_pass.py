@@ -14,9 +14,11 @@ import numpy as np
 
 from sphale.config.load import parse_overrides
 from sphale.kernels import KAPPA
-from sphale.reconstruction.gradients import gradient_columns, interact_gradients_batched, interact_gradients_pairs
+from sphale.reconstruction.gradients import gradient_columns, interact_gradients_batched
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
+sys.path.insert(0, __file__.rsplit("/", 1)[0] + "/../tests")
+from reference import interact_gradients_pairs  # noqa: E402  the plain pair loop
 from step_profile import ready_solver  # noqa: E402
 
 

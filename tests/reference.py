@@ -1,9 +1,11 @@
-"""Reference implementations for the tests (and benchmarks/flux_before_after.py).
+"""Reference implementations for the tests (and the benchmarks that time them against the solver's
+loops: benchmarks/flux_before_after.py, float32_storage.py, gradient_pass.py).
 
 The straightforward gather loops over *full* neighbour rows that the solver's
 pair-symmetric loops (``sphale.fluxes.sph_ale``, ``sphale.reconstruction.gradients``)
 must reproduce: each pair term is computed from both sides, independently of the block
-buffers. Kept out of the package: the solver never calls them.
+buffers; the plain pair-symmetric gradient loop that the batched one reproduces bit for bit;
+the O(N^2) neighbour search. Kept out of the package: the solver never calls them.
 """
 import math
 
@@ -12,7 +14,10 @@ import numpy as np
 from sphale._numba import njit, pnjit, prange
 from sphale.fluxes.sph_ale import FLUID, GHOST_WALL, _tait_rho_near
 from sphale.kernels import kernel_fac, kernel_w
+from sphale.kernels.pair import kernel_pair, pair_geometry
+from sphale.neighbours.blocks import zero_rows
 from sphale.physics.eos import tait_p, tait_rho
+from sphale.reconstruction.gradients import _add_own_row, _add_pair_row, _pair_products
 from sphale.reconstruction.limiters import limited_slope
 from sphale.riemann import riemann_solve
 
@@ -126,6 +131,83 @@ def _interact_gradients(n_real, kid, x, h, w, rho, v, ptr, idx, det_min,
             grad_v[2, 0, i] = l00 * g20 + l01 * g21 + l02 * g22
             grad_v[2, 1, i] = l10 * g20 + l11 * g21 + l12 * g22
             grad_v[2, 2, i] = l20 * g20 + l21 * g21 + l22 * g22
+
+
+@pnjit
+def interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bstart, boff, buf):
+    """Pair-symmetric raw sums into the block buffers (``sphale.reconstruction.gradients``'s module
+    docstring): ``interact_gradients_batched`` as a plain loop, the same sums bit for bit (the pair
+    geometry's own arithmetic: ``tests/unit/test_kernels.py``).
+
+    ``ptr, idx``: a half list; ``bstart, boff``: its ``PairBlocks``; ``buf``: (rows, columns).
+    Columns (``gradient_columns``): 0 S'; b; raw grad rho; raw grad v (row-major); M upper
+    triangle (00, 01, 11, 02, 12, 22).
+    """
+    dim = x.shape[0]
+    o_b = 1
+    o_r = 1 + dim
+    o_v = 1 + 2 * dim
+    o_m = 1 + 2 * dim + dim * dim
+    for c in prange(bstart.shape[0] - 1):
+        s0 = bstart[c]
+        base = boff[c] - s0  # buffer row of particle j: base + j
+        zero_rows(buf, boff[c], boff[c + 1])
+        for i in range(s0, bstart[c + 1]):
+            vi0 = v[0, i]
+            vi1 = v[1, i] if dim > 1 else 0.0
+            vi2 = v[2, i] if dim > 2 else 0.0
+            rhoi = rho[i]
+            wi = w[i]
+            sh = 0.0
+            b0 = b1 = b2 = 0.0
+            gr0 = gr1 = gr2 = 0.0
+            g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+            m00 = m01 = m11 = m02 = m12 = m22 = 0.0
+            for k in range(ptr[i], ptr[i + 1]):
+                j = idx[k]
+                d0, d1, d2, r2, hij, reach2 = pair_geometry(x, h, i, j, kappa, 0.0, dim)
+                if r2 >= reach2:
+                    continue  # outside the support (a skin pair of the Verlet list)
+                wk, fac = kernel_pair(kid, math.sqrt(r2), hij, dim)
+                if fac == 0.0:
+                    continue
+                wj = w[j]
+                dr = rho[j] - rhoi
+                dv0 = v[0, j] - vi0
+                dv1 = (v[1, j] - vi1) if dim > 1 else 0.0
+                dv2 = (v[2, j] - vi2) if dim > 2 else 0.0
+                (t0, t1, t2, q00, q01, q11, q02, q12, q22, r0, r1, r2_, p00, p01, p02, p10, p11, p12, p20, p21,
+                 p22) = _pair_products(dim, fac, d0, d1, d2, dr, dv0, dv1, dv2)
+                if dim > 2:
+                    m02 -= wj * q02
+                    m12 -= wj * q12
+                    m22 -= wj * q22
+                    b2 += wj * t2
+                    gr2 += wj * r2_
+                    g02 += wj * p02
+                    g12 += wj * p12
+                    g20 += wj * p20
+                    g21 += wj * p21
+                    g22 += wj * p22
+                # i side
+                sh += wj * wk
+                b0 += wj * t0
+                b1 += wj * t1
+                m00 -= wj * q00
+                m01 -= wj * q01
+                m11 -= wj * q11
+                gr0 += wj * r0
+                gr1 += wj * r1
+                g00 += wj * p00
+                g01 += wj * p01
+                g10 += wj * p10
+                g11 += wj * p11
+                if j >= n_real:
+                    continue  # a ghost: only i's sums are wanted
+                _add_pair_row(buf, base + j, dim, o_b, o_r, o_v, o_m, wi, wk, t0, t1, t2, r0, r1, r2_, p00, p01, p02,
+                              p10, p11, p12, p20, p21, p22, q00, q01, q11, q02, q12, q22)
+            _add_own_row(buf, base + i, dim, o_b, o_r, o_v, o_m, sh, b0, b1, b2, gr0, gr1, gr2, g00, g01, g02, g10,
+                         g11, g12, g20, g21, g22, m00, m01, m11, m02, m12, m22)
 
 
 @njit(inline="always")
@@ -279,3 +361,15 @@ def enforce_walls_numpy(pa, walls):
         for slot, kind in enumerate((FLUID, GUARD, DORMANT)):
             counts[slot] += int((pa.kind[idx] == kind).sum())
     return tuple(counts)
+
+
+def brute_force_neighbours(x, h, n_query, n_total, kappa, skin):
+    """O(N^2) neighbour search: the sorted neighbour arrays, with the cell list's criterion."""
+    xs = x[:, :n_total]
+    out = []
+    for i in range(n_query):
+        r2 = ((xs - xs[:, i : i + 1]) ** 2).sum(axis=0)
+        rc = kappa * 0.5 * (h[i] + h[:n_total]) + skin
+        nb = np.flatnonzero(r2 < rc * rc)
+        out.append(nb[nb != i])
+    return out

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from sphale.neighbours import build_neighbours
-from reference import _interact_gradients
+from reference import _interact_gradients, interact_gradients_pairs
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -66,8 +66,7 @@ def test_batched_pair_pass_is_the_pair_pass_bit_for_bit(dim, kid):
     (the last quarter: only i's sums), several blocks."""
     from sphale.kernels import KAPPA
     from sphale.neighbours import plan_blocks
-    from sphale.reconstruction.gradients import (gradient_columns, interact_gradients_batched,
-                                                 interact_gradients_pairs)
+    from sphale.reconstruction.gradients import gradient_columns, interact_gradients_batched
 
     rng = np.random.default_rng(10 * dim + kid)
     m = {1: 1200, 2: 40, 3: 12}[dim]

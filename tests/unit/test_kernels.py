@@ -45,3 +45,42 @@ def test_gradient_matches_finite_difference(name, dim):
         assert kernel_fac(kid, r, h, dim) * r == pytest.approx(fd, abs=1e-6 / h**dim)
     assert kernel_w(kid, 2.0 * h, h, dim) == 0.0
     assert kernel_w(kid, 2.5 * h, h, dim) == 0.0
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_pair_geometry_is_the_written_out_arithmetic_bit_for_bit(dim):
+    """kernels.pair.pair_geometry: r_ij = x_i - x_j, r^2 = d0^2 + d1^2 + d2^2, h_ij = (h_i + h_j)/2 and
+    the squared reach (kappa h_ij + s)^2, the same floats as those written out (NumPy, in that order),
+    also as the loops wrote them before (r^2 summed from 0 axis by axis; the search's reach
+    kappa 0.5 (h_i + h_j) + s)."""
+    from sphale._numba import njit
+    from sphale.kernels.pair import pair_geometry
+
+    @njit
+    def geometry(x, h, i, j, kappa, skin, out):
+        for k in range(i.size):
+            d0, d1, d2, r2, hij, reach2 = pair_geometry(x, h, i[k], j[k], kappa, skin, x.shape[0])
+            out[0, k], out[1, k], out[2, k], out[3, k], out[4, k], out[5, k] = d0, d1, d2, r2, hij, reach2
+
+    rng = np.random.default_rng(dim)
+    n = 4000
+    x = rng.uniform(-1.0, 1.0, (dim, n)) * 10.0 ** rng.uniform(-3, 0, n)
+    h = rng.uniform(0.5, 1.5, n) * 10.0 ** rng.uniform(-3, -1, n)
+    i, j = rng.integers(0, n, (2, 20000))
+    for kappa, skin in ((2.0, 0.0), (2.0, 0.013), (2.3, 0.0), (2.3, 0.013)):
+        out = np.empty((6, i.size))
+        geometry(x, h, i, j, kappa, skin, out)
+        d = np.zeros((3, i.size))
+        d[:dim] = x[:, i] - x[:, j]
+        r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+        r2_loop = np.zeros(i.size)
+        for a in range(dim):
+            r2_loop += d[a] * d[a]
+        hij = 0.5 * (h[i] + h[j])
+        rc = kappa * hij + skin
+        rc_search = kappa * 0.5 * (h[i] + h[j]) + skin
+        expect = np.vstack([d, r2, hij, rc * rc])
+        assert np.array_equal(out.view(np.int64), expect.view(np.int64))
+        assert np.array_equal(r2_loop.view(np.int64), r2.view(np.int64))
+        assert np.array_equal(rc_search.view(np.int64), rc.view(np.int64))
+        assert 0 < np.count_nonzero(out[3] < out[5]) < i.size

@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from sphale.neighbours import build_neighbours, cell_order
-from sphale.neighbours.brute_force import brute_force_neighbours
+from reference import brute_force_neighbours
 
 
 def _check(x, h, n_query, skin, **kw):

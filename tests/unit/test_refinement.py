@@ -168,7 +168,7 @@ def test_a_levels_block_plan_covers_its_rows_and_gives_the_full_plans_sums():
     """Per-level steps plan their blocks over the level's rows only (plan_blocks(rows=...)): the
     per-particle passes then visit those rows, and each row's gradient sums are the full plan's."""
     from sphale.neighbours.cell_list import plan_blocks
-    from sphale.reconstruction.gradients import gradient_columns, interact_gradients_pairs, update_gradients
+    from sphale.reconstruction.gradients import gradient_columns, interact_gradients_batched, update_gradients
 
     rng = np.random.default_rng(3)
     n = 3000
@@ -184,7 +184,7 @@ def test_a_levels_block_plan_covers_its_rows_and_gives_the_full_plans_sums():
 
     def grads(sub, bl):
         buf = np.zeros((bl.n_rows, gradient_columns(2)))
-        interact_gradients_pairs(n, 1, KAPPA, x, h, w, rho, v, sub.ptr, sub.idx, bl.start, bl.off, buf)
+        interact_gradients_batched(n, 1, KAPPA, x, h, w, rho, v, sub.ptr, sub.idx, bl.start, bl.off, buf)
         out = [np.full((2, n), np.nan), np.full((2, 2, n), np.nan), np.full((2, n), np.nan), np.full(n, np.nan),
                np.full(n, np.nan), np.full(n, np.nan)]
         update_gradients(n, 1, h, w, 0.0, bl.start, bl.off, bl.first, buf, *out)

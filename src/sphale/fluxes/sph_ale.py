@@ -70,7 +70,7 @@ from .._numba import njit, pnjit, prange
 from ..particles.arrays import FLUID, GHOST_WALL, INLET
 from ..physics.eos import halley7_step, tait_arg, tait_pc, tait_rho
 from ..kernels.ids import KernelId
-from ..kernels.pair import kernel_pair
+from ..kernels.pair import kernel_pair, pair_geometry
 from ..neighbours.blocks import block_totals, zero_rows
 from ..reconstruction.limiters import LimiterId, limited_slope
 from ..riemann import riemann_solve
@@ -233,7 +233,6 @@ def interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, w
         for i in range(s0, bstart[c + 1]):
             fluid_i = kind[i] == FLUID
             inlet_i = kind[i] == INLET
-            hi = h[i]
             rhoi = rho[i]
             wi = w[i]
             acc_w = 0.0
@@ -256,14 +255,8 @@ def interact_sph_ale_pairs(n_real, kid, rs_id, lim_id, grad_corr, kappa, x, h, w
                 fluid_j = j < n_real and kj == FLUID
                 if not (fluid_i or fluid_j):
                     continue
-                # geometry: e = x_j - x_i
-                e0 = x[0, j] - x[0, i]
-                e1 = (x[1, j] - x[1, i]) if dim > 1 else 0.0
-                e2 = (x[2, j] - x[2, i]) if dim > 2 else 0.0
-                r2 = e0 * e0 + e1 * e1 + e2 * e2
-                hij = 0.5 * (hi + h[j])
-                rc = kappa * hij
-                if r2 >= rc * rc or r2 == 0.0:
+                e0, e1, e2, r2, hij, reach2 = pair_geometry(x, h, j, i, kappa, 0.0, dim)  # e = x_j - x_i
+                if r2 >= reach2 or r2 == 0.0:
                     continue  # outside the support (a skin pair of the Verlet list), or coincident
                 r = math.sqrt(r2)
                 wk, fac = kernel_pair(kid, r, hij, dim)
@@ -531,7 +524,6 @@ def interact_sph_ale_batched(n_real, kid, low_dissipation, kappa, x, h, w, rho, 
         for i in range(s0, bstart[c + 1]):
             fluid_i = kind[i] == FLUID
             inlet_i = kind[i] == INLET
-            hi = h[i]
             wi = w[i]
             rhoi = rho[i]
             gi = (grad_rho[0, i], grad_rho[1, i] if dim > 1 else 0.0, grad_rho[2, i] if dim > 2 else 0.0)
@@ -559,20 +551,16 @@ def interact_sph_ale_batched(n_real, kid, low_dissipation, kappa, x, h, w, rho, 
                     k += 1
                     if not (fluid_i or (j < n_real and kind[j] == FLUID)):
                         continue
-                    r2 = 0.0
-                    for a in range(dim):
-                        d = x[a, j] - x[a, i]
-                        r2 += d * d
-                    hij = 0.5 * (hi + h[j])
-                    rc = kappa * hij
-                    if r2 >= rc * rc or r2 == 0.0:
+                    e0, e1, e2, r2, hij, reach2 = pair_geometry(x, h, j, i, kappa, 0.0, dim)
+                    if r2 >= reach2 or r2 == 0.0:
                         continue
                     jj[cnt] = j
+                    sc[_S_E, cnt] = e0
+                    sc[_S_E + 1, cnt] = e1
+                    sc[_S_E + 2, cnt] = e2
                     s_r = 0.0
                     for a in range(dim):
-                        e_a = x[a, j] - x[a, i]
-                        sc[_S_E + a, cnt] = e_a
-                        s_r += grad_rho[a, j] * e_a
+                        s_r += grad_rho[a, j] * sc[_S_E + a, cnt]
                         sc[_S_V + a, cnt] = v[a, j]
                         sc[_S_V0 + a, cnt] = v0[a, j]
                     sc[_S_SR, cnt] = s_r

@@ -44,7 +44,7 @@ import math
 import numpy as np
 
 from .._numba import pnjit, prange
-from ..kernels.pair import kernel_pair
+from ..kernels.pair import kernel_pair, pair_geometry
 from ..neighbours.blocks import block_totals, zero_rows
 from ..particles.arrays import FLUID
 
@@ -82,7 +82,6 @@ def interact_viscous_pairs(n_real, kid, kappa, x, h, w, rho, v, kind, src, gv, n
         zero_rows(buf, boff[c], boff[c + 1])
         for i in range(s0, bstart[c + 1]):
             fluid_i = kind[i] == FLUID
-            hi = h[i]
             wi = w[i]
             rhoi = rho[i]
             vi0 = v[0, i]
@@ -96,13 +95,8 @@ def interact_viscous_pairs(n_real, kid, kappa, x, h, w, rho, v, kind, src, gv, n
                 fluid_j = j < n_real and kind[j] == FLUID
                 if not (fluid_i or fluid_j):
                     continue
-                d0 = x[0, i] - x[0, j]
-                d1 = (x[1, i] - x[1, j]) if dim > 1 else 0.0
-                d2 = (x[2, i] - x[2, j]) if dim > 2 else 0.0
-                r2 = d0 * d0 + d1 * d1 + d2 * d2
-                hij = 0.5 * (hi + h[j])
-                rc = kappa * hij
-                if r2 >= rc * rc or r2 == 0.0:
+                _, _, _, r2, hij, reach2 = pair_geometry(x, h, i, j, kappa, 0.0, dim)
+                if r2 >= reach2 or r2 == 0.0:
                     continue  # outside the support (a skin pair of the Verlet list), or coincident
                 _, fac = kernel_pair(kid, math.sqrt(r2), hij, dim)  # grad_i W_ij = fac x_ij
                 if fac == 0.0:

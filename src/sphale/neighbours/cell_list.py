@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._numba import njit, pnjit, prange
+from ..kernels.pair import pair_geometry
 
 
 @dataclass
@@ -52,6 +53,17 @@ def _offsets(dim):
     return np.stack([g.ravel() for g in grids], axis=1).astype(np.int64)
 
 
+@njit(inline="always")
+def cell_coord(xa, lo, cell, n):
+    """The cell of coordinate ``xa`` along one axis: ``int((xa - lo) / cell)``, clamped to [0, n)."""
+    c = int((xa - lo) / cell)
+    if c < 0:
+        return 0
+    if c >= n:
+        return n - 1
+    return c
+
+
 @njit
 def bin_points(x, n_total, lo, cell, ncell):
     """Counting sort of particles into cells. Returns (cell coordinate per particle, sorted ids, cell starts)."""
@@ -66,11 +78,7 @@ def bin_points(x, n_total, lo, cell, ncell):
         f = 0
         stride = 1
         for k in range(dim):
-            c = int((x[k, i] - lo[k]) / cell)
-            if c < 0:
-                c = 0
-            elif c >= ncell[k]:
-                c = ncell[k] - 1
+            c = cell_coord(x[k, i], lo[k], cell, ncell[k])
             ccoord[k, i] = c
             f += c * stride
             stride *= ncell[k]
@@ -86,6 +94,25 @@ def bin_points(x, n_total, lo, cell, ncell):
     return ccoord, order, counts
 
 
+@njit(inline="always")
+def cell_run(cc, ncell, rows, o, start):
+    """The candidates ``[lo, hi)`` of the cell order in row ``o`` of the 3^dim cells around cell
+    ``cc``: the (up to) three cells along the first axis at the offsets ``rows[o]`` along the
+    others, contiguous in the order of :func:`bin_points`; (0, 0) where the row leaves the grid."""
+    dim = ncell.shape[0]
+    a0 = cc[0] - 1 if cc[0] > 0 else 0
+    b0 = cc[0] + 1 if cc[0] + 1 < ncell[0] else ncell[0] - 1
+    f = 0
+    stride = ncell[0]
+    for k in range(1, dim):
+        c = cc[k] + rows[o, k - 1]
+        if c < 0 or c >= ncell[k]:
+            return 0, 0
+        f += c * stride
+        stride *= ncell[k]
+    return start[f + a0], start[f + b0 + 1]
+
+
 #: the single-pass search's row slots may take this much memory (int32), else two passes: small
 #: cases (2D up to ~30,000 particles, where a build weighs most) scan once; large ones keep the
 #: two-scan build, whose peak memory is the list itself (the bench's bytes per particle)
@@ -98,43 +125,24 @@ def _search(x, h, order, n_query, ccoord, start, ncell, rows, kappa, skin, count
     """Count (fill=False) or write (fill=True) the neighbours of each query particle.
 
     The candidates are read as contiguous runs of the cell order: the three cells along the
-    first axis of each row of neighbour cells (``rows``: offsets along the other axes).
+    first axis of each row of neighbour cells (``rows``: offsets along the other axes; :func:`cell_run`).
     ``half``: drop the query neighbours j < i (each query pair is kept in the row of its smaller index).
     ``row_cap > 0`` (with fill=False): also write the first ``row_cap`` neighbours of row i into
     ``idx[i * row_cap:]`` (the single-pass search of :func:`build_neighbours`).
     """
     dim = x.shape[0]
-    n_rows = rows.shape[0]
     for i in prange(n_query):
         cnt = 0
         pos = ptr[i] if fill else 0
-        c0 = ccoord[0, i]
-        a0 = c0 - 1 if c0 > 0 else 0
-        b0 = c0 + 1 if c0 + 1 < ncell[0] else ncell[0] - 1
-        hi = h[i]
-        for o in range(n_rows):
-            f = 0
-            stride = ncell[0]
-            inside = True
-            for k in range(1, dim):
-                c = ccoord[k, i] + rows[o, k - 1]
-                if c < 0 or c >= ncell[k]:
-                    inside = False
-                    break
-                f += c * stride
-                stride *= ncell[k]
-            if not inside:
-                continue
-            for s in range(start[f + a0], start[f + b0 + 1]):
+        cc = ccoord[:, i]
+        for o in range(rows.shape[0]):
+            s0, s1 = cell_run(cc, ncell, rows, o, start)
+            for s in range(s0, s1):
                 j = order[s]
                 if j == i or (half and j < i):
                     continue
-                r2 = 0.0
-                for k in range(dim):
-                    d = x[k, i] - x[k, j]
-                    r2 += d * d
-                rc = kappa * 0.5 * (hi + h[j]) + skin
-                if r2 < rc * rc:
+                _, _, _, r2, _, reach2 = pair_geometry(x, h, i, j, kappa, skin, dim)
+                if r2 < reach2:
                     if fill:
                         idx[pos + cnt] = j
                     elif cnt < row_cap:
@@ -171,22 +179,10 @@ def _max_candidates(start, ncell, rows):
         for k in range(dim):
             cc[k] = rem % ncell[k]
             rem //= ncell[k]
-        a0 = cc[0] - 1 if cc[0] > 0 else 0
-        b0 = cc[0] + 1 if cc[0] + 1 < ncell[0] else ncell[0] - 1
         tot = 0
         for o in range(rows.shape[0]):
-            g = 0
-            stride = ncell[0]
-            inside = True
-            for k in range(1, dim):
-                c = cc[k] + rows[o, k - 1]
-                if c < 0 or c >= ncell[k]:
-                    inside = False
-                    break
-                g += c * stride
-                stride *= ncell[k]
-            if inside:
-                tot += start[g + b0 + 1] - start[g + a0]
+            s0, s1 = cell_run(cc, ncell, rows, o, start)
+            tot += s1 - s0
         if tot > best:
             best = tot
     return best
@@ -536,12 +532,8 @@ def _count_in_support(x, h, n_query, ptr, idx, kappa, margin, half, counts):
         c = 0
         for k in range(ptr[i], ptr[i + 1]):
             j = idx[k]
-            r2 = 0.0
-            for a in range(dim):
-                d = x[a, i] - x[a, j]
-                r2 += d * d
-            rc = kappa * 0.5 * (h[i] + h[j]) + margin
-            if r2 < rc * rc:
+            _, _, _, r2, _, reach2 = pair_geometry(x, h, i, j, kappa, margin, dim)
+            if r2 < reach2:
                 c += 2 if (half and j < n_query) else 1
         counts[i] = c
 

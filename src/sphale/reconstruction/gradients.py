@@ -12,14 +12,16 @@ support) and the Shepard sum :math:`S_i = \sum_j \omega_j W_{ij} + \omega_i W(0)
 its neighbour part :math:`S'_i = \sum_{j \ne i} \omega_j W_{ij}` (the kernel-gradient
 correction of the flux needs it).
 
-Two loops compute the same thing:
+Three loops compute the same thing, two of them in ``tests/reference.py`` (the solver never
+calls them):
 
-* ``_interact_gradients`` in ``tests/reference.py``, a gather over full neighbour rows
-  (the test reference);
-* :func:`interact_gradients_pairs` + :func:`update_gradients`, the pair-symmetric form
-  (the solver calls :func:`interact_gradients_batched`, the same sums bit for bit, 8-9 % faster
-  on one thread: its kernel evaluations vectorised): each unordered pair of a *half* list (``neighbours.cell_list``) is
-  evaluated once; both particles' sums are accumulated into per-block buffers
+* ``_interact_gradients``, a gather over full neighbour rows (the test reference);
+* ``interact_gradients_pairs``, the pair-symmetric form below as a plain loop (the reference of
+  the batched one, bit for bit);
+* :func:`interact_gradients_batched` + :func:`update_gradients` (the solver's): each unordered
+  pair of a *half* list (``neighbours.cell_list``) is evaluated once, in batches whose kernel
+  evaluations the compiler vectorises (8-9 % faster than the plain loop on one thread); both
+  particles' sums are accumulated into per-block buffers
   (``neighbours.plan_blocks``: no atomics, no races, a fixed summation order whatever the
   thread count), then summed and finished per particle. With :math:`d = x_i - x_j` and
   :math:`t = \nabla_i W_{ij} = F_{ij}\, d` the pair adds
@@ -37,7 +39,7 @@ import numpy as np
 
 from .._numba import njit, pnjit, prange
 from ..kernels import kernel_w
-from ..kernels.pair import kernel_pair
+from ..kernels.pair import kernel_pair, pair_geometry
 from ..neighbours.blocks import block_totals, zero_rows
 
 
@@ -159,90 +161,6 @@ def _add_own_row(buf, row, dim, o_b, o_r, o_v, o_m, sh, b0, b1, b2, gr0, gr1, gr
         buf[row, o_m + 5] += m22
 
 
-@pnjit
-def interact_gradients_pairs(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bstart, boff, buf):
-    """Pair-symmetric raw sums into the block buffers (module docstring).
-
-    ``ptr, idx``: a half list; ``bstart, boff``: its ``PairBlocks``; ``buf``: (rows, columns).
-    Columns (``gradient_columns``): 0 S'; b; raw grad rho; raw grad v (row-major); M upper
-    triangle (00, 01, 11, 02, 12, 22).
-    """
-    dim = x.shape[0]
-    o_b = 1
-    o_r = 1 + dim
-    o_v = 1 + 2 * dim
-    o_m = 1 + 2 * dim + dim * dim
-    for c in prange(bstart.shape[0] - 1):
-        s0 = bstart[c]
-        base = boff[c] - s0  # buffer row of particle j: base + j
-        zero_rows(buf, boff[c], boff[c + 1])
-        for i in range(s0, bstart[c + 1]):
-            xi0 = x[0, i]
-            xi1 = x[1, i] if dim > 1 else 0.0
-            xi2 = x[2, i] if dim > 2 else 0.0
-            vi0 = v[0, i]
-            vi1 = v[1, i] if dim > 1 else 0.0
-            vi2 = v[2, i] if dim > 2 else 0.0
-            rhoi = rho[i]
-            hi = h[i]
-            wi = w[i]
-            sh = 0.0
-            b0 = b1 = b2 = 0.0
-            gr0 = gr1 = gr2 = 0.0
-            g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
-            m00 = m01 = m11 = m02 = m12 = m22 = 0.0
-            for k in range(ptr[i], ptr[i + 1]):
-                j = idx[k]
-                d0 = xi0 - x[0, j]
-                d1 = xi1 - x[1, j] if dim > 1 else 0.0
-                d2 = xi2 - x[2, j] if dim > 2 else 0.0
-                r2 = d0 * d0 + d1 * d1 + d2 * d2
-                hij = 0.5 * (hi + h[j])
-                rc = kappa * hij
-                if r2 >= rc * rc:
-                    continue  # outside the support (a skin pair of the Verlet list)
-                wk, fac = kernel_pair(kid, math.sqrt(r2), hij, dim)
-                if fac == 0.0:
-                    continue
-                wj = w[j]
-                dr = rho[j] - rhoi
-                dv0 = v[0, j] - vi0
-                dv1 = (v[1, j] - vi1) if dim > 1 else 0.0
-                dv2 = (v[2, j] - vi2) if dim > 2 else 0.0
-                (t0, t1, t2, q00, q01, q11, q02, q12, q22, r0, r1, r2_, p00, p01, p02, p10, p11, p12, p20, p21,
-                 p22) = _pair_products(dim, fac, d0, d1, d2, dr, dv0, dv1, dv2)
-                if dim > 2:
-                    m02 -= wj * q02
-                    m12 -= wj * q12
-                    m22 -= wj * q22
-                    b2 += wj * t2
-                    gr2 += wj * r2_
-                    g02 += wj * p02
-                    g12 += wj * p12
-                    g20 += wj * p20
-                    g21 += wj * p21
-                    g22 += wj * p22
-                # i side
-                sh += wj * wk
-                b0 += wj * t0
-                b1 += wj * t1
-                m00 -= wj * q00
-                m01 -= wj * q01
-                m11 -= wj * q11
-                gr0 += wj * r0
-                gr1 += wj * r1
-                g00 += wj * p00
-                g01 += wj * p01
-                g10 += wj * p10
-                g11 += wj * p11
-                if j >= n_real:
-                    continue  # a ghost: only i's sums are wanted
-                _add_pair_row(buf, base + j, dim, o_b, o_r, o_v, o_m, wi, wk, t0, t1, t2, r0, r1, r2_, p00, p01, p02,
-                              p10, p11, p12, p20, p21, p22, q00, q01, q11, q02, q12, q22)
-            _add_own_row(buf, base + i, dim, o_b, o_r, o_v, o_m, sh, b0, b1, b2, gr0, gr1, gr2, g00, g01, g02, g10,
-                         g11, g12, g20, g21, g22, m00, m01, m11, m02, m12, m22)
-
-
 #: scratch rows of :func:`interact_gradients_batched`: inputs d (3), h_ij, r^2, rho_j, v_j (3); then
 #: W, F and the pair products t (3), t d (6: 00 01 11 02 12 22), dr t (3), dv t (9, row-major)
 _G_D, _G_H, _G_R2, _G_RHO, _G_V = 0, 3, 4, 5, 6
@@ -252,8 +170,13 @@ _G_CHUNK = 64
 
 @pnjit(error_model="numpy")
 def interact_gradients_batched(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bstart, boff, buf):
-    """:func:`interact_gradients_pairs` in batches the compiler vectorises: the same sums into the
-    same buffer rows in the same order, bit for bit.
+    """Pair-symmetric raw sums into the block buffers (module docstring), in batches the compiler
+    vectorises: the plain loop's sums (``interact_gradients_pairs``, ``tests/reference.py``) into
+    the same buffer rows in the same order, bit for bit.
+
+    ``ptr, idx``: a half list; ``bstart, boff``: its ``PairBlocks``; ``buf``: (rows, columns).
+    Columns (``gradient_columns``): 0 S'; b; raw grad rho; raw grad v (row-major); M upper
+    triangle (00, 01, 11, 02, 12, 22).
 
     Per particle i, three passes over its row, as in ``fluxes.sph_ale.interact_sph_ale_batched``:
     the pairs inside the support compacted into a contiguous scratch (d, h_ij, r^2 and the
@@ -273,14 +196,10 @@ def interact_gradients_batched(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bs
         jj = np.empty(_G_CHUNK, dtype=np.int64)
         sc = np.zeros((_G_ROWS, _G_CHUNK))
         for i in range(s0, bstart[c + 1]):
-            xi0 = x[0, i]
-            xi1 = x[1, i] if dim > 1 else 0.0
-            xi2 = x[2, i] if dim > 2 else 0.0
             vi0 = v[0, i]
             vi1 = v[1, i] if dim > 1 else 0.0
             vi2 = v[2, i] if dim > 2 else 0.0
             rhoi = rho[i]
-            hi = h[i]
             wi = w[i]
             sh = 0.0
             b0 = b1 = b2 = 0.0
@@ -295,13 +214,8 @@ def interact_gradients_batched(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bs
                 while k < k_end and cnt < _G_CHUNK:
                     j = idx[k]
                     k += 1
-                    d0 = xi0 - x[0, j]
-                    d1 = xi1 - x[1, j] if dim > 1 else 0.0
-                    d2 = xi2 - x[2, j] if dim > 2 else 0.0
-                    r2 = d0 * d0 + d1 * d1 + d2 * d2
-                    hij = 0.5 * (hi + h[j])
-                    rc = kappa * hij
-                    if r2 >= rc * rc:
+                    d0, d1, d2, r2, hij, reach2 = pair_geometry(x, h, i, j, kappa, 0.0, dim)
+                    if r2 >= reach2:
                         continue  # outside the support (a skin pair of the Verlet list)
                     jj[cnt] = j
                     sc[_G_D, cnt] = d0
@@ -316,8 +230,7 @@ def interact_gradients_batched(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bs
                     wk, fac = kernel_pair(kid, math.sqrt(sc[_G_R2, m]), sc[_G_H, m], dim)
                     sc[_G_W, m] = wk
                     sc[_G_F, m] = fac
-                # 3. the pair products, the sums of i (row order) and the terms of j, as
-                # interact_gradients_pairs
+                # 3. the pair products, the sums of i (row order) and the terms of j
                 for m in range(cnt):
                     fac = sc[_G_F, m]
                     if fac == 0.0:
@@ -368,7 +281,7 @@ def interact_gradients_batched(n_real, kid, kappa, x, h, w, rho, v, ptr, idx, bs
 @pnjit(size_arg="n_real")
 def update_gradients(n_real, kid, h, w, det_min, bstart, boff, bfirst, buf,
                       grad_rho, grad_v, b, shepard, shepard_nb, det_m):
-    """Sum the block buffers of :func:`interact_gradients_pairs` and finish each particle:
+    """Sum the block buffers of :func:`interact_gradients_batched` and finish each particle:
     L = M^-1 (identity where det M <= det_min), grad = L raw, S = S' + w_i W(0)."""
     dim = grad_rho.shape[0]
     nc = buf.shape[1]

@@ -59,6 +59,7 @@ from ..kernels import KAPPA
 from ..particles.arrays import DORMANT, FLUID, GUARD, HYBRID, INLET, NO_PARENT, ROLE_DORMANT, ROLE_GUARD, SPH
 from ..physics.eos import tait_p
 from ..kernels import kernel_fac, kernel_w
+from ..kernels.pair import pair_offset
 from .interpolation import DEFAULT_COND_MIN, DEFAULT_LEBESGUE2_MAX, METHOD_NAMES, cross_neighbours, interpolate
 from .zones import Zone, level_distance
 
@@ -119,10 +120,7 @@ def _tiling_shift(kid, targets, ptr, idx, x, w, h, coef, full_support, cap, out)
         b = np.zeros(dim)
         for e in range(ptr[k], ptr[k + 1]):
             j = idx[e]
-            r2 = 0.0
-            for a in range(dim):
-                d = x[a, i] - x[a, j]
-                r2 += d * d
+            _, _, _, r2 = pair_offset(x, i, j, dim)
             r = math.sqrt(r2)
             if r >= KAPPA * h:
                 continue

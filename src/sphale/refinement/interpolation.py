@@ -73,7 +73,8 @@ import numpy as np
 
 from .._numba import njit, pnjit, prange
 from ..kernels import kernel_w
-from ..neighbours.cell_list import bin_points, row_offsets, sort_rows
+from ..kernels.pair import pair_offset
+from ..neighbours.cell_list import bin_points, cell_coord, cell_run, row_offsets, sort_rows
 
 #: method names (configuration strings) to the ids :func:`interpolate` takes
 METHOD_NAMES = {"shepard": 0, "mls": 1, "mls2": 2}
@@ -102,47 +103,24 @@ STATUS_MLS2 = 3
 def _cross_search(x, targets, order, start, lo, cell, ncell, rows, r2max, counts, ptr, idx, fill):
     """Count (fill=False) or write (fill=True) the donors within reach of each target.
 
-    The candidates are read as contiguous runs of the cell order: the (up to) three cells
-    along the first axis of each row of neighbour cells (``rows``: offsets along the other
-    axes), as in :mod:`sphale.neighbours.cell_list`.
+    The candidates are read as contiguous runs of the cell order, row by row of the neighbour
+    cells (``rows``: offsets along the axes after the first; ``cell_list.cell_run``).
     """
     dim = x.shape[0]
-    n_rows = rows.shape[0]
     for k in prange(targets.shape[0]):
         t = targets[k]
         cc = np.empty(dim, dtype=np.int64)
         for a in range(dim):
-            c = int((x[a, t] - lo[a]) / cell)
-            if c < 0:
-                c = 0
-            elif c >= ncell[a]:
-                c = ncell[a] - 1
-            cc[a] = c
+            cc[a] = cell_coord(x[a, t], lo[a], cell, ncell[a])
         cnt = 0
         pos = ptr[k] if fill else 0
-        a0 = cc[0] - 1 if cc[0] > 0 else 0
-        b0 = cc[0] + 1 if cc[0] + 1 < ncell[0] else ncell[0] - 1
-        for o in range(n_rows):
-            f = 0
-            stride = ncell[0]
-            inside = True
-            for a in range(1, dim):
-                c = cc[a] + rows[o, a - 1]
-                if c < 0 or c >= ncell[a]:
-                    inside = False
-                    break
-                f += c * stride
-                stride *= ncell[a]
-            if not inside:
-                continue
-            for s in range(start[f + a0], start[f + b0 + 1]):
+        for o in range(rows.shape[0]):
+            s0, s1 = cell_run(cc, ncell, rows, o, start)
+            for s in range(s0, s1):
                 j = order[s]
                 if j == t:
                     continue
-                r2 = 0.0
-                for a in range(dim):
-                    d = x[a, t] - x[a, j]
-                    r2 += d * d
+                _, _, _, r2 = pair_offset(x, t, j, dim)
                 if r2 < r2max:
                     if fill:
                         idx[pos + cnt] = j
@@ -384,10 +362,7 @@ def _lebesgue(kid, t, lo, hi, idx, x, w, h, hs, b, col, q, dim, n):
     tot = 0.0
     for s in range(lo, hi):
         j = idx[s]
-        r2 = 0.0
-        for a in range(dim):
-            d = x[a, j] - x[a, t]
-            r2 += d * d
+        _, _, _, r2 = pair_offset(x, j, t, dim)
         aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], dim)
         if aj == 0.0:
             continue
@@ -435,10 +410,7 @@ def _moments(kid, t, lo, hi, idx, x, w, rho, v, h, hs, m, b, q, phi, dim, n, nrh
     first ``nb`` rows) += a_j q q^T, B += a_j q phi^T, a_j = w_j W_j, q = (1, (x_j - x_t)/h_s)."""
     for s in range(lo, hi):
         j = idx[s]
-        r2 = 0.0
-        for a in range(dim):
-            d = x[a, j] - x[a, t]
-            r2 += d * d
+        _, _, _, r2 = pair_offset(x, j, t, dim)
         aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], dim)
         if aj == 0.0:
             continue
@@ -461,15 +433,9 @@ def _moments_2d(kid, t, lo, hi, idx, x, w, rho, v, h, hs, m, b):
     order: the same bits; the array form cost twice as much)."""
     m00 = m01 = m02 = m11 = m12 = m22 = 0.0
     b00 = b01 = b02 = b10 = b11 = b12 = b20 = b21 = b22 = 0.0
-    xt0 = x[0, t]
-    xt1 = x[1, t]
     for s in range(lo, hi):
         j = idx[s]
-        d0 = x[0, j] - xt0
-        d1 = x[1, j] - xt1
-        r2 = 0.0
-        r2 += d0 * d0
-        r2 += d1 * d1
+        d0, d1, _, r2 = pair_offset(x, j, t, 2)
         aj = w[j] * kernel_w(kid, math.sqrt(r2), h[j], 2)
         if aj == 0.0:
             continue
