@@ -116,6 +116,7 @@ class Count:
     inlet: float = 0.0  # inlet buffer particles
     ghosts: float = 0.0  # wall mirrors and periodic images at the largest
     nonmaterial: float = 0.0  # HAPR's guards, hybrids and dormant mothers
+    dormant: float = 0.0  # of those, the dormant mothers: memory, no work (no pairs, no ghosts)
     mean: float | None = None  # real particles averaged over the run (its cost); None: the largest
     initial: float | None = None  # particles make_particles creates
     capacity: float | None = None  # slots make_particles allocates (None: 1.3 x initial)
@@ -285,14 +286,16 @@ def refined(cfg, x, w, volume: float) -> dict:
     ref = cfg.refinement
     levels = int(ref.levels)
     zones = [Zone.from_section(z) for z in ref.zones]
-    inside, creation = [np.ones(w.size, bool)], [np.ones(w.size, bool)]
+    inside, creation, deep = [np.ones(w.size, bool)], [np.ones(w.size, bool)], []
     for lv in range(1, levels + 1):
         d = level_distance(zones, lv, x)
         reach = ghost_band(cfg, lv)
         inside.append(d < 0.0)
         creation.append(d < (ref.hybrid_width + ref.guard_width) * reach + 0.5 * dx / 2 ** (lv - 1))
+        deep.append(d < -ref.guard_width * ghost_band(cfg, lv - 1))  # level lv-1's mothers below their guards
     inside.append(np.zeros(w.size, bool))
-    real = material = 0.0
+    deep.append(np.zeros(w.size, bool))
+    real = material = dormant = 0.0
     by_level, level_volume = [], []
     for lv in range(levels + 1):
         n_all = per_volume(scale * float(w[creation[lv]].sum()), dx / 2**lv, dim)
@@ -300,9 +303,11 @@ def refined(cfg, x, w, volume: float) -> dict:
         n_mat = per_volume(scale * float(w[mat].sum()), dx / 2**lv, dim)
         real += n_all
         material += n_mat
+        dormant += per_volume(scale * float(w[creation[lv] & deep[lv]].sum()), dx / 2**lv, dim)
         by_level.append(n_mat)
         level_volume.append(n_all)
-    return {"real": real, "material": material, "by_level": tuple(by_level), "level_particles": tuple(level_volume)}
+    return {"real": real, "material": material, "dormant": dormant, "by_level": tuple(by_level),
+            "level_particles": tuple(level_volume)}
 
 
 def refine_count(cfg, count: Count, x, w, volume: float) -> Count:
@@ -314,13 +319,15 @@ def refine_count(cfg, count: Count, x, w, volume: float) -> Count:
     uniform = per_volume(volume, float(cfg.discretisation.dx), int(cfg.case.dim))
     f_mat = r["material"] / uniform if uniform > 0 else 1.0
     f_all = r["real"] / uniform if uniform > 0 else 1.0
+    f_dormant = r["dormant"] / uniform if uniform > 0 else 0.0
     mean = count.material if count.mean is None else count.mean
     steps = ()
     if cfg.refinement.time_stepping == "per_level":
         steps = tuple(2**lv for lv in range(len(r["by_level"])))
     ghosts = count.ghosts * f_all
     return Count(material=count.material * f_mat, inlet=count.inlet, ghosts=ghosts,
-                 nonmaterial=count.material * (f_all - f_mat), mean=mean * f_all, initial=count.initial,
+                 nonmaterial=count.material * (f_all - f_mat), dormant=count.material * f_dormant,
+                 mean=mean * (f_all - f_dormant), initial=count.initial,
                  capacity=count.capacity, by_level=tuple(count.material / uniform * b for b in r["by_level"])
                  if uniform > 0 else r["by_level"], level_steps=steps,
                  keys=tuple(dict.fromkeys(count.keys + ("refinement.zones",))), loads=count.loads, fill=count.fill,
@@ -784,7 +791,7 @@ def estimate(cfg, ranks: int = 1, threads: int | None = None) -> Estimate:
     fn = getattr(module, "estimate", None)
     with np.errstate(all="ignore"):
         count = fn(cfg) if fn is not None else count_generic(cfg)
-    for name in ("material", "inlet", "ghosts", "nonmaterial", "mean", "initial", "capacity"):
+    for name in ("material", "inlet", "ghosts", "nonmaterial", "dormant", "mean", "initial", "capacity"):
         v = getattr(count, name)
         if v is not None and not math.isfinite(v) or v is not None and v < 0.0:  # past the float range: beyond any machine
             setattr(count, name, math.inf)
@@ -802,15 +809,16 @@ def estimate(cfg, ranks: int = 1, threads: int | None = None) -> Estimate:
     table, step_s, source = rates(threads)
     rate = table.get(dim, table[3]) * ranks
     mean = count.mean if count.mean is not None else count.material
-    scale = count.real / count.material if count.material > 0 else 1.0  # the mean's inlet and HAPR particles
+    # the mean's inlet particles (a refined count's mean holds its HAPR particles already: refine_count)
+    scale = (count.material + count.inlet) / count.material if count.material > 0 else 1.0
     if count.level_steps:  # per-level stepping: level l's particles step 2^l times per coarse step
         frac = [b / count.material if count.material > 0 else 0.0 for b in count.by_level]
         per_step = sum(mean * f * s for f, s in zip(frac, count.level_steps)) + count.inlet \
-            + count.nonmaterial * HAPR_COST * max(count.level_steps)
+            + (count.nonmaterial - count.dormant) * HAPR_COST * max(count.level_steps)
         calls = max(count.level_steps)
     else:
-        per_step = mean * scale + count.nonmaterial * (HAPR_COST - 1.0) * (mean / count.material
-                                                                             if count.material > 0 else 1.0)
+        per_step = mean * scale + (count.nonmaterial - count.dormant) * (HAPR_COST - 1.0) * (
+            mean / count.material if count.material > 0 else 1.0)
         calls = 1
     if "motion" not in (cfg.scheme.corrections or ()):
         cost *= NO_MOTION_COST
