@@ -80,7 +80,9 @@ def test_the_serial_threshold_comes_from_the_region_cost(monkeypatch):
 def test_the_region_cost_is_measured_on_the_threads_asked():
     old = numba.get_num_threads()
     try:
-        cost = _numba.region_cost(2, calls=21)
+        # the least of three medians: on a machine busier than its cores (the suite's workers and
+        # another job) one median can be a scheduler's time slice, about 10 ms
+        cost = min(_numba.region_cost(2, calls=21) for _ in range(3))
         assert cost < 0.01  # an empty region: microseconds, not tens of milliseconds
         assert numba.get_num_threads() == old
     finally:
